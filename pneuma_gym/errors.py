@@ -1,0 +1,41 @@
+"""Exceptions of pneuma-gym.
+
+They subclass builtins (as python-control does) so that callers can catch either the
+specific class or the plain ``ValueError`` / ``RuntimeError``.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+class ParameterError(ValueError):
+    """A physical or numerical parameter is unknown or outside its valid range."""
+
+
+class CommandError(ValueError):
+    """A valve command or demand array is malformed (NaN/inf, wrong shape)."""
+
+
+class SimulationError(RuntimeError):
+    """The simulated state left its physical bounds (diverged)."""
+
+
+class ScenarioError(ValueError):
+    """A demand trajectory is unknown, malformed or leaves the workspace."""
+
+
+def did_you_mean(name: str, choices: Iterable[str]) -> str:
+    """Return ``" (did you mean 'x'?)"`` for the closest choice, or ``""``."""
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def unknown_choice(kind: str, name: str, choices: Iterable[str]) -> str:
+    """Message for an unknown name: the name, a suggestion and the valid choices."""
+    choices = sorted(choices)
+    return (
+        f"unknown {kind} {name!r}{did_you_mean(name, choices)}; "
+        f"valid choices: {', '.join(choices)}"
+    )

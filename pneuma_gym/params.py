@@ -1,0 +1,404 @@
+"""Physical parameters of the pneumatic 2R1T platform, as frozen dataclasses in SI units.
+
+Every default has one source of truth: the field default below. Derived quantities
+(areas, masses, volumes) are properties, never stored fields, so they cannot go stale when
+a user overrides a base value. Each float field carries its unit and valid range in its
+metadata; the range is checked on construction and an out-of-range value raises a
+:class:`~pneuma_gym.errors.ParameterError` naming the field and the range.
+
+Where a default is an estimate (the paper does not state it), the field's ``note`` says so.
+Sources: DESIGN.md section 4 (datasheets of the SMC MDBB40-100Z cylinder, Festo
+MPYE-5-M5-010-B valve, SMC D-MP100 sensor) and Huang et al. 2024, Table 1.
+
+Presets
+-------
+``ideal``
+    Three identical branches.
+``paper-rig``
+    Three branches that differ as real actuators do (the paper's reason for cooperative
+    control): Coulomb/static friction x(1.00, 1.25, 0.80), viscous friction
+    x(1.00, 1.15, 0.90), valve null offsets (+0.010, -0.015, +0.005) of full spool travel,
+    dead volumes x(1.00, 1.30, 0.85) (tubing lengths differ). These spreads are estimates of
+    typical unit-to-unit scatter, not measurements of the paper's rig.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from pneuma_gym.errors import ParameterError, unknown_choice
+
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
+
+def _f(default: float, unit: str, lo: float, hi: float, note: str = "") -> Any:
+    """A float field with unit, inclusive valid range [lo, hi] and an optional note."""
+    return field(default=default, metadata={"unit": unit, "range": (lo, hi), "note": note})
+
+
+def _check_ranges(obj: Any) -> None:
+    for f in fields(obj):
+        rng = f.metadata.get("range")
+        if rng is None:
+            continue
+        value = getattr(obj, f.name)
+        lo, hi = rng
+        name = f"{type(obj).__name__}.{f.name}"
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{name} must be a number, got {value!r}")
+        if not math.isfinite(value) or not lo <= value <= hi:
+            raise ParameterError(
+                f"{name} = {value!r} is outside its valid range [{lo}, {hi}] "
+                f"{f.metadata.get('unit', '')}".rstrip()
+            )
+        object.__setattr__(obj, f.name, float(value))
+
+
+class _Checked:
+    """Mixin: range-check every float field after construction."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self)
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks; subclasses override."""
+
+
+@dataclass(frozen=True)
+class Gas(_Checked):
+    """Air and the polytropic exponents of the Richer-Hurmuzlu chamber model."""
+
+    gas_constant: float = _f(287.0, "J/(kg K)", 1.0, 1e4)
+    heat_capacity_ratio: float = _f(1.4, "-", 1.01, 2.0)
+    temperature: float = _f(293.15, "K", 150.0, 500.0)
+    alpha_in: float = _f(1.4, "-", 1.0, 2.0, "charging exponent (Richer & Hurmuzlu 2000)")
+    alpha_out: float = _f(1.0, "-", 1.0, 2.0, "discharging exponent")
+    alpha_volume: float = _f(1.2, "-", 1.0, 2.0, "exponent of the volume-change term")
+
+    @property
+    def critical_ratio(self) -> float:
+        """Critical pressure ratio P_cr = (2/(k+1))^(k/(k-1)) (~0.528 for air)."""
+        k = self.heat_capacity_ratio
+        return (2.0 / (k + 1.0)) ** (k / (k - 1.0))
+
+
+@dataclass(frozen=True)
+class Supply(_Checked):
+    """Air supply. Absolute pressures.
+
+    ``line_volume`` > 0 enables a shared supply line: one volume feeding the three valves
+    through the regulator orifice ``feed_area``, so its pressure sags when the valves draw
+    together. ``line_volume`` = 0 is an ideal, stiff supply at ``pressure``.
+    """
+
+    atmospheric_pressure: float = _f(101_325.0, "Pa", 5e4, 1.2e5)
+    pressure: float = _f(7.013e5, "Pa", 1.2e5, 2e6, "6 bar gauge; paper does not state it")
+    line_volume: float = _f(0.0, "m^3", 0.0, 1.0, "0 disables the supply-line model")
+    feed_area: float = _f(8e-6, "m^2", 1e-8, 1e-3, "regulator orifice, estimate")
+
+    def _check(self) -> None:
+        if self.pressure <= self.atmospheric_pressure:
+            raise ParameterError(
+                f"Supply.pressure = {self.pressure} Pa must exceed "
+                f"Supply.atmospheric_pressure = {self.atmospheric_pressure} Pa (absolute)"
+            )
+
+
+@dataclass(frozen=True)
+class Valve(_Checked):
+    """5/3 proportional valve (Festo MPYE-5-M5-010-B).
+
+    The command u in [-1, 1] maps 0-10 V with 5 V = centre (u = (V - 5)/5). u > 0 connects
+    supply -> lower (cap) chamber and upper (rod) chamber -> exhaust. Each of the four
+    metering edges opens as ``clip((s + underlap)/(1 + underlap), 0, 1)`` of its maximum
+    area, with s the spool position (+s for P->A and B->R, -s for P->B and A->R), so the
+    centred spool leaks through all four edges (symmetric underlap).
+    """
+
+    flow_model: str = field(default="sanville", metadata={"choices": ("sanville", "iso6358")})
+    effective_area: float = _f(1.66e-6, "m^2", 0.0, 1e-3, "C_f A_v; ~100 l/min ANR 6->5 bar")
+    underlap: float = _f(0.01, "-", 0.0, 0.5, "centre leakage as a fraction of travel")
+    laminar_ratio: float = _f(
+        0.999, "-", 0.9, 0.99999, "r above which flow is linearised (ISO 6358 style)"
+    )
+    sonic_conductance: float = _f(
+        0.0, "m^3/(s Pa)", 0.0, 1e-6, "ISO 6358 C; 0 derives it from effective_area"
+    )
+    iso_critical_ratio: float = _f(0.3, "-", 0.0, 0.99, "ISO 6358 b")
+    natural_frequency: float = _f(100.0, "Hz", 1.0, 2000.0, "spool bandwidth (MPYE ~100 Hz)")
+    damping_ratio: float = _f(0.7, "-", 0.05, 5.0)
+
+    def _check(self) -> None:
+        if self.flow_model not in ("sanville", "iso6358"):
+            raise ParameterError(unknown_choice("Valve.flow_model", self.flow_model,
+                                                ("sanville", "iso6358")))
+
+
+@dataclass(frozen=True)
+class Cylinder(_Checked):
+    """Double-acting cylinder SMC MDBB40-100Z, mounted vertically, rod up."""
+
+    bore: float = _f(0.040, "m", 1e-3, 0.5)
+    rod_diameter: float = _f(0.016, "m", 0.0, 0.5)
+    stroke: float = _f(0.100, "m", 1e-3, 5.0)
+    dead_volume_cap: float = _f(7.5e-6, "m^3", 1e-8, 1e-2, "cylinder + tubing, estimate")
+    dead_volume_rod: float = _f(7.5e-6, "m^3", 1e-8, 1e-2, "cylinder + tubing, estimate")
+    piston_mass: float = _f(0.4, "kg", 1e-3, 1e3, "piston + rod, estimate")
+    gravity: float = _f(STANDARD_GRAVITY, "m/s^2", 0.0, 100.0, "0 for a horizontal rig")
+
+    def _check(self) -> None:
+        if self.rod_diameter >= self.bore:
+            raise ParameterError(
+                f"Cylinder.rod_diameter = {self.rod_diameter} m must be smaller than "
+                f"Cylinder.bore = {self.bore} m"
+            )
+
+    @property
+    def area_cap(self) -> float:
+        """A_d, piston area on the cap (lower) side, m^2."""
+        return math.pi * self.bore**2 / 4.0
+
+    @property
+    def area_rod_side(self) -> float:
+        """A_u = A_d - A_r, annulus area on the rod (upper) side, m^2."""
+        return self.area_cap - self.area_rod
+
+    @property
+    def area_rod(self) -> float:
+        """A_r, rod cross-section, m^2."""
+        return math.pi * self.rod_diameter**2 / 4.0
+
+    @property
+    def half_stroke(self) -> float:
+        """Position limit |x| <= stroke/2, m (x = 0 at mid-stroke)."""
+        return self.stroke / 2.0
+
+
+@dataclass(frozen=True)
+class Friction(_Checked):
+    """Seal friction: Coulomb + static (Stribeck decay) + viscous, with a stick phase.
+
+    F(v) = sign(v) (F_c + (F_s - F_c) exp(-(v/v_s)^2)) + c v while sliding. A piston
+    whose velocity reaches zero sticks while the other forces stay within F_s, and slides
+    again once they exceed it (Karnopp-type stick, exact v = 0 while stuck).
+    """
+
+    coulomb: float = _f(30.0, "N", 0.0, 1e5, "estimate for a 40 mm bore")
+    static: float = _f(42.0, "N", 0.0, 1e5, "1.4 x Coulomb, estimate")
+    stribeck_velocity: float = _f(0.01, "m/s", 1e-5, 10.0, "estimate")
+    viscous: float = _f(150.0, "N s/m", 0.0, 1e5, "estimate")
+
+    def _check(self) -> None:
+        if self.static < self.coulomb:
+            raise ParameterError(
+                f"Friction.static = {self.static} N must be >= Friction.coulomb = "
+                f"{self.coulomb} N"
+            )
+
+
+@dataclass(frozen=True)
+class Sensors(_Checked):
+    """Position sensor (SMC D-MP100) and piston-side (cap) pressure sensor."""
+
+    position_noise: float = _f(2e-5, "m", 0.0, 1e-2, "standard deviation, estimate")
+    position_resolution: float = _f(1e-5, "m", 0.0, 1e-2, "quantisation step, 0 = none")
+    position_rate: float = _f(1000.0, "Hz", 0.1, 1e6, "sample rate; held between samples")
+    pressure_noise: float = _f(500.0, "Pa", 0.0, 1e5, "standard deviation, estimate")
+    pressure_resolution: float = _f(100.0, "Pa", 0.0, 1e5)
+
+
+@dataclass(frozen=True)
+class Geometry(_Checked):
+    """Platform geometry: the three cylinders stand on a circle of this radius.
+
+    The default 83.10 mm (triangle side 143.9 mm) reproduces the paper's stated
+    +-22.63 deg tilt for +-30 mm strokes: alpha = arctan(sqrt(3)*60 mm / (3 r)).
+    """
+
+    radius: float = _f(0.08310, "m", 1e-3, 10.0)
+
+
+@dataclass(frozen=True)
+class Plate(_Checked):
+    """Optional rigid plate carried by the three rods (the paper's rig had none yet).
+
+    Its mass and inertia are mapped to leg space through the kinematics: the leg mass
+    matrix gains A^T diag(I_yy, I_xx, m) A, with A the Eq. 9 matrix (small-angle map;
+    velocity-product terms are neglected, tilt stays below ~25 deg).
+    """
+
+    enabled: bool = False
+    mass: float = _f(1.5, "kg", 0.0, 1e4)
+    inertia_xx: float = _f(1.3e-3, "kg m^2", 0.0, 1e3, "uniform triangle, side 144 mm")
+    inertia_yy: float = _f(1.3e-3, "kg m^2", 0.0, 1e3, "uniform triangle, side 144 mm")
+
+
+@dataclass(frozen=True)
+class Branch(_Checked):
+    """How one branch (valve + cylinder + tubing) differs from the nominal one."""
+
+    friction_scale: float = _f(1.0, "-", 0.0, 100.0, "scales Coulomb and static friction")
+    viscous_scale: float = _f(1.0, "-", 0.0, 100.0)
+    null_offset: float = _f(0.0, "-", -0.5, 0.5, "valve null offset, fraction of travel")
+    dead_volume_scale: float = _f(1.0, "-", 0.01, 100.0)
+    valve_area_scale: float = _f(1.0, "-", 0.0, 10.0)
+    payload: float = _f(0.0, "kg", 0.0, 1e4, "external mass M_L on this rod")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """All physical parameters of one platform."""
+
+    gas: Gas = field(default_factory=Gas)
+    supply: Supply = field(default_factory=Supply)
+    valve: Valve = field(default_factory=Valve)
+    cylinder: Cylinder = field(default_factory=Cylinder)
+    friction: Friction = field(default_factory=Friction)
+    sensors: Sensors = field(default_factory=Sensors)
+    geometry: Geometry = field(default_factory=Geometry)
+    plate: Plate = field(default_factory=Plate)
+    branches: tuple[Branch, Branch, Branch] = field(
+        default_factory=lambda: (Branch(), Branch(), Branch())
+    )
+
+    def __post_init__(self) -> None:
+        if len(self.branches) != 3 or not all(isinstance(b, Branch) for b in self.branches):
+            raise ParameterError(
+                f"PlantParams.branches must be three Branch objects, got {self.branches!r}"
+            )
+
+    def replace(self, **changes: Any) -> PlantParams:
+        """Copy with nested overrides: ``p.replace(friction={"coulomb": 20.0})``."""
+        return from_dict(_merge(to_dict(self), changes))
+
+
+_SECTIONS: dict[str, type] = {
+    "gas": Gas,
+    "supply": Supply,
+    "valve": Valve,
+    "cylinder": Cylinder,
+    "friction": Friction,
+    "sensors": Sensors,
+    "geometry": Geometry,
+    "plate": Plate,
+}
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def to_dict(params: PlantParams) -> dict[str, Any]:
+    """Nested plain dict (TOML-ready); branches as a list of three tables."""
+    d: dict[str, Any] = {name: dataclasses.asdict(getattr(params, name)) for name in _SECTIONS}
+    d["branches"] = [dataclasses.asdict(b) for b in params.branches]
+    return d
+
+
+def _build(cls: type, values: Any, where: str) -> Any:
+    if not isinstance(values, dict):
+        raise ParameterError(f"[{where}] must be a table of fields, got {values!r}")
+    valid = [f.name for f in fields(cls)]
+    for key in values:
+        if key not in valid:
+            raise ParameterError(unknown_choice(f"key in [{where}]", key, valid))
+    return cls(**values)
+
+
+def from_dict(data: dict[str, Any]) -> PlantParams:
+    """Inverse of :func:`to_dict`; missing keys take their defaults, unknown keys raise."""
+    valid = [*_SECTIONS, "branches"]
+    for key in data:
+        if key not in valid:
+            raise ParameterError(unknown_choice("parameter section", key, valid))
+    kwargs: dict[str, Any] = {
+        name: _build(cls, data[name], name) for name, cls in _SECTIONS.items() if name in data
+    }
+    if "branches" in data:
+        branches = data["branches"]
+        if not isinstance(branches, list) or len(branches) != 3:
+            raise ParameterError(
+                f"[branches] must be a list of exactly 3 tables, got {branches!r}"
+            )
+        kwargs["branches"] = tuple(
+            _build(Branch, b, f"branches[{i}]") for i, b in enumerate(branches)
+        )
+    return PlantParams(**kwargs)
+
+
+def _paper_rig() -> PlantParams:
+    return PlantParams(
+        branches=(
+            Branch(friction_scale=1.00, viscous_scale=1.00, null_offset=+0.010,
+                   dead_volume_scale=1.00),
+            Branch(friction_scale=1.25, viscous_scale=1.15, null_offset=-0.015,
+                   dead_volume_scale=1.30),
+            Branch(friction_scale=0.80, viscous_scale=0.90, null_offset=+0.005,
+                   dead_volume_scale=0.85),
+        )
+    )
+
+
+PRESETS = {"ideal": PlantParams, "paper-rig": _paper_rig}
+
+
+def preset(name: str) -> PlantParams:
+    """A named parameter set: one of :data:`PRESETS` (``ideal``, ``paper-rig``)."""
+    try:
+        return PRESETS[name]()
+    except KeyError:
+        raise ParameterError(unknown_choice("plant preset", name, PRESETS)) from None
+
+
+def load(path: str | Path) -> PlantParams:
+    """Load parameters from TOML. An optional top-level ``preset = "name"`` is the base
+    that the file's tables override; without it the base is ``ideal``."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ParameterError(f"parameter file {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"parameter file {str(path)!r} is not valid TOML: {exc}") from None
+    base_name = data.pop("preset", "ideal")
+    if not isinstance(base_name, str):
+        raise ParameterError(f"'preset' in {str(path)!r} must be a string, got {base_name!r}")
+    base = to_dict(preset(base_name))
+    if "branches" in data and isinstance(data["branches"], list):
+        data["branches"] = [
+            _merge(b0, b) if isinstance(b, dict) else b
+            for b0, b in zip(base["branches"], data["branches"], strict=False)
+        ] + list(data["branches"][3:])
+    return from_dict(_merge(base, data))
+
+
+def save(params: PlantParams, path: str | Path) -> None:
+    """Write every parameter (fully resolved, no preset reference) to TOML."""
+    import tomli_w
+
+    Path(path).write_text(tomli_w.dumps(to_dict(params)))
+
+
+def resolve(plant: str | Path | PlantParams) -> PlantParams:
+    """Accept a preset name, a TOML path or a :class:`PlantParams`."""
+    if isinstance(plant, PlantParams):
+        return plant
+    if isinstance(plant, Path) or (isinstance(plant, str) and plant.endswith(".toml")):
+        return load(plant)
+    if isinstance(plant, str):
+        return preset(plant)
+    raise ParameterError(
+        f"plant must be a preset name, a .toml path or PlantParams, got {plant!r}"
+    )

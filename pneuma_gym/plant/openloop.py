@@ -1,0 +1,255 @@
+"""Open-loop simulation: valve commands per control tick in, time series out.
+
+>>> import numpy as np
+>>> from pneuma_gym.plant import simulate_open_loop
+>>> u = np.zeros((2000, 3)); u[:, 0] = 0.3          # 2 s, cylinder 1 valve 30 % open
+>>> traj = simulate_open_loop(u, "paper-rig", seed=0)
+>>> traj.x.shape                                     # (ticks, cylinders), metres
+(2000, 3)
+
+Commands of shape (B, N, 3) simulate B platforms at once, in parallel over all cores
+(numba ``prange``); ``plant`` may then be one parameter set or a sequence of B of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from pneuma_gym.errors import CommandError, ParameterError, SimulationError
+from pneuma_gym.params import PlantParams, resolve
+from pneuma_gym.plant import layout as L
+from pneuma_gym.plant.integrator import Solver, advance_tick
+from pneuma_gym.plant.pack import PackedPlant, pack
+from pneuma_gym.plant.sensors import measure, record
+from pneuma_gym.plant.state import InitialState, initial_state
+
+_STATUS_TEXT = {
+    L.STATUS_NONFINITE: "a state became NaN or infinite",
+    L.STATUS_PRESSURE: "a pressure left (0, 10 p_supply)",
+    L.STATUS_POSITION: "a piston left its stroke",
+}
+
+
+@njit(cache=True)
+def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
+             record_every, rec, impact) -> int:
+    """Simulate one platform; returns the failing tick or -1. ``y``/``mode`` in/out."""
+    stages = np.zeros((6, y.shape[0]))
+    small = np.zeros((7, 3))
+    work = np.zeros((3, 4))
+    meas_x = np.zeros(3)
+    meas_p = np.zeros(3)
+    n = commands.shape[0]
+    for k in range(n):
+        measure(y, k, seed, gp, meas_x, meas_p)
+        if k % record_every == 0:
+            record(rec[k // record_every], y, commands[k], meas_x, meas_p)
+        status = advance_tick(y, mode, commands[k], cp, gp, mass, coupled, dt, substeps,
+                              method, stages, small, work, impact)
+        if status != L.STATUS_OK:
+            return k * 16 + status
+    return -1
+
+
+@njit(cache=True, parallel=True)
+def _run_batch(commands, cp, gp, mass, coupled, y, mode, seeds, dt, substeps, method,
+               record_every, rec, impact, fail):
+    for b in prange(commands.shape[0]):
+        fail[b] = _run_one(commands[b], cp[b], gp[b], mass[b], coupled[b], y[b], mode[b],
+                           seeds[b], dt, substeps, method, record_every, rec[b], impact[b])
+
+
+@dataclass(frozen=True)
+class PlantTrajectory:
+    """Recorded time series of an open-loop run.
+
+    Arrays have shape (n_records, 3) for one platform or (B, n_records, 3) for a batch;
+    sample k is the state at the start of control tick k * record_every (before the command
+    of that tick acts) and the command applied during that tick.
+    """
+
+    t: np.ndarray  #: (n_records,) s
+    records: np.ndarray  #: (B, n_records, N_REC), channels of layout.R_*
+    final_state: np.ndarray  #: (B, N_STATE)
+    final_mode: np.ndarray  #: (B, 3) layout.MODE_*
+    impact_speed: np.ndarray  #: (B, 3) largest end-stop impact speed per cylinder, m/s
+    batched: bool
+
+    def _channel(self, start: int, width: int = 3) -> np.ndarray:
+        out = self.records[..., start : start + width]
+        if width == 1:
+            out = out[..., 0]
+        return out if self.batched else out[0]
+
+    @property
+    def x(self) -> np.ndarray:
+        """Piston positions from mid-stroke, m (+ = extended)."""
+        return self._channel(L.R_X)
+
+    @property
+    def v(self) -> np.ndarray:
+        """Piston velocities, m/s."""
+        return self._channel(L.R_V)
+
+    @property
+    def p_cap(self) -> np.ndarray:
+        """Cap (lower) chamber pressures p_d, Pa abs."""
+        return self._channel(L.R_P_CAP)
+
+    @property
+    def p_rod(self) -> np.ndarray:
+        """Rod (upper) chamber pressures p_u, Pa abs."""
+        return self._channel(L.R_P_ROD)
+
+    @property
+    def spool(self) -> np.ndarray:
+        """Spool positions, fraction of travel (-1..1)."""
+        return self._channel(L.R_SPOOL)
+
+    @property
+    def command(self) -> np.ndarray:
+        """Applied (saturated) valve commands, -1..1 (0-10 V: u = (V - 5)/5)."""
+        return self._channel(L.R_COMMAND)
+
+    @property
+    def x_meas(self) -> np.ndarray:
+        """Position sensor readings, m."""
+        return self._channel(L.R_X_MEAS)
+
+    @property
+    def p_meas(self) -> np.ndarray:
+        """Cap-chamber pressure sensor readings, Pa abs."""
+        return self._channel(L.R_P_MEAS)
+
+    @property
+    def p_line(self) -> np.ndarray:
+        """Supply-line pressure, Pa abs (the supply pressure when the line is ideal)."""
+        return self._channel(L.R_P_LINE, 1)
+
+
+def platform_seeds(seed: int, n: int) -> np.ndarray:
+    """(n,) uint64 noise seeds, one per platform, derived from ``seed`` (deterministic)."""
+    ss = np.random.SeedSequence(int(seed))
+    return np.array([c.generate_state(1, np.uint64)[0] for c in ss.spawn(n)], dtype=np.uint64)
+
+
+def validate_commands(commands: np.ndarray) -> np.ndarray:
+    """(B, N, 3) float64 commands; NaN/inf or a wrong shape raise :class:`CommandError`."""
+    u = np.asarray(commands, dtype=float)
+    if u.ndim == 2:
+        u = u[None]
+    if u.ndim != 3 or u.shape[-1] != 3 or u.shape[1] == 0:
+        raise CommandError(
+            f"commands must have shape (ticks, 3) or (platforms, ticks, 3), got {u.shape}"
+        )
+    bad = ~np.isfinite(u)
+    if bad.any():
+        b, k, c = np.argwhere(bad)[0]
+        raise CommandError(
+            f"command of cylinder {c + 1} at tick {k} (platform {b}) is {u[b, k, c]}; "
+            "commands must be finite (values outside [-1, 1] saturate)"
+        )
+    return np.ascontiguousarray(u)
+
+
+def pack_batch(plant: str | PlantParams | Sequence[str | PlantParams], n: int,
+               control_period: float) -> tuple[list[PlantParams], list[PackedPlant]]:
+    """Resolve one plant (used n times) or a sequence of n plants and pack them."""
+    plants = [plant] * n if isinstance(plant, (str, PlantParams)) else list(plant)
+    if len(plants) != n:
+        raise ParameterError(f"got {len(plants)} plants for {n} platforms; give one or {n}")
+    params = [resolve(p) for p in plants]
+    return params, [pack(p, control_period) for p in params]
+
+
+def stack_packed(packed: Sequence[PackedPlant]) -> tuple[np.ndarray, ...]:
+    """Stack packed plants into the batch arrays the kernels take."""
+    return (np.stack([p.cyl for p in packed]), np.stack([p.glob for p in packed]),
+            np.stack([p.mass for p in packed]), np.array([p.coupled for p in packed]))
+
+
+def raise_failure(code: int, b: int, y: np.ndarray, solver: Solver) -> None:
+    """Raise :class:`SimulationError` naming the time and state of a failed platform."""
+    tick, status = divmod(int(code), 16)
+    t = (tick + 1) * solver.control_period
+    cyl = y[: 3 * L.N_CYL_STATE].reshape(3, L.N_CYL_STATE)
+    raise SimulationError(
+        f"platform {b}: {_STATUS_TEXT.get(status, 'unknown failure')} at t = {t:.4f} s; "
+        f"state x = {np.array2string(cyl[:, L.S_X], precision=5)} m, "
+        f"v = {np.array2string(cyl[:, L.S_V], precision=4)} m/s, "
+        f"p_cap = {np.array2string(cyl[:, L.S_P_CAP], precision=0)} Pa, "
+        f"p_rod = {np.array2string(cyl[:, L.S_P_ROD], precision=0)} Pa"
+    )
+
+
+def simulate_open_loop(
+    commands: np.ndarray,
+    plant: str | PlantParams | Sequence[str | PlantParams] = "ideal",
+    *,
+    solver: Solver | None = None,
+    seed: int = 0,
+    initial: InitialState | None = None,
+    record_every: int = 1,
+    threads: int | None = None,
+) -> PlantTrajectory:
+    """Simulate the platform(s) under given valve commands.
+
+    Parameters
+    ----------
+    commands
+        (N, 3) or (B, N, 3) valve commands in [-1, 1], one row per control tick. Values
+        outside [-1, 1] saturate (the valve cannot open further); NaN/inf raise
+        :class:`~pneuma_gym.errors.CommandError`.
+    plant
+        Preset name, TOML path or :class:`PlantParams`; for a batch also a sequence of B.
+    solver
+        Control period, physics step and method (default :class:`Solver`()).
+    seed
+        Sensor-noise seed; platform b of a batch uses an independent stream derived from it.
+    initial
+        Starting state (default: at rest at mid-stroke, pressurised and balanced).
+    record_every
+        Record every k-th control tick (k >= 1) to save memory on long batches.
+    threads
+        Worker threads for a batch (default: all cores).
+
+    Raises
+    ------
+    SimulationError
+        When a state leaves its physical bounds, naming the time and the state.
+    """
+    solver = solver or Solver()
+    u = validate_commands(commands)
+    n_plat, n_ticks = u.shape[0], u.shape[1]
+    if not isinstance(record_every, int) or record_every < 1:
+        raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
+    _, packed = pack_batch(plant, n_plat, solver.control_period)
+    cp, gp, mass, coupled = stack_packed(packed)
+    y = np.empty((n_plat, L.N_STATE))
+    mode = np.empty((n_plat, 3), dtype=np.int64)
+    for b, p in enumerate(packed):
+        y[b], mode[b] = initial_state(p, initial)
+    n_rec = (n_ticks + record_every - 1) // record_every
+    rec = np.zeros((n_plat, n_rec, L.N_REC))
+    impact = np.zeros((n_plat, 3))
+    fail = np.full(n_plat, -1, dtype=np.int64)
+    seeds = platform_seeds(seed, n_plat)
+    old_threads = numba.get_num_threads()
+    if threads is not None:
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        _run_batch(u, cp, gp, mass, coupled, y, mode, seeds, solver.physics_dt,
+                   solver.substeps, solver.method_id, record_every, rec, impact, fail)
+    finally:
+        numba.set_num_threads(old_threads)
+    for b in range(n_plat):
+        if fail[b] >= 0:
+            raise_failure(fail[b], b, y[b], solver)
+    t = np.arange(n_rec) * record_every * solver.control_period
+    return PlantTrajectory(t=t, records=rec, final_state=y, final_mode=mode,
+                           impact_speed=impact, batched=u.shape[0] > 1 or np.ndim(commands) == 3)

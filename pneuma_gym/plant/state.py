@@ -1,0 +1,82 @@
+"""Initial states of the platform."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneuma_gym.errors import ParameterError
+from pneuma_gym.plant import layout as L
+from pneuma_gym.plant.pack import PackedPlant, centred_equilibrium_pressure
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Where a simulation starts: pistons at rest at ``positions`` (m from mid-stroke).
+
+    ``pressures``:
+    * ``"balanced"`` (default): the rod chamber at the centred-spool equilibrium pressure
+      and the cap chamber at the pressure that balances it, the rod's atmospheric load and
+      the weight, so the platform is pressurised and at rest, as a rig is before a test;
+    * ``"atmospheric"``: both chambers at atmospheric pressure (a rig at power-on);
+    * a pair ``(p_cap, p_rod)`` in Pa abs, applied to all three cylinders.
+
+    Pistons start held (stuck, or on a stop at +-stroke/2); the first physics step releases
+    a piston whose forces exceed static friction.
+    """
+
+    positions: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    pressures: str | tuple[float, float] = "balanced"
+
+
+def initial_state(packed: PackedPlant, initial: InitialState | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """State vector (N_STATE,) and modes (3,) int64 for ``initial``."""
+    initial = initial or InitialState()
+    cp, gp = packed.cyl, packed.glob
+    pos = np.asarray(initial.positions, dtype=float)
+    if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+        raise ParameterError(f"InitialState.positions must be 3 finite numbers in m, got {pos}")
+    y = np.zeros(L.N_STATE)
+    mode = np.full(3, L.MODE_STUCK, dtype=np.int64)
+    for c in range(3):
+        hs = cp[c, L.C_HALF_STROKE]
+        if abs(pos[c]) > hs:
+            raise ParameterError(
+                f"InitialState.positions[{c}] = {pos[c]} m is outside the stroke [-{hs}, {hs}] m"
+            )
+        b = c * L.N_CYL_STATE
+        y[b + L.S_X] = pos[c]
+        if pos[c] >= hs:
+            mode[c] = L.MODE_UPPER_STOP
+        elif pos[c] <= -hs:
+            mode[c] = L.MODE_LOWER_STOP
+        y[b + L.S_P_CAP], y[b + L.S_P_ROD] = _pressures(packed, c, initial.pressures)
+    y[L.S_P_LINE] = gp[L.G_P_SUPPLY]
+    return y, mode
+
+
+def _pressures(packed: PackedPlant, c: int, spec: str | Sequence[float]) -> tuple[float, float]:
+    cp, gp = packed.cyl, packed.glob
+    p_atm, p_s = gp[L.G_P_ATM], gp[L.G_P_SUPPLY]
+    if isinstance(spec, str):
+        if spec == "atmospheric":
+            return p_atm, p_atm
+        if spec == "balanced":
+            p_rod = centred_equilibrium_pressure(packed, c)
+            p_cap = (p_rod * cp[c, L.C_AREA_ROD_SIDE] + cp[c, L.C_P_ATM_FORCE]
+                     + cp[c, L.C_WEIGHT]) / cp[c, L.C_AREA_CAP]
+            return p_cap, p_rod
+        raise ParameterError(
+            f"InitialState.pressures = {spec!r}: use 'balanced', 'atmospheric' or "
+            "a pair (p_cap, p_rod) in Pa abs"
+        )
+    p_cap, p_rod = (float(v) for v in spec)
+    for name, p in (("p_cap", p_cap), ("p_rod", p_rod)):
+        if not 0.0 < p < 10.0 * p_s:
+            raise ParameterError(
+                f"InitialState.pressures {name} = {p} Pa is outside (0, {10 * p_s:g}) Pa abs"
+            )
+    return p_cap, p_rod
