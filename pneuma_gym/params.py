@@ -274,8 +274,12 @@ class PlantParams:
             )
 
     def replace(self, **changes: Any) -> PlantParams:
-        """Copy with nested overrides: ``p.replace(friction={"coulomb": 20.0})``."""
-        return from_dict(_merge(to_dict(self), changes))
+        """Copy with nested overrides: ``p.replace(friction={"coulomb": 20.0})``.
+
+        ``branches`` takes a list of three tables, each merged into that branch (so
+        ``branches=[{"payload": 1.0}] * 3`` keeps a preset's friction and offset scatter).
+        """
+        return from_dict(_merge_params(to_dict(self), changes))
 
 
 _SECTIONS: dict[str, type] = {
@@ -298,6 +302,18 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+def _merge_params(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """Merge overrides into a :func:`to_dict` tree; branch tables merge one by one."""
+    over = dict(over)
+    branches = over.get("branches")
+    if isinstance(branches, (list, tuple)):
+        over["branches"] = [
+            _merge(b0, b) if isinstance(b, dict) else b
+            for b0, b in zip(base["branches"], branches, strict=False)
+        ] + list(branches[3:])
+    return _merge(base, over)
 
 
 def to_dict(params: PlantParams) -> dict[str, Any]:
@@ -375,13 +391,7 @@ def load(path: str | Path) -> PlantParams:
     base_name = data.pop("preset", "ideal")
     if not isinstance(base_name, str):
         raise ParameterError(f"'preset' in {str(path)!r} must be a string, got {base_name!r}")
-    base = to_dict(preset(base_name))
-    if "branches" in data and isinstance(data["branches"], list):
-        data["branches"] = [
-            _merge(b0, b) if isinstance(b, dict) else b
-            for b0, b in zip(base["branches"], data["branches"], strict=False)
-        ] + list(data["branches"][3:])
-    return from_dict(_merge(base, data))
+    return from_dict(_merge_params(to_dict(preset(base_name)), data))
 
 
 def save(params: PlantParams, path: str | Path) -> None:

@@ -201,6 +201,10 @@ EVENT_RELEASE = 4       # a held leg's constraint force reaches its limit
 @njit(cache=True)
 def constraint_forces(y, mode, cp, mass, coupled: bool, force, acc, lam, work) -> None:
     """Constraint forces ``lam`` (3,) N of the held legs at state ``y`` (modes frozen)."""
+    if not coupled:  # diagonal mass matrix: a held leg's constraint balances its own forces
+        for c in range(3):
+            lam[c] = -applied_force(y, c, cp) if is_held(mode[c]) else 0.0
+        return
     for c in range(3):
         force[c] = leg_force(y, mode, c, cp)
     solve_accelerations(force, mode, mass, coupled, acc, lam, work)
@@ -352,7 +356,14 @@ def apply_event(y, mode, leg: int, kind: int, cp, mass, coupled: bool, force, ac
         impact[leg] = max(impact[leg], abs(y[b + L.S_V]))
         hs = cp[leg, L.C_HALF_STROKE]
         y[b + L.S_X] = hs if kind == EVENT_UPPER_STOP else -hs
-    if kind == EVENT_RELEASE and mode[leg] == L.MODE_STUCK:
+    if kind == EVENT_RELEASE:
+        if mode[leg] != L.MODE_STUCK:
+            # a stop gives way (its force would have to pull): static friction takes over,
+            # with its own release event later (no re-check of the stop: it just released)
+            mode[leg] = L.MODE_STUCK
+            constraint_forces(y, mode, cp, mass, coupled, force, acc, lam, work)
+            if abs(lam[leg]) <= cp[leg, L.C_STATIC]:
+                return
         # static friction gives way: slide in the direction of the net force
         mode[leg] = L.MODE_SLIDING_UP if lam[leg] < 0.0 else L.MODE_SLIDING_DOWN
         return
@@ -361,8 +372,7 @@ def apply_event(y, mode, leg: int, kind: int, cp, mass, coupled: bool, force, ac
 
 
 @njit(cache=True)
-def update_modes(y, v_before, mode, cp, mass, coupled: bool, force, acc, lam, work,
-                 impact) -> None:
+def update_modes(y, mode, cp, mass, coupled: bool, force, acc, lam, work, impact) -> None:
     """Apply end stops and static friction after a physics step (in place).
 
     The fallback for what :func:`find_event` did not resolve (a second event in the same

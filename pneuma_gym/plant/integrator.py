@@ -18,6 +18,7 @@ from numba import njit
 
 from pneuma_gym.errors import ParameterError, unknown_choice
 from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import spool
 from pneuma_gym.plant.dynamics import (
     EVENT_NONE,
     any_held,
@@ -63,7 +64,7 @@ class Solver:
                 f"Solver.physics_dt = {self.physics_dt} s does not divide "
                 f"Solver.control_period = {self.control_period} s into whole steps "
                 f"(ratio {n:.6g}); choose physics_dt = control_period / N, e.g. "
-                f"{self.control_period / max(1, round(n)):.6g} s"
+                f"{self.control_period / max(1, round(n))!r} s"
             )
         if self.method not in METHODS:
             raise ParameterError(unknown_choice("Solver.method", self.method, METHODS))
@@ -78,9 +79,11 @@ class Solver:
         return METHODS[self.method]
 
 
-def make_workspace() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Scratch for :func:`advance_tick`: stages (6, N_STATE), small (7, 3), work (3, 4)."""
-    return np.zeros((6, L.N_STATE)), np.zeros((7, 3)), np.zeros((3, 4))
+@njit(cache=True)
+def make_workspace():
+    """Scratch for :func:`advance_tick`: stages (7, N_STATE), small (7, 3), work (3, 4) and
+    the spool transition cache; callable from Python and from compiled code."""
+    return np.zeros((7, L.N_STATE)), np.zeros((7, 3)), np.zeros((3, 4)), spool.make_cache()
 
 
 #: Explicit Runge-Kutta schemes whose stage s uses only stage s - 1 (so one loop with a
@@ -94,18 +97,23 @@ _RK_STAGES = np.array([4, 2, 3])
 
 @njit(cache=True)
 def rk_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int, stages, small,
-            work) -> None:
+            work, spool_cache) -> None:
     """One explicit Runge-Kutta step of length ``dt`` (s) with modes frozen, in place.
 
     ``method`` 0: classic RK4; 1: Heun (explicit trapezoid, 2nd order); 2: Heun's 3rd-order
-    method.
+    method. The spool states are not integrated but set to their exact solution at every
+    stage and at the end (:mod:`pneuma_gym.plant.spool`).
     """
     yt = stages[4]
+    y0 = stages[6]
     force = small[0]
     acc = small[1]
     lam = small[2]
     n = y.shape[0]
     n_stages = _RK_STAGES[method]
+    off = spool.coefficients(spool_cache, cp, dt, _RK_A[method])
+    for i in range(n):
+        y0[i] = y[i]
     for s in range(n_stages):
         a = _RK_A[method, s] * dt
         if s == 0:
@@ -115,21 +123,23 @@ def rk_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int, sta
             prev = stages[s - 1]
             for i in range(n):
                 yt[i] = y[i] + a * prev[i]
+            spool.set_exact(yt, y0, u, spool_cache, off, s - 1)
         rhs(yt, mode, u, cp, gp, mass, coupled, stages[s], force, acc, lam, work)
     for s in range(n_stages):
         bdt = _RK_B[method, s] * dt
         k = stages[s]
         for i in range(n):
             y[i] += bdt * k[i]
+    spool.set_exact(y, y0, u, spool_cache, off, 3)
 
 
 #: Sub-steps per physics step while a sliding leg is in its Stribeck zone (|v| < 3 v_s).
-STRIBECK_REFINE = 4
+STRIBECK_REFINE = 2
 
 
 @njit(cache=True)
 def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int,
-                 stages, small, work, impact) -> None:
+                 stages, small, work, impact, spool_cache) -> None:
     """Advance ``y`` by one physics step ``dt`` (s) in place.
 
     Breakaway from stick passes through the Stribeck zone in ~v_s / a (tens of us), far
@@ -144,54 +154,62 @@ def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int
             n_sub = STRIBECK_REFINE
     h = dt / n_sub
     for _ in range(n_sub):
-        event_step(y, mode, u, cp, gp, mass, coupled, h, method, stages, small, work, impact)
+        event_step(y, mode, u, cp, gp, mass, coupled, h, method, stages, small, work, impact,
+                   spool_cache)
+
+
+#: Most mode events resolved exactly within one physics step; further ones fall back to
+#: :func:`update_modes` at the end of the step.
+MAX_EVENTS_PER_STEP = 8
 
 
 @njit(cache=True)
 def event_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int,
-               stages, small, work, impact) -> None:
+               stages, small, work, impact, spool_cache) -> None:
     """Advance ``y`` by ``dt`` (s) in place, locating mode events.
 
     The step is integrated with the modes of its start. If a leg sticks, hits a stop or is
-    released within it, the step is redone up to the event (located by linear
-    interpolation), the mode is switched there and the rest of the step is integrated
-    with the new modes; :func:`update_modes` then catches anything left.
+    released within it, the step is redone up to the earliest event (located by linear
+    interpolation, refined on a cubic Hermite model), the mode is switched there and the
+    rest of the step is treated the same way, so simultaneous events of several legs
+    (identical legs under identical commands) are each resolved at their own time.
     """
     y0 = stages[5]
     force = small[0]
     acc = small[1]
     lam = small[2]
-    v_before = small[3]
     lam0 = small[5]
     n = y.shape[0]
-    for i in range(n):
-        y0[i] = y[i]
-    held = any_held(mode)
-    if held:  # constraint forces only matter for held legs
-        constraint_forces(y, mode, cp, mass, coupled, force, acc, lam0, work)
-    rk_step(y, mode, u, cp, gp, mass, coupled, dt, method, stages, small, work)
-    if held:
-        constraint_forces(y, mode, cp, mass, coupled, force, acc, lam, work)
-    theta, leg, kind = find_event(y0, y, mode, lam0, lam, cp)
-    if kind != EVENT_NONE and theta < 1.0:
+    remaining = dt
+    for it in range(MAX_EVENTS_PER_STEP + 1):
+        for i in range(n):
+            y0[i] = y[i]
+        held = any_held(mode)
+        if held:  # constraint forces only matter for held legs
+            constraint_forces(y, mode, cp, mass, coupled, force, acc, lam0, work)
+        rk_step(y, mode, u, cp, gp, mass, coupled, remaining, method, stages, small, work,
+                spool_cache)
+        if it == MAX_EVENTS_PER_STEP:
+            break  # the rest of the step without event location (update_modes below)
+        if held:
+            constraint_forces(y, mode, cp, mass, coupled, force, acc, lam, work)
+        theta, leg, kind = find_event(y0, y, mode, lam0, lam, cp)
+        if kind == EVENT_NONE or theta >= 1.0:
+            break
         # stages[0] still holds f(y0); evaluate f(y1) to refine the event time
         rhs(y, mode, u, cp, gp, mass, coupled, stages[1], force, acc, small[6], work)
         theta = refine_event(theta, leg, kind, mode, y0, stages[0], lam0, y, stages[1], lam,
-                             dt, cp)
+                             remaining, cp)
         for i in range(n):
             y[i] = y0[i]
         if theta > 0.0:
-            rk_step(y, mode, u, cp, gp, mass, coupled, theta * dt, method, stages, small,
-                    work)
+            rk_step(y, mode, u, cp, gp, mass, coupled, theta * remaining, method, stages,
+                    small, work, spool_cache)
         apply_event(y, mode, leg, kind, cp, mass, coupled, force, acc, lam, work, impact)
-        for c in range(3):
-            v_before[c] = y[c * L.N_CYL_STATE + L.S_V]
-        rk_step(y, mode, u, cp, gp, mass, coupled, (1.0 - theta) * dt, method, stages,
-                small, work)
-    else:
-        for c in range(3):
-            v_before[c] = y0[c * L.N_CYL_STATE + L.S_V]
-    update_modes(y, v_before, mode, cp, mass, coupled, force, acc, lam, work, impact)
+        remaining *= 1.0 - theta
+        if remaining <= 1e-15 * dt:
+            break
+    update_modes(y, mode, cp, mass, coupled, force, acc, lam, work, impact)
 
 
 @njit(cache=True)
@@ -215,7 +233,7 @@ def check_state(y, cp, gp) -> int:
 
 @njit(cache=True)
 def advance_tick(y, mode, u, cp, gp, mass, coupled: bool, dt: float, substeps: int,
-                 method: int, stages, small, work, impact) -> int:
+                 method: int, stages, small, work, impact, spool_cache) -> int:
     """One control tick: ``substeps`` physics steps with commands ``u`` (3,) held.
 
     Commands are saturated to [-1, 1] here. Returns a layout.STATUS_* code.
@@ -225,5 +243,5 @@ def advance_tick(y, mode, u, cp, gp, mass, coupled: bool, dt: float, substeps: i
         uc[c] = min(1.0, max(-1.0, u[c]))
     for _ in range(substeps):
         physics_step(y, mode, uc, cp, gp, mass, coupled, dt, method, stages, small, work,
-                     impact)
+                     impact, spool_cache)
     return check_state(y, cp, gp)

@@ -23,7 +23,7 @@ from numba import njit, prange
 from pneuma_gym.errors import CommandError, ParameterError, SimulationError
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant import layout as L
-from pneuma_gym.plant.integrator import Solver, advance_tick
+from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace
 from pneuma_gym.plant.pack import PackedPlant, pack
 from pneuma_gym.plant.sensors import measure, record
 from pneuma_gym.plant.state import InitialState, initial_state
@@ -39,9 +39,7 @@ _STATUS_TEXT = {
 def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
              record_every, rec, impact) -> int:
     """Simulate one platform; returns the failing tick or -1. ``y``/``mode`` in/out."""
-    stages = np.zeros((6, y.shape[0]))
-    small = np.zeros((7, 3))
-    work = np.zeros((3, 4))
+    stages, small, work, spool_cache = make_workspace()
     meas_x = np.zeros(3)
     meas_p = np.zeros(3)
     n = commands.shape[0]
@@ -50,7 +48,7 @@ def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, metho
         if k % record_every == 0:
             record(rec[k // record_every], y, commands[k], meas_x, meas_p)
         status = advance_tick(y, mode, commands[k], cp, gp, mass, coupled, dt, substeps,
-                              method, stages, small, work, impact)
+                              method, stages, small, work, impact, spool_cache)
         if status != L.STATUS_OK:
             return k * 16 + status
     return -1

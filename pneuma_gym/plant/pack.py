@@ -140,7 +140,8 @@ def centred_equilibrium_pressure(packed: PackedPlant, c: int = 0) -> float:
     """Pressure (Pa abs) at which a chamber of leg ``c`` settles with the spool at its null.
 
     With symmetric underlap the supply edge fills and the exhaust edge drains the chamber;
-    the balance a_in m_in = a_out m_out lies near 0.8 p_s for air.
+    the balance a_in m_in = a_out m_out lies at 0.81 p_s for air with a_in = a_out and at
+    0.89 p_s with the default exponents (a_in = 1.4 > a_out = 1 favours filling).
     """
     g, cp = packed.glob, packed.cyl
     w = cp[c, L.C_UNDERLAP]

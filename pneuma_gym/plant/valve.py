@@ -14,7 +14,7 @@ with C1 = sqrt(k/R (2/(k+1))^((k+1)/(k-1))) and P_cr = (2/(k+1))^(k/(k-1)) ~ 0.5
 branches meet exactly at P_cr, where the subsonic curve peaks.
 
 Regularisation. The subsonic slope dm/dr is unbounded as r -> 1, which makes a fixed-step
-explicit integrator chatter near equal pressures. Above ``laminar_ratio`` (default 0.995)
+explicit integrator chatter near equal pressures. Above ``laminar_ratio`` (default 0.999)
 the flow is continued linearly to zero at r = 1 (a laminar segment, as ISO 6358 and
 Simscape do). Flow is exactly zero at r = 1 and changes sign when the pressures swap.
 """

@@ -1,0 +1,96 @@
+"""Exact integration of the valve spool, a linear second-order system.
+
+s'' = w^2 (u - s) - 2 z w s' with the command u held over a control tick has the closed-form
+solution z(t) = Phi(t) z(0) for z = (s - u, s'). The Runge-Kutta steps use it for the spool
+states at every stage instead of integrating them: the spool (~100 Hz, w dt ~ 0.6 at 1 ms)
+is the fastest smooth state of the model, and integrating it exactly removes the largest
+truncation error of a 1 ms step while costing nothing per stage (the transition matrices of
+the usual step lengths are cached).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from pneuma_gym.plant import layout as L
+
+#: Cache layout: 2 slots, each [h, then per cylinder and per stage j (0..3) Phi11, Phi12,
+#: Phi21, Phi22] -- stage j < 3 at time A[method, j + 1] h, j = 3 at the end of the step.
+SLOT_SIZE = 1 + 3 * 4 * 4
+CACHE_SIZE = 2 * SLOT_SIZE
+
+
+@njit(cache=True)
+def make_cache():
+    """An empty spool transition cache (CACHE_SIZE,)."""
+    cache = np.zeros(CACHE_SIZE)
+    cache[0] = -1.0
+    cache[SLOT_SIZE] = -1.0
+    return cache
+
+
+@njit(cache=True)
+def transition(omega: float, zeta: float, tau: float):
+    """Phi(tau) of z'' + 2 zeta omega z' + omega^2 z = 0: (p11, p12, p21, p22)."""
+    if tau == 0.0:
+        return 1.0, 0.0, 0.0, 1.0
+    if abs(zeta - 1.0) < 1e-9:
+        e = math.exp(-omega * tau)
+        return (e * (1.0 + omega * tau), e * tau, -e * omega * omega * tau,
+                e * (1.0 - omega * tau))
+    if zeta < 1.0:
+        wd = omega * math.sqrt(1.0 - zeta * zeta)
+        e = math.exp(-zeta * omega * tau)
+        c = math.cos(wd * tau)
+        s = math.sin(wd * tau)
+        k = zeta * omega / wd
+        return (e * (c + k * s), e * s / wd, -e * omega * omega / wd * s, e * (c - k * s))
+    q = omega * math.sqrt(zeta * zeta - 1.0)
+    r1 = -zeta * omega + q
+    r2 = -zeta * omega - q
+    e1 = math.exp(r1 * tau)
+    e2 = math.exp(r2 * tau)
+    d = r1 - r2
+    return ((r1 * e2 - r2 * e1) / d, (e1 - e2) / d, r1 * r2 * (e2 - e1) / d,
+            (r1 * e1 - r2 * e2) / d)
+
+
+@njit(cache=True)
+def coefficients(cache, cp, h: float, stage_times) -> int:
+    """Offset in ``cache`` of the transition matrices for step length ``h`` (s).
+
+    Slot 0 keeps the first step length seen (the regular physics step); slot 1 serves the
+    others (event-split and refined steps). ``stage_times`` (4,) are the stage time
+    fractions of the method (entry 0 unused); the end of the step is fraction 1.
+    """
+    slot = 0 if (cache[0] == h or cache[0] < 0.0) else 1
+    off = slot * SLOT_SIZE
+    if cache[off] != h:
+        cache[off] = h
+        for c in range(3):
+            om = cp[c, L.C_SPOOL_OMEGA]
+            ze = cp[c, L.C_SPOOL_ZETA]
+            for j in range(4):
+                frac = stage_times[j + 1] if j < 3 else 1.0
+                p11, p12, p21, p22 = transition(om, ze, frac * h)
+                base = off + 1 + (c * 4 + j) * 4
+                cache[base] = p11
+                cache[base + 1] = p12
+                cache[base + 2] = p21
+                cache[base + 3] = p22
+    return off
+
+
+@njit(cache=True, inline="always")
+def set_exact(dst, y0, u, cache, off: int, j: int) -> None:
+    """Write into ``dst`` the spool states at stage ``j`` from the step start ``y0``."""
+    for c in range(3):
+        b = c * L.N_CYL_STATE
+        z0 = y0[b + L.S_SPOOL] - u[c]
+        zd0 = y0[b + L.S_SPOOL_RATE]
+        base = off + 1 + (c * 4 + j) * 4
+        dst[b + L.S_SPOOL] = u[c] + cache[base] * z0 + cache[base + 1] * zd0
+        dst[b + L.S_SPOOL_RATE] = cache[base + 2] * z0 + cache[base + 3] * zd0
