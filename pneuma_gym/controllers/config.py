@@ -1,0 +1,83 @@
+"""Controller options and the packed configuration vector of the compiled controllers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneuma_gym.controllers import kernel as K
+from pneuma_gym.controllers.gains import GainSet
+from pneuma_gym.errors import ParameterError, unknown_choice
+
+COMBINATIONS = ("mean", "pinv")
+DIFFERENCE_FORMS = ("difference", "ratio")
+
+
+@dataclass(frozen=True)
+class PIDOptions:
+    """Practical-PID options (see :mod:`pneuma_gym.controllers.kernel`)."""
+
+    deriv_filter_s: float = 0.005
+    derivative_on_measurement: bool = True
+    anti_windup: bool = True
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.deriv_filter_s <= 1.0:
+            raise ParameterError(
+                f"PIDOptions.deriv_filter_s = {self.deriv_filter_s} must be in [0, 1] s"
+            )
+
+
+@dataclass(frozen=True)
+class CooperativeOptions:
+    """Cooperative-controller options (see :mod:`pneuma_gym.controllers.kernel`)."""
+
+    combination: str = "mean"
+    difference: str = "difference"
+    ratio_offset_m: float = 0.05
+    anti_windup: bool = True
+
+    def __post_init__(self) -> None:
+        if self.combination not in COMBINATIONS:
+            raise ParameterError(unknown_choice("combination", self.combination, COMBINATIONS))
+        if self.difference not in DIFFERENCE_FORMS:
+            raise ParameterError(
+                unknown_choice("difference form", self.difference, DIFFERENCE_FORMS))
+        if not 0.0 < self.ratio_offset_m <= 1.0:
+            raise ParameterError(
+                f"CooperativeOptions.ratio_offset_m = {self.ratio_offset_m} must be in (0, 1] m"
+            )
+
+
+Options = PIDOptions | CooperativeOptions
+
+
+def default_options(controller: str) -> Options:
+    return PIDOptions() if controller == "pid" else CooperativeOptions()
+
+
+def pack_controller(gains: GainSet, options: Options | None, control_period: float
+                    ) -> np.ndarray:
+    """(N_CFG,) configuration vector for the compiled controllers."""
+    options = options or default_options(gains.controller)
+    want = PIDOptions if gains.controller == "pid" else CooperativeOptions
+    if not isinstance(options, want):
+        raise ParameterError(
+            f"{gains.controller} controller takes {want.__name__}, got {type(options).__name__}"
+        )
+    cfg = np.zeros(K.N_CFG)
+    cfg[K.K_DT] = control_period
+    cfg[K.K_GAINS:] = gains.gain_layout.expand(gains.values)
+    if isinstance(options, PIDOptions):
+        cfg[K.K_KIND] = K.KIND_PID
+        cfg[K.K_DFILT] = options.deriv_filter_s
+        cfg[K.K_D_ON_MEAS] = float(options.derivative_on_measurement)
+        cfg[K.K_ANTIWINDUP] = float(options.anti_windup)
+    else:
+        cfg[K.K_KIND] = K.KIND_COOPERATIVE
+        cfg[K.K_COMBINE] = float(COMBINATIONS.index(options.combination))
+        cfg[K.K_DIFF_FORM] = float(DIFFERENCE_FORMS.index(options.difference))
+        cfg[K.K_OFFSET] = options.ratio_offset_m
+        cfg[K.K_ANTIWINDUP] = float(options.anti_windup)
+    return cfg

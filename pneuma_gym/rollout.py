@@ -1,0 +1,287 @@
+"""Closed-loop rollouts: ``pneuma_gym.simulate`` and the :class:`Rollout` record.
+
+>>> import pneuma_gym
+>>> ro = pneuma_gym.simulate("cooperative", scenario="paper-heave", plant="paper-rig")
+>>> ro.cost.total, ro.metrics()["h"]["rms"]           # J and the RMS height error, m
+>>> ro.plot("runs/heave")                             # Figs. 6-9 style figures
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pneuma_gym import kinematics, metrics
+from pneuma_gym import scenarios as S
+from pneuma_gym.controllers import kernel as K
+from pneuma_gym.controllers.config import Options, pack_controller
+from pneuma_gym.controllers.cooperative_errors import cooperative_errors
+from pneuma_gym.controllers.defaults import hand_tuned
+from pneuma_gym.controllers.gains import GainSet, layout_for
+from pneuma_gym.controllers.protocol import Controller
+from pneuma_gym.cost import N_ACC, CostBreakdown, CostWeights, accumulate, cost_from_sums
+from pneuma_gym.errors import ParameterError
+from pneuma_gym.params import PlantParams, resolve
+from pneuma_gym.plant import layout as L
+from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace
+from pneuma_gym.plant.openloop import platform_seeds, raise_failure
+from pneuma_gym.plant.pack import pack
+from pneuma_gym.plant.sensors import measure, record
+from pneuma_gym.plant.state import InitialState, initial_state
+from pneuma_gym.rollout_kernel import N_REC_CL, R_DEMAND, closed_loop
+
+GainsLike = GainSet | dict[str, float] | Sequence[float] | str | Path | None
+
+
+def resolve_gains(controller: str, gains: GainsLike, layout: str = "shared") -> GainSet:
+    """A :class:`GainSet` from a GainSet, a dict of named gains, a sequence in layout
+    order, a JSON path, or None (the documented hand-tuned gains)."""
+    if isinstance(gains, GainSet):
+        if gains.controller != controller:
+            raise ParameterError(
+                f"gains are for the {gains.controller!r} controller, not {controller!r}")
+        return gains
+    if gains is None:
+        return hand_tuned(controller).with_layout(layout)
+    if isinstance(gains, (str, Path)):
+        return resolve_gains(controller, GainSet.load(gains), layout)
+    if isinstance(gains, dict):
+        return GainSet.from_dict(controller, layout, gains)
+    return GainSet(controller, layout, tuple(float(g) for g in gains))
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """Record of one closed-loop run (arrays (n, 3) unless noted; n = recorded samples).
+
+    Sample k is taken at the start of control tick k * record_every: the state before the
+    command of that tick acts, the demand and the command of that tick.
+    """
+
+    t: np.ndarray                 #: (n,) s
+    demand: np.ndarray            #: leg demands from mid-stroke, m
+    pose_demand: np.ndarray       #: (alpha rad, beta rad, h m)
+    x: np.ndarray                 #: leg positions, m
+    v: np.ndarray                 #: m/s
+    x_meas: np.ndarray            #: position sensor readings, m
+    command: np.ndarray           #: applied valve commands, -1..1
+    spool: np.ndarray             #: spool positions, -1..1
+    p_cap: np.ndarray             #: cap-chamber pressures, Pa abs
+    p_rod: np.ndarray             #: rod-chamber pressures, Pa abs
+    p_line: np.ndarray            #: (n,) supply pressure, Pa abs
+    cost: CostBreakdown
+    controller: str
+    gains: GainSet | None
+    scenario: str
+    plant: PlantParams
+    seed: int
+    impact_speed: np.ndarray      #: (3,) largest end-stop impact speed, m/s
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(n, 3) platform pose (alpha rad, beta rad, h m) by forward kinematics."""
+        a, b, h = kinematics.forward(self.x, self.plant.geometry.radius)
+        return np.stack([a, b, h], axis=1)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking errors demand - position, m."""
+        return self.demand - self.x
+
+    @property
+    def pose_error(self) -> np.ndarray:
+        """(n, 3) pose errors (rad, rad, m)."""
+        return self.pose_demand - self.pose
+
+    def pair_errors(self) -> dict[str, np.ndarray]:
+        """Per pair A, B, C: ``average`` (e_i + e_j)/2 and ``difference`` e_i - e_j, (n, 3)."""
+        return metrics.pair_errors(self.demand, self.x)
+
+    def cooperative_errors(self, form: str = "difference") -> tuple[np.ndarray, np.ndarray]:
+        """Eq. 18-22 eps_A, eps_D, each (n, 3)."""
+        return cooperative_errors(self.demand, self.x, form=form)
+
+    def metrics(self) -> dict[str, dict[str, float]]:
+        """Metrics per signal: x1..x3, h, alpha, beta, avg_A..C, diff_A..C (DESIGN §7)."""
+        out: dict[str, dict[str, float]] = {}
+        for c in range(3):
+            out[f"x{c + 1}"] = metrics.signal_metrics(self.t, self.demand[:, c], self.x[:, c])
+        pose = self.pose
+        for i, name in enumerate(("alpha", "beta", "h")):
+            out[name] = metrics.signal_metrics(self.t, self.pose_demand[:, i], pose[:, i],
+                                               steps=name == "h")
+        pe = self.pair_errors()
+        zero = np.zeros(len(self.t))
+        for p, name in enumerate("ABC"):
+            out[f"avg_{name}"] = metrics.signal_metrics(self.t, zero, -pe["average"][:, p],
+                                                        steps=False)
+            out[f"diff_{name}"] = metrics.signal_metrics(self.t, zero, -pe["difference"][:, p],
+                                                         steps=False)
+        return out
+
+    def save_npz(self, path: str | Path) -> None:
+        """All arrays and the cost parts in one compressed .npz."""
+        np.savez_compressed(
+            path, t=self.t, demand=self.demand, pose_demand=self.pose_demand, x=self.x,
+            v=self.v, x_meas=self.x_meas, command=self.command, spool=self.spool,
+            p_cap=self.p_cap, p_rod=self.p_rod, p_line=self.p_line, pose=self.pose,
+            cost=np.array([self.cost.total, self.cost.tracking_mm, self.cost.sync_mm]),
+            controller=self.controller, scenario=self.scenario,
+            gains=np.array(self.gains.values if self.gains else []),
+        )
+
+    def save_csv(self, path: str | Path) -> None:
+        """One row per sample: t, demands, positions, pose, commands, pressures (SI units)."""
+        cols = {"t_s": self.t}
+        pose = self.pose
+        for c in range(3):
+            cols[f"demand{c + 1}_m"] = self.demand[:, c]
+            cols[f"x{c + 1}_m"] = self.x[:, c]
+        for i, n in enumerate(("alpha_rad", "beta_rad", "h_m")):
+            cols[f"{n}_demand"] = self.pose_demand[:, i]
+            cols[n] = pose[:, i]
+        for c in range(3):
+            cols[f"u{c + 1}"] = self.command[:, c]
+            cols[f"p_cap{c + 1}_pa"] = self.p_cap[:, c]
+            cols[f"p_rod{c + 1}_pa"] = self.p_rod[:, c]
+        data = np.column_stack(list(cols.values()))
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+
+    def plot(self, folder: str | Path, compare: Rollout | None = None) -> list[Path]:
+        """Write the paper-style figures (Figs. 6-9) to ``folder``; returns the paths."""
+        from pneuma_gym.plots import paper_figures
+
+        return paper_figures(self, folder, compare=compare)
+
+
+def _python_loop(ctrl: Controller, demand: np.ndarray, packed, y, mode, seed, solver,
+                 acc) -> tuple[np.ndarray, np.ndarray, int]:
+    """The slow path for plug-in controllers: the same plant, sensors and cost sums."""
+    n = demand.shape[0]
+    rec = np.zeros((n, N_REC_CL))
+    stages, small, work, spool_cache = make_workspace()
+    impact = np.zeros(3)
+    meas_x, meas_p = np.zeros(3), np.zeros(3)
+    u_prev = np.zeros(3)
+    dt = solver.control_period
+    ctrl.reset(dt)
+    for k in range(n):
+        measure(y, k, seed, packed.glob, meas_x, meas_p)
+        u = np.asarray(ctrl(k * dt, demand[k].copy(), meas_x.copy(), meas_p.copy()),
+                       dtype=float)
+        if u.shape != (3,) or not np.all(np.isfinite(u)):
+            raise ParameterError(
+                f"plug-in controller returned {u!r} at t = {k * dt:.3f} s; it must return "
+                "3 finite valve commands")
+        u = np.clip(u, -1.0, 1.0)
+        x = y[[c * L.N_CYL_STATE + L.S_X for c in range(3)]]
+        at_stop = bool(np.any((mode == L.MODE_UPPER_STOP) | (mode == L.MODE_LOWER_STOP)))
+        accumulate(acc, demand[k], x, u, u_prev, at_stop, dt)
+        record(rec[k], y, u, meas_x, meas_p)
+        rec[k, R_DEMAND:] = demand[k]
+        status = advance_tick(y, mode, u, packed.cyl, packed.glob, packed.mass,
+                              packed.coupled, solver.physics_dt, solver.substeps,
+                              solver.method_id, stages, small, work, impact, spool_cache)
+        u_prev = u
+        if status != L.STATUS_OK:
+            return rec[: k + 1], impact, k * 16 + status
+    return rec, impact, -1
+
+
+def simulate(
+    controller: str | GainSet | Controller = "cooperative",
+    gains: GainsLike = None,
+    *,
+    scenario: str | Path | S.Scenario = "paper-heave",
+    plant: str | Path | PlantParams = "paper-rig",
+    seed: int = 0,
+    layout: str = "shared",
+    options: Options | None = None,
+    solver: Solver | None = None,
+    initial: InitialState | None = None,
+    weights: CostWeights | None = None,
+    record_every: int = 1,
+    raise_on_failure: bool = False,
+) -> Rollout:
+    """Run a controller on a scenario and plant; return the :class:`Rollout`.
+
+    Parameters
+    ----------
+    controller
+        ``"pid"`` | ``"cooperative"``, a :class:`GainSet` (which names its controller), or
+        a plug-in object following :class:`~pneuma_gym.controllers.protocol.Controller`.
+    gains
+        Physical gains (GainSet, dict, sequence in layout order or JSON path); None takes
+        the documented hand-tuned gains (:mod:`pneuma_gym.controllers.defaults`).
+    scenario, plant
+        Names, files or objects (:func:`pneuma_gym.scenarios.list_scenarios`,
+        :data:`pneuma_gym.params.PRESETS`).
+    seed
+        Sensor-noise seed.
+    layout, options
+        Gain layout (``shared`` | ``per-loop``) and controller options.
+    weights
+        Cost weights of J (default :class:`~pneuma_gym.cost.CostWeights`).
+    raise_on_failure
+        A rollout whose state leaves its bounds stops there and is flagged in ``cost``;
+        with True it raises :class:`~pneuma_gym.errors.SimulationError` instead.
+    """
+    solver = solver or Solver()
+    weights = weights or CostWeights()
+    params = resolve(plant)
+    packed = pack(params, solver.control_period)
+    scen = S.resolve(scenario)
+    dem = scen.sample(solver.control_period, radius=params.geometry.radius,
+                      stroke_limit_m=params.cylinder.half_stroke)
+    demand = np.ascontiguousarray(dem.legs)
+    n = demand.shape[0]
+    y, mode = initial_state(packed, initial)
+    acc = np.zeros(N_ACC)
+    (pseed,) = platform_seeds(seed, 1)
+    gain_set: GainSet | None = None
+    if isinstance(controller, (str, GainSet)):
+        name = controller.controller if isinstance(controller, GainSet) else controller
+        layout_for(name, layout)  # validates the names
+        gain_set = controller if isinstance(controller, GainSet) else resolve_gains(
+            name, gains, layout)
+        cfg = pack_controller(gain_set, options, solver.control_period)
+        if not isinstance(record_every, int) or record_every < 1:
+            raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
+        rec = np.zeros(((n + record_every - 1) // record_every, N_REC_CL))
+        impact = np.zeros(3)
+        fail = closed_loop(demand, np.zeros_like(demand), cfg, packed.cyl, packed.glob,
+                           packed.mass, packed.coupled, y, mode, pseed, solver.physics_dt,
+                           solver.substeps, solver.method_id, record_every, rec, acc, impact,
+                           np.zeros(K.N_CS))
+        if fail >= 0:
+            rec = rec[: fail // 16 // record_every + 1]
+    elif isinstance(controller, Controller):
+        name = type(controller).__name__
+        rec, impact, fail = _python_loop(controller, demand, packed, y, mode, pseed, solver,
+                                         acc)
+        record_every = 1
+    else:
+        raise ParameterError(
+            f"controller must be 'pid', 'cooperative', a GainSet or a plug-in object with "
+            f"reset() and __call__(); got {controller!r}")
+    failed = fail >= 0
+    if failed and raise_on_failure:
+        raise_failure(fail, 0, y, solver)
+    t = np.arange(rec.shape[0]) * record_every * solver.control_period
+    idx = np.arange(rec.shape[0]) * record_every
+    return Rollout(
+        t=t, demand=rec[:, R_DEMAND:R_DEMAND + 3], pose_demand=dem.pose[idx],
+        x=rec[:, L.R_X:L.R_X + 3], v=rec[:, L.R_V:L.R_V + 3],
+        x_meas=rec[:, L.R_X_MEAS:L.R_X_MEAS + 3], command=rec[:, L.R_COMMAND:L.R_COMMAND + 3],
+        spool=rec[:, L.R_SPOOL:L.R_SPOOL + 3], p_cap=rec[:, L.R_P_CAP:L.R_P_CAP + 3],
+        p_rod=rec[:, L.R_P_ROD:L.R_P_ROD + 3], p_line=rec[:, L.R_P_LINE],
+        cost=cost_from_sums(acc, dem.duration_s, n, failed, weights),
+        controller=name, gains=gain_set, scenario=scen.name, plant=params, seed=seed,
+        impact_speed=impact, info={"failed_at_s": (fail // 16 + 1) * solver.control_period
+                                   if failed else None},
+    )

@@ -1,0 +1,91 @@
+"""The compiled closed loop: sensors -> controller -> valves -> plant, tick by tick.
+
+One kernel serves single rollouts (with recording), batched evaluation (running cost sums
+only) and, later, the environments. Controllers and plant share the same compiled loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from pneuma_gym import cost as C
+from pneuma_gym.controllers import kernel as K
+from pneuma_gym.plant import layout as L
+from pneuma_gym.plant.integrator import advance_tick, make_workspace
+from pneuma_gym.plant.sensors import measure, record
+
+#: Recorded channels of a closed-loop rollout: the plant's (layout.R_*) then the demands.
+R_DEMAND = L.N_REC
+N_REC_CL = L.N_REC + 3
+
+
+@njit(cache=True)
+def _at_stop(mode) -> bool:
+    for c in range(3):
+        if mode[c] == L.MODE_UPPER_STOP or mode[c] == L.MODE_LOWER_STOP:
+            return True
+    return False
+
+
+@njit(cache=True)
+def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
+                physics_dt, substeps, method, record_every, rec, acc, impact, cs) -> int:
+    """Run one platform in closed loop over the demand (N, 3), m.
+
+    ``feedforward`` (N, 3) is added to the controller output before saturation (the whole
+    command when ``cfg[K_KIND]`` is KIND_NONE; a residual otherwise). ``y``, ``mode``,
+    ``acc`` (cost.N_ACC), ``impact`` (3) and the controller state ``cs`` (kernel.N_CS) are
+    updated in place, so a rollout can be continued by calling again with the next slice
+    of the demand. ``record_every`` 0 records nothing. Returns -1, or 16 * tick + status
+    of the tick at which the state left its bounds.
+    """
+    stages, small, work, spool_cache = make_workspace()
+    meas_x = np.zeros(3)
+    meas_p = np.zeros(3)
+    u = np.zeros(3)
+    u_prev = cs[K.CS_U_PREV : K.CS_U_PREV + 3]
+    x = np.zeros(3)
+    dt = cfg[K.K_DT]
+    tick0 = int(round(acc[C.A_TIME] / dt))
+    n = demand.shape[0]
+    for k in range(n):
+        tick = tick0 + k
+        measure(y, tick, seed, gp, meas_x, meas_p)
+        for c in range(3):
+            u[c] = 0.0
+        K.controller_step(cfg, cs, demand[k], meas_x, u)
+        for c in range(3):
+            u[c] = min(1.0, max(-1.0, u[c] + feedforward[k, c]))
+            x[c] = y[c * L.N_CYL_STATE + L.S_X]
+        C.accumulate(acc, demand[k], x, u, u_prev, _at_stop(mode), dt)
+        if record_every > 0 and k % record_every == 0:
+            row = rec[k // record_every]
+            record(row, y, u, meas_x, meas_p)
+            for c in range(3):
+                row[R_DEMAND + c] = demand[k, c]
+        status = advance_tick(y, mode, u, cp, gp, mass, coupled, physics_dt, substeps,
+                              method, stages, small, work, impact, spool_cache)
+        for c in range(3):
+            u_prev[c] = u[c]
+        if status != L.STATUS_OK:
+            return k * 16 + status
+    return -1
+
+
+@njit(cache=True, parallel=True)
+def closed_loop_batch(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seeds,
+                      physics_dt, substeps, method, acc, impact, fail):
+    """J independent rollouts of the same demand, no recording, in parallel.
+
+    ``cfg`` (J, N_CFG), ``cp`` (J, 3, N_CYL_PARAMS), ``gp`` (J, N_GLOBAL_PARAMS), ``mass``
+    (J, 3, 3), ``coupled`` (J,), ``y`` (J, N_STATE), ``mode`` (J, 3), ``seeds`` (J,) uint64,
+    ``acc`` (J, N_ACC), ``impact`` (J, 3), ``fail`` (J,) out. Each job depends only on its
+    own inputs, so results do not depend on the number of threads.
+    """
+    rec = np.zeros((0, N_REC_CL))
+    for j in prange(cfg.shape[0]):
+        cs = np.zeros(K.N_CS)
+        fail[j] = closed_loop(demand, feedforward, cfg[j], cp[j], gp[j], mass[j], coupled[j],
+                              y[j], mode[j], seeds[j], physics_dt, substeps, method, 0, rec,
+                              acc[j], impact[j], cs)
