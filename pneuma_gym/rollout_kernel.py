@@ -22,7 +22,7 @@ N_REC_CL = L.N_REC + 3
 
 @njit(cache=True)
 def _at_stop(mode) -> bool:
-    for c in range(3):
+    for c in range(3):  # noqa: SIM110 (numba compiles no generator any())
         if mode[c] == L.MODE_UPPER_STOP or mode[c] == L.MODE_LOWER_STOP:
             return True
     return False
@@ -47,7 +47,7 @@ def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
     u_prev = cs[K.CS_U_PREV : K.CS_U_PREV + 3]
     x = np.zeros(3)
     dt = cfg[K.K_DT]
-    tick0 = int(round(acc[C.A_TIME] / dt))
+    tick0 = round(acc[C.A_TIME] / dt)
     n = demand.shape[0]
     for k in range(n):
         tick = tick0 + k
