@@ -19,11 +19,11 @@ import numba
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import best_of  # noqa: E402
+from _common import best_of
 
-from pneuma_gym.controllers.defaults import hand_tuned  # noqa: E402
-from pneuma_gym.evaluation import evaluate  # noqa: E402
-from pneuma_gym.plant import Solver  # noqa: E402
+from pneuma_gym.controllers.defaults import hand_tuned
+from pneuma_gym.evaluation import evaluate
+from pneuma_gym.plant import Solver
 
 
 def main() -> None:
