@@ -349,7 +349,7 @@ def test_solver_accepts_dividing_steps_and_rejects_bad_ones() -> None:
         Solver(method="rk5")
 
 
-@pytest.mark.parametrize("rate", [300.0, 2000.0, 333.0])
+@pytest.mark.parametrize("rate", [300.0, 333.0, 700.0])
 def test_position_rate_must_divide_control_rate(rate: float) -> None:
     p = preset("ideal").replace(sensors={"position_rate": rate})
     with pytest.raises(ParameterError, match=r"Sensors.position_rate = .* must divide the "
@@ -357,6 +357,13 @@ def test_position_rate_must_divide_control_rate(rate: float) -> None:
         pack(p)
     with pytest.raises(ParameterError, match="position_rate"):
         simulate_open_loop(np.zeros((4, 3)), p)
+
+
+def test_position_sensor_faster_than_the_loop_is_read_every_tick() -> None:
+    """A sensor at least as fast as the control loop is read every tick (latest sample)."""
+    for rate in (1000.0, 2000.0, 1500.0):
+        g = pack(preset("ideal").replace(sensors={"position_rate": rate})).glob
+        assert g[L.G_POS_DECIM] == 1.0
 
 
 def test_position_rate_divisors_pack() -> None:

@@ -90,11 +90,14 @@ def pack(params: PlantParams, control_period: float = 1e-3) -> PackedPlant:
     g[L.G_PCR] = p_cr
     g[L.G_POS_NOISE] = sen.position_noise
     g[L.G_POS_RES] = sen.position_resolution
-    decim = 1.0 / (sen.position_rate * control_period)
-    if decim < 1.0 - 1e-9 or abs(decim - round(decim)) > 1e-6 * decim:
+    # a sensor at least as fast as the loop is read every tick (its latest sample); a
+    # slower one must divide the control rate and is held between its samples
+    decim = max(1.0, 1.0 / (sen.position_rate * control_period))
+    if abs(decim - round(decim)) > 1e-6 * decim:
         raise ParameterError(
             f"Sensors.position_rate = {sen.position_rate} Hz must divide the control rate "
-            f"{1.0 / control_period:g} Hz (rate = control rate / N for a whole N)"
+            f"{1.0 / control_period:g} Hz (rate = control rate / N for a whole N) or be "
+            "at least the control rate"
         )
     g[L.G_POS_DECIM] = float(round(decim))
     g[L.G_P_NOISE] = sen.pressure_noise
