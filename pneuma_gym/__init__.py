@@ -8,6 +8,7 @@ Main entry points::
     pneuma_gym.plant.simulate_open_loop(...)   # valve commands in, time series out
 """
 
+from pneuma_gym import envs as envs  # registers the PneumaGym/* environments
 from pneuma_gym.controllers.config import CooperativeOptions, PIDOptions
 from pneuma_gym.controllers.gains import GainLayout, GainSet, layout_for
 from pneuma_gym.cost import CostBreakdown, CostWeights

@@ -119,11 +119,16 @@ def _title(what: str, runs: list[_Run]) -> str:
     plant = sorted({_plant_name(r.ro) for r in runs},
                    key=[_plant_name(r.ro) for r in runs].index)
     title = f"{what}: {ctrl}  |  scenario {' / '.join(scen)}  |  plant {' / '.join(plant)}"
-    failed = [f"{r.label} failed at {r.ro.info.get('failed_at_s', float('nan')):.3f} s"
+    failed = [f"{r.label} FAILED (state out of bounds) at {_failed_at(r.ro)}"
               for r in runs if r.ro.cost.failed]
     if failed:
         title += "\n" + "; ".join(failed)
     return title
+
+
+def _failed_at(ro: Rollout) -> str:
+    at = ro.info.get("failed_at_s")
+    return f"{at:.3f} s" if isinstance(at, (int, float)) else "an unknown time"
 
 
 def _figure(rows: int, cols: int, size: tuple[float, float]) -> tuple[Figure, np.ndarray]:

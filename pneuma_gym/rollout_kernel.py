@@ -89,3 +89,25 @@ def closed_loop_batch(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, 
         fail[j] = closed_loop(demand, feedforward, cfg[j], cp[j], gp[j], mass[j], coupled[j],
                               y[j], mode[j], seeds[j], physics_dt, substeps, method, 0, rec,
                               acc[j], impact[j], cs)
+
+
+@njit(cache=True, parallel=True)
+def closed_loop_batch_continue(demand, lengths, feedforward, cfg, cp, gp, mass, coupled, y,
+                               mode, seeds, physics_dt, substeps, method, acc, impact, cs,
+                               fail):
+    """J rollouts continued in parallel, each over its own demand ``demand[j, :lengths[j]]``.
+
+    Like :func:`closed_loop_batch` but every job has its own demand (J, n, 3), feed-forward
+    (J, n, 3) and persistent controller state ``cs`` (J, N_CS): the native vector
+    environments step all their sub-environments with one call. Jobs with length 0 are
+    skipped (fail = -1).
+    """
+    rec = np.zeros((0, N_REC_CL))
+    for j in prange(cfg.shape[0]):
+        n = lengths[j]
+        if n <= 0:
+            fail[j] = -1
+            continue
+        fail[j] = closed_loop(demand[j, :n], feedforward[j, :n], cfg[j], cp[j], gp[j],
+                              mass[j], coupled[j], y[j], mode[j], seeds[j], physics_dt,
+                              substeps, method, 0, rec, acc[j], impact[j], cs[j])

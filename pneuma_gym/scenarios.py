@@ -202,6 +202,14 @@ class Scenario:
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
         self._values(np.zeros(1), DEFAULT_RADIUS)  # validate the parameters now
 
+    def __deepcopy__(self, memo: dict[int, Any]) -> Scenario:
+        return self  # immutable: Gymnasium deep-copies env kwargs
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # the read-only params view cannot be pickled; rebuild from a plain dict
+        return (Scenario, (self.name, self.description, self.source, self.duration_s,
+                           self.space, self.generator, dict(self.params)))
+
     @property
     def override_keys(self) -> tuple[str, ...]:
         """Keys accepted by :meth:`with_overrides` / :func:`get_scenario`."""
