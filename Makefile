@@ -1,31 +1,42 @@
 # One command for the main job (`make demo`) and one for the tests (`make test`).
-# Each creates .venv and installs what it needs on a fresh machine.
+# Each creates .venv and installs what it needs on a fresh machine (Python 3.11+).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-STAMP := $(VENV)/.installed
+CORE := $(VENV)/.installed-core
+FULL := $(VENV)/.installed-full
 
 .PHONY: demo test bench lint clean
 
-$(STAMP): pyproject.toml
+$(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test]"
-	touch $(STAMP)
 
-demo: $(STAMP)
+# the light install: simulator, controllers, envs, tuner (no torch)
+$(CORE): pyproject.toml | $(VENV)/bin/python
+	$(PY) -m pip install --quiet -e .
+	touch $(CORE)
+
+# everything the tests need: test tools and the RL extra (CPU torch, stable-baselines3)
+$(FULL): pyproject.toml | $(VENV)/bin/python
+	$(PY) -m pip install --quiet -e ".[test,rl]"
+	touch $(FULL) $(CORE)
+
+demo: $(CORE)
 	$(PY) -m pneuma_gym.demo
 
-test: $(STAMP)
+test: $(FULL)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
-bench: $(STAMP)
+bench: $(FULL)
 	$(PY) benchmarks/bench_plant.py
 	$(PY) benchmarks/bench_eval.py
+	$(PY) benchmarks/bench_envs.py
 
-lint: $(STAMP)
+lint: $(FULL)
 	$(VENV)/bin/ruff check .
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+	find . -name '*.nbi' -o -name '*.nbc' | xargs rm -f

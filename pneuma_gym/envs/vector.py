@@ -30,7 +30,8 @@ class NativeVectorEnv(VectorEnv):
     """Vectorised version of ``env_class``; keyword arguments go to every sub-env."""
 
     env_class: ClassVar[type] = GainTuningEnv
-    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
+    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP,
+                                          "render_modes": ["rgb_array"]}
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
         if not isinstance(num_envs, int) or num_envs < 1:
