@@ -16,7 +16,7 @@ import numba
 import numpy as np
 
 from pneuma_gym import scenarios as S
-from pneuma_gym.controllers.config import Options, pack_controller
+from pneuma_gym.controllers.config import Options, check_demand, pack_controller
 from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.cost import N_ACC, CostWeights, cost_from_sums
 from pneuma_gym.errors import ParameterError
@@ -105,6 +105,7 @@ def evaluate(
             dem = scen.sample(solver.control_period, radius=base.geometry.radius,
                               stroke_limit_m=base.cylinder.half_stroke)
             demand = np.ascontiguousarray(dem.legs)
+            check_demand(options, demand, solver.control_period)
             y = np.empty((m * k, len(initial_state(packed[0], initial)[0])))
             mode = np.empty((m * k, 3), dtype=np.int64)
             for j in range(m * k):

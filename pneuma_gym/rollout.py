@@ -18,7 +18,7 @@ import numpy as np
 from pneuma_gym import kinematics, metrics
 from pneuma_gym import scenarios as S
 from pneuma_gym.controllers import kernel as K
-from pneuma_gym.controllers.config import Options, pack_controller
+from pneuma_gym.controllers.config import Options, check_demand, pack_controller
 from pneuma_gym.controllers.cooperative_errors import cooperative_errors
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainSet, layout_for
@@ -239,7 +239,10 @@ def simulate(
     dem = scen.sample(solver.control_period, radius=params.geometry.radius,
                       stroke_limit_m=params.cylinder.half_stroke)
     demand = np.ascontiguousarray(dem.legs)
+    check_demand(options, demand, solver.control_period)
     n = demand.shape[0]
+    if not isinstance(record_every, int) or record_every < 1:
+        raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
     y, mode = initial_state(packed, initial)
     acc = np.zeros(N_ACC)
     (pseed,) = platform_seeds(seed, 1)
@@ -250,8 +253,6 @@ def simulate(
         gain_set = controller if isinstance(controller, GainSet) else resolve_gains(
             name, gains, layout)
         cfg = pack_controller(gain_set, options, solver.control_period)
-        if not isinstance(record_every, int) or record_every < 1:
-            raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
         rec = np.zeros(((n + record_every - 1) // record_every, N_REC_CL))
         impact = np.zeros(3)
         fail = closed_loop(demand, np.zeros_like(demand), cfg, packed.cyl, packed.glob,
@@ -264,7 +265,7 @@ def simulate(
         name = type(controller).__name__
         rec, impact, fail = _python_loop(controller, demand, packed, y, mode, pseed, solver,
                                          acc)
-        record_every = 1
+        rec = rec[::record_every]
     else:
         raise ParameterError(
             f"controller must be 'pid', 'cooperative', a GainSet or a plug-in object with "

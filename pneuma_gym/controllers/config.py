@@ -81,3 +81,20 @@ def pack_controller(gains: GainSet, options: Options | None, control_period: flo
         cfg[K.K_OFFSET] = options.ratio_offset_m
         cfg[K.K_ANTIWINDUP] = float(options.anti_windup)
     return cfg
+
+
+def check_demand(options: Options | None, demand: np.ndarray, control_period: float) -> None:
+    """Reject demands the controller cannot run: the ratio difference form divides by
+    (demand + ratio_offset_m), so a leg demand within 1 um of -ratio_offset_m is singular.
+    """
+    if not isinstance(options, CooperativeOptions) or options.difference != "ratio":
+        return
+    shifted = np.abs(np.asarray(demand) + options.ratio_offset_m)
+    if shifted.min() < 1e-6:
+        k, c = np.unravel_index(np.argmin(shifted), shifted.shape)
+        raise ParameterError(
+            f"the ratio difference form is singular: leg {c + 1} demand "
+            f"{np.asarray(demand)[k, c]:.6g} m at t = {k * control_period:.3f} s is at "
+            f"-ratio_offset_m = {-options.ratio_offset_m} m; raise ratio_offset_m above "
+            "the largest retraction or use difference='difference'"
+        )

@@ -218,6 +218,8 @@ class GainSet:
 
     def with_layout(self, layout: str) -> GainSet:
         """Convert shared -> per-loop (repeat); per-loop -> shared needs equal loops."""
+        if layout not in LAYOUTS:
+            raise ParameterError(unknown_choice("gain layout", layout, LAYOUTS))
         if layout == self.layout:
             return self
         n = 3 if self.controller == "pid" else 4

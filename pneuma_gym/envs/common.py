@@ -17,7 +17,7 @@ import numpy as np
 
 from pneuma_gym import scenarios as S
 from pneuma_gym.controllers import kernel as K
-from pneuma_gym.controllers.config import Options, pack_controller
+from pneuma_gym.controllers.config import Options, check_demand, pack_controller
 from pneuma_gym.controllers.gains import GainLayout, GainSet, layout_for
 from pneuma_gym.cost import N_ACC
 from pneuma_gym.errors import ParameterError, unknown_choice
@@ -31,12 +31,14 @@ from pneuma_gym.randomization import DomainRandomization
 ScenarioLike = str | Path | S.Scenario
 
 
-def check_kwargs(cls: type, kwargs: dict[str, Any]) -> None:
+def reject_unknown(cls: type, kwargs: dict[str, Any]) -> None:
     """Raise a TypeError naming an unknown argument, a suggestion and the valid ones."""
-    valid = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self",)]
-    for key in kwargs:
-        if key not in valid:
-            raise TypeError(unknown_choice(f"argument of {cls.__name__}", key, valid))
+    if not kwargs:
+        return
+    valid = [name for name, p in inspect.signature(cls.__init__).parameters.items()
+             if name != "self" and p.kind is not inspect.Parameter.VAR_KEYWORD]
+    key = next(iter(kwargs))
+    raise TypeError(unknown_choice(f"argument of {cls.__name__}", key, valid))
 
 
 @dataclass
@@ -57,7 +59,7 @@ class EpisodeSource:
 
     def __init__(self, scenario: ScenarioLike | Sequence[ScenarioLike], plant: str | Path
                  | PlantParams, randomization: DomainRandomization | None,
-                 solver: Solver) -> None:
+                 solver: Solver, options: Options | None = None) -> None:
         items = list(scenario) if isinstance(scenario, (list, tuple)) else [scenario]
         if not items:
             raise ParameterError("scenario list is empty")
@@ -65,6 +67,7 @@ class EpisodeSource:
         self.base = resolve(plant)
         self.randomization = randomization
         self.solver = solver
+        self.options = options
         self._cache: dict[int, Any] = {}
 
     def draw(self, rng: np.random.Generator) -> Episode:
@@ -85,8 +88,10 @@ class EpisodeSource:
                        noise_seed=np.uint64(rng.integers(0, 2**63, dtype=np.int64)))
 
     def _sample(self, scen: S.Scenario):
-        return scen.sample(self.solver.control_period, radius=self.base.geometry.radius,
-                           stroke_limit_m=self.base.cylinder.half_stroke)
+        dem = scen.sample(self.solver.control_period, radius=self.base.geometry.radius,
+                          stroke_limit_m=self.base.cylinder.half_stroke)
+        check_demand(self.options, dem.legs, self.solver.control_period)
+        return dem
 
 
 def plant_features(params: PlantParams, base: PlantParams) -> np.ndarray:
@@ -169,7 +174,8 @@ def interval_features(state: KernelState, episode: Episode, k: int, integ: np.nd
 
 def make_config(gl: GainLayout, gains: np.ndarray, options: Options | None,
                 solver: Solver) -> np.ndarray:
-    """Controller configuration vector for physical gains (G,)."""
+    """Controller configuration vector for physical gains (G,) (see also
+    :func:`pneuma_gym.controllers.config.check_demand`, run at each reset)."""
     return pack_controller(GainSet(gl.controller, gl.layout, tuple(gains)), options,
                            solver.control_period)
 

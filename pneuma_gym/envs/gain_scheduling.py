@@ -52,6 +52,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -80,7 +81,9 @@ class GainSchedulingEnv(IntervalEnv):
                  weights: CostWeights | None = None, options: Options | None = None,
                  solver: Solver | None = None, decision_interval_s: float = 0.05,
                  action_mode: str = "scale", base_gains: Sequence[float] | None = None,
-                 max_scale: float = 4.0, render_mode: str | None = None) -> None:
+                 max_scale: float = 4.0, render_mode: str | None = None,
+                 **unknown: Any) -> None:
+        common.reject_unknown(type(self), unknown)
         self.layout = common.resolve_layout(controller, gain_layout)
         if action_mode not in ACTION_MODES:
             raise ValueError(unknown_choice("action_mode", action_mode, ACTION_MODES))
@@ -93,7 +96,7 @@ class GainSchedulingEnv(IntervalEnv):
         self.base_gains = self.layout.check(np.asarray(base, dtype=float))
         self.options = options
         super().__init__(scenario, plant, randomization, weights, solver, decision_interval_s,
-                         render_mode, self.layout.size)
+                         render_mode, self.layout.size, options)
         self.action_space = spaces.Box(-1.0, 1.0, (self.layout.size,), dtype=np.float32)
         self._gains_norm = self.layout.to_normalized(self.base_gains)
 

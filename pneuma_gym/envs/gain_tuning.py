@@ -84,12 +84,15 @@ class GainTuningEnv(gym.Env):
                  plant: str | Path | PlantParams = "paper-rig",
                  randomization: DomainRandomization | None = None,
                  weights: CostWeights | None = None, options: Options | None = None,
-                 solver: Solver | None = None, render_mode: str | None = None) -> None:
+                 solver: Solver | None = None, render_mode: str | None = None,
+                 **unknown: Any) -> None:
+        common.reject_unknown(type(self), unknown)
         self.layout = common.resolve_layout(controller, gain_layout)
         self.solver = solver or Solver()
         self.weights = weights or CostWeights()
         self.options = options
-        self.source = common.EpisodeSource(scenario, plant, randomization, self.solver)
+        self.source = common.EpisodeSource(scenario, plant, randomization, self.solver,
+                                           options)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not one of "
                              f"{self.metadata['render_modes']}")

@@ -36,10 +36,11 @@ class IntervalEnv(gym.Env, ABC):
                  plant: str | Path | PlantParams, randomization: DomainRandomization | None,
                  weights: CostWeights | None, solver: Solver | None,
                  decision_interval_s: float, render_mode: str | None,
-                 n_action_features: int) -> None:
+                 n_action_features: int, options=None) -> None:
         self.solver = solver or Solver()
         self.weights = weights or CostWeights()
-        self.source = common.EpisodeSource(scenario, plant, randomization, self.solver)
+        self.source = common.EpisodeSource(scenario, plant, randomization, self.solver,
+                                           options)
         ticks = decision_interval_s / self.solver.control_period
         if not (np.isfinite(ticks) and ticks >= 1 - 1e-9 and abs(ticks - round(ticks)) < 1e-6):
             raise ValueError(

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -69,7 +70,9 @@ class ValveControlEnv(IntervalEnv):
                  randomization: DomainRandomization | None = None,
                  weights: CostWeights | None = None, options: Options | None = None,
                  solver: Solver | None = None, decision_interval_s: float = 0.01,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None,
+                 **unknown: Any) -> None:
+        common.reject_unknown(type(self), unknown)
         if mode not in MODES:
             raise ValueError(unknown_choice("mode", mode, MODES))
         if not (np.isfinite(residual_scale) and 0.0 < residual_scale <= 2.0):
@@ -77,7 +80,7 @@ class ValveControlEnv(IntervalEnv):
         self.mode = mode
         self.residual_scale = float(residual_scale)
         super().__init__(scenario, plant, randomization, weights, solver, decision_interval_s,
-                         render_mode, 3)
+                         render_mode, 3, options if mode == "residual" else None)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
         self._last = np.zeros(3)
         if mode == "residual":
