@@ -247,6 +247,9 @@ def simulate(
     acc = np.zeros(N_ACC)
     (pseed,) = platform_seeds(seed, 1)
     gain_set: GainSet | None = None
+    if isinstance(controller, GainSet) and gains is not None:
+        raise ParameterError("give the gains either as the GainSet controller argument or "
+                             "as gains=, not both")
     if isinstance(controller, (str, GainSet)):
         name = controller.controller if isinstance(controller, GainSet) else controller
         layout_for(name, layout)  # validates the names

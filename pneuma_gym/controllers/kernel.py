@@ -23,8 +23,9 @@ operations" that combine the pair outputs open; two rules are offered:
   (T6 = the rows a12, a23, a31, e12, e23, e31 of the paper's selection matrix, Eq. 23).
 Difference signal: ``difference`` (Fig. 4) or ``ratio`` (Eq. 19 with positions from the
 retracted end, x + offset, scaled back to metres by the mean of the pair's demands, so
-the gains mean the same in both forms). Anti-windup: a pair's integrators hold while
-either of its cylinders is saturated.
+the gains mean the same in both forms). Anti-windup by conditional integration, per loop:
+an average (difference) integrator holds while a cylinder it drives is saturated in the
+direction its error pushes that cylinder.
 """
 
 from __future__ import annotations
@@ -74,6 +75,12 @@ _PINV = _pair_pinv()  # (3, 6)
 @njit(cache=True)
 def _clip(u: float) -> float:
     return min(1.0, max(-1.0, u))
+
+
+@njit(cache=True)
+def _pushes(u: float, e: float) -> bool:
+    """True when command ``u`` is saturated in the direction error ``e`` drives it."""
+    return (u > 1.0 and e > 0.0) or (u < -1.0 and e < 0.0)
 
 
 @njit(cache=True)
@@ -158,13 +165,19 @@ def cooperative_step(cfg, cs, r, y, u) -> None:
         ud[p] = cfg[g + 2] * e_d + idd[p]
     _combine(cfg, ua, ud, u)
     if cfg[K_ANTIWINDUP] > 0.0:
+        # conditional integration, per loop and direction (as the PID): an integrator holds
+        # while a cylinder it drives is saturated in the direction its error pushes it
         held = False
         for p in range(3):
-            if abs(u[_PAIR_I[p]]) > 1.0 or abs(u[_PAIR_J[p]]) > 1.0:
+            ui = u[_PAIR_I[p]]
+            uj = u[_PAIR_J[p]]
+            g = K_GAINS + 4 * p
+            if _pushes(ui, ea[p]) or _pushes(uj, ea[p]):
                 ia[p] = cs[CS_INTEG + p]
-                idd[p] = cs[CS_INTEG_D + p]
-                g = K_GAINS + 4 * p
                 ua[p] = cfg[g] * ea[p] + ia[p]
+                held = True
+            if _pushes(ui, ed[p]) or _pushes(uj, -ed[p]):
+                idd[p] = cs[CS_INTEG_D + p]
                 ud[p] = cfg[g + 2] * ed[p] + idd[p]
                 held = True
         if held:
