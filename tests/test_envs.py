@@ -40,7 +40,7 @@ def test_spaces_and_step_types(env_id: str) -> None:
     assert env.action_space.dtype == np.float32 and env.observation_space.dtype == np.float32
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
     assert np.all(np.isfinite(env.observation_space.low))
-    obs, info = env.reset(seed=0)
+    obs, _info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     obs, r, term, trunc, _info = env.step(env.action_space.sample())
     assert type(term) is bool and type(trunc) is bool and isinstance(r, float)
