@@ -19,7 +19,7 @@ $(CORE): pyproject.toml | $(VENV)/bin/python
 
 # everything the tests need: test tools and the RL extra (CPU torch, stable-baselines3)
 $(FULL): pyproject.toml | $(VENV)/bin/python
-	$(PY) -m pip install --quiet -e ".[test,rl]"
+	$(PY) -m pip install --quiet -e ".[test,rl,dask]"
 	touch $(FULL) $(CORE)
 
 demo: $(CORE)

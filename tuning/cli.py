@@ -1,0 +1,91 @@
+"""``pneuma-tune``: gain search and the paper comparison.
+
+    pneuma-tune run --controller cooperative --optimizer cmaes --budget 300 --out runs/coop
+    pneuma-tune run --config runs/coop/config.toml          # resume: same study, same folder
+    pneuma-tune compare --budget 200 --fast --out runs/compare
+    pneuma-tune compare --budget 1500 --results results      # the committed full version
+
+User errors (unknown flags or keys, bad values, missing files) print one line and exit
+with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pneuma_gym.errors import ParameterError, ScenarioError
+from tuning.config import ConfigError, add_arguments, resolve_config
+
+
+def _summary(res) -> str:
+    from pneuma_gym.controllers.defaults import hand_tuned
+    from pneuma_gym.rollout import simulate
+
+    cfg_scen = res.run_dir / "config.toml"
+    import tomllib
+
+    cfg = tomllib.loads(cfg_scen.read_text())
+    rows = []
+    from pneuma_gym.plant import Solver
+
+    solver = Solver(physics_dt=1e-3) if cfg["fast"] else Solver()
+    for name, gains in (("hand-tuned", hand_tuned(res.best.controller)
+                         .with_layout(res.best.layout)), ("best", res.best)):
+        ro = simulate(gains, scenario=cfg["scenarios"][0], plant=cfg["plant"],
+                      seed=cfg["seed"], solver=solver)
+        rows.append((name, ro))
+        if name == "best":
+            ro.plot(res.run_dir / "best_rollout")
+    lines = [f"{'gains':12} {'J':>8} {'tracking_mm':>12} {'sync_mm':>9} {'chatter':>8}"]
+    for name, ro in rows:
+        c = ro.cost
+        lines.append(f"{name:12} {c.total:8.4f} {c.tracking_mm:12.4f} {c.sync_mm:9.4f} "
+                     f"{c.chatter:8.4f}")
+    lines.append(f"best gains: {res.best.as_dict()}")
+    lines.append(f"{res.n_evaluations} evaluations in the study; this session "
+                 f"{res.wall_s:.1f} s; outputs in {res.run_dir}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="pneuma-tune", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_run = sub.add_parser("run", help="tune one controller (a persistent, resumable study)")
+    add_arguments(p_run)
+    p_cmp = sub.add_parser("compare", help="tune PID and cooperative alike and compare them "
+                                           "with the paper")
+    add_arguments(p_cmp)
+    p_cmp.add_argument("--eval-plants", type=int, default=5,
+                       help="randomised plants for the comparison (default 5)")
+    p_cmp.add_argument("--results", type=Path, default=None,
+                       help="also write compare.md/.csv here (e.g. results)")
+    args = parser.parse_args(argv)
+    try:
+        cfg = resolve_config(args)
+        if args.command == "run":
+            from tuning.run import tune
+
+            res = tune(cfg)
+            print(_summary(res))
+        else:
+            from tuning.compare import compare
+
+            if args.eval_plants < 1:
+                raise ConfigError("--eval-plants must be >= 1")
+            report = compare(cfg, args.eval_plants, args.results or Path(cfg.out))
+            print(report)
+    except (ConfigError, ParameterError, ScenarioError, FileNotFoundError) as exc:
+        print(f"pneuma-tune: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pneuma-tune: interrupted; finished evaluations are kept in the study "
+              "(run the same command again to resume)", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

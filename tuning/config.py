@@ -1,0 +1,148 @@
+"""One dataclass is the source of the command-line flags and of the TOML config keys.
+
+Every field becomes ``--field-name`` on the command line and ``field_name`` in a TOML file
+(``--config run.toml``); flags given on the command line override the file. Every run
+writes its resolved config beside its outputs (``config.toml``), which is itself a valid
+``--config`` file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from pneuma_gym.controllers.gains import CONTROLLERS, LAYOUTS
+from pneuma_gym.errors import unknown_choice
+
+OPTIMIZERS = ("cmaes", "de", "nelder-mead", "tpe", "random", "nsga2")
+
+
+class ConfigError(ValueError):
+    """A bad flag or config value (the CLI prints it and exits with status 2)."""
+
+
+def _opt(default: Any, help_text: str, choices: tuple[str, ...] | None = None,
+         minimum: float | None = None) -> Any:
+    meta = {"help": help_text, "choices": choices, "min": minimum}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class TuneConfig:
+    """Settings of one tuning run (see ``pneuma-tune run --help``)."""
+
+    controller: str = _opt("cooperative", "controller to tune", CONTROLLERS)
+    layout: str = _opt("shared", "gain layout", LAYOUTS)
+    scenarios: list[str] = _opt(["paper-heave"], "scenario names or files (costs averaged)")  # noqa: RUF009
+    plant: str = _opt("paper-rig", "plant preset or TOML file")
+    n_plants: int = _opt(0, "robust tuning over this many randomised plants (0: nominal)",
+                         minimum=0)
+    optimizer: str = _opt("cmaes", "search method", OPTIMIZERS)
+    budget: int = _opt(300, "number of evaluations (gain vectors) in the study", minimum=1)
+    batch: int = _opt(16, "candidates evaluated together (population size)", minimum=1)
+    restarts: int = _opt(0, "cmaes: IPOP restarts with doubled population", minimum=0)
+    seed: int = _opt(0, "seed of the optimiser, plants and sensor noise")
+    workers: int = _opt(0, "threads for evaluation (0: all cores)", minimum=0)
+    warm_start: str = _opt("hand-tuned", "initial gains: 'hand-tuned', 'none' or a JSON path")
+    w_tracking: float = _opt(1.0, "cost weight of the tracking error (per mm)", minimum=0)
+    w_sync: float = _opt(1.0, "cost weight of the pairwise difference error (per mm)",
+                         minimum=0)
+    w_effort: float = _opt(0.0, "cost weight of the mean squared command", minimum=0)
+    w_chatter: float = _opt(0.1, "cost weight of the command chatter", minimum=0)
+    w_end_stop: float = _opt(10.0, "cost weight of the time on end stops", minimum=0)
+    fast: bool = _opt(False, "1 ms physics step (about twice as fast, ~1 um less accurate)")
+    storage: str = _opt("", "optuna storage URL; default: a journal file in the run folder")
+    study_name: str = _opt("", "study name (default: derived from the settings)")
+    dask_scheduler: str = _opt("", "evaluate batches on this Dask scheduler (host:port)")
+    out: str = _opt("runs/tune", "run folder")
+    progress: bool = _opt(True, "show a progress bar")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            choices = f.metadata.get("choices")
+            if choices and v not in choices:
+                raise ConfigError(unknown_choice(f"--{_flag(f.name)}", str(v), choices))
+            lo = f.metadata.get("min")
+            if lo is not None and not isinstance(v, bool) and v < lo:
+                raise ConfigError(f"--{_flag(f.name)} = {v} must be >= {lo}")
+        if isinstance(self.scenarios, str):
+            self.scenarios = [self.scenarios]
+        if not self.scenarios:
+            raise ConfigError("--scenarios needs at least one scenario")
+
+    @property
+    def name(self) -> str:
+        """A study name from the settings that define the objective."""
+        return self.study_name or (
+            f"{self.controller}-{self.layout}-{'+'.join(Path(s).stem for s in self.scenarios)}"
+            f"-{Path(self.plant).stem}-k{self.n_plants}-{self.optimizer}-s{self.seed}")
+
+    def to_toml(self) -> str:
+        import tomli_w
+
+        return tomli_w.dumps(dataclasses.asdict(self))
+
+
+def _flag(name: str) -> str:
+    return name.replace("_", "-")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """One flag per :class:`TuneConfig` field (default None: 'not given')."""
+    parser.add_argument("--config", type=Path, help="TOML file with any of the keys below")
+    for f in fields(TuneConfig):
+        help_text = f"{f.metadata['help']} (default: {f.default if f.default is not dataclasses.MISSING else f.default_factory()})"  # noqa: E501
+        kw: dict[str, Any] = {"default": None, "help": help_text, "dest": f.name}
+        if f.type in ("bool", bool):
+            kw["action"] = argparse.BooleanOptionalAction
+        elif f.type in ("list[str]",):
+            kw["nargs"] = "+"
+        elif f.type in ("int", int):
+            kw["type"] = int
+        elif f.type in ("float", float):
+            kw["type"] = float
+        if f.metadata.get("choices"):
+            kw["metavar"] = "{" + ",".join(f.metadata["choices"]) + "}"
+        parser.add_argument(f"--{_flag(f.name)}", **kw)
+
+
+def resolve_config(args: argparse.Namespace) -> TuneConfig:
+    """Defaults <- TOML file <- command-line flags."""
+    values: dict[str, Any] = {}
+    if getattr(args, "config", None):
+        values.update(load_toml(args.config))
+    for f in fields(TuneConfig):
+        v = getattr(args, f.name, None)
+        if v is not None:
+            values[f.name] = v
+    try:
+        return TuneConfig(**values)
+    except TypeError as exc:  # a wrong type from TOML
+        raise ConfigError(f"bad config value: {exc}") from None
+
+
+def load_toml(path: Path) -> dict[str, Any]:
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+    valid = [f.name for f in fields(TuneConfig)]
+    types = {f.name: f.type for f in fields(TuneConfig)}
+    for key, value in data.items():
+        if key not in valid:
+            raise ConfigError(unknown_choice(f"key in {path}", key, valid))
+        want = {"int": int, "float": (int, float), "bool": bool, "str": str,
+                "list[str]": list}[str(types[key])]
+        if not isinstance(value, want) or (want is int and isinstance(value, bool)):
+            raise ConfigError(f"{path}: {key} = {value!r} has the wrong type "
+                              f"(expected {types[key]})")
+    return data

@@ -1,0 +1,174 @@
+"""One tuning run: study, search, and the outputs in the run folder.
+
+Outputs: ``config.toml`` (resolved settings), ``best_gains.json`` (physical units, loadable
+by ``pneuma_gym.simulate`` and the envs), ``history.csv`` (every trial), ``convergence.png``
+(best cost vs evaluations), ``best_rollout/*.png`` (the best gains on the first scenario),
+``pareto.csv``/``pareto.png`` for nsga2, and a printed summary.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pneuma_gym.controllers.defaults import hand_tuned
+from pneuma_gym.controllers.gains import GainSet
+from pneuma_gym.cost import CostWeights
+from pneuma_gym.plant import Solver
+from pneuma_gym.randomization import DomainRandomization
+from tuning.config import ConfigError, TuneConfig
+from tuning.objective import Objective
+from tuning.search import Record, Search, open_study, records
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a run found."""
+
+    run_dir: Path
+    best: GainSet
+    best_cost: float
+    n_evaluations: int
+    wall_s: float
+    history: list[Record]
+
+
+def make_objective(cfg: TuneConfig) -> Objective:
+    return Objective(
+        controller=cfg.controller, layout=cfg.layout, scenarios=tuple(cfg.scenarios),
+        plant=cfg.plant, n_plants=cfg.n_plants, seed=cfg.seed,
+        weights=CostWeights(tracking=cfg.w_tracking, sync=cfg.w_sync, effort=cfg.w_effort,
+                            chatter=cfg.w_chatter, end_stop=cfg.w_end_stop),
+        solver=Solver(physics_dt=1e-3) if cfg.fast else Solver(),
+        randomization=DomainRandomization() if cfg.n_plants else None,
+        threads=cfg.workers or None, dask_scheduler=cfg.dask_scheduler or None)
+
+
+def warm_start(cfg: TuneConfig) -> np.ndarray | None:
+    """Normalised warm-start vector, or None."""
+    layout = make_objective(cfg).gain_layout
+    if cfg.warm_start == "none":
+        return None
+    if cfg.warm_start == "hand-tuned":
+        gs = hand_tuned(cfg.controller).with_layout(cfg.layout)
+    else:
+        path = Path(cfg.warm_start)
+        if not path.is_file():
+            raise ConfigError(f"--warm-start {cfg.warm_start!r}: use 'hand-tuned', 'none' or "
+                              "an existing gains JSON file")
+        gs = GainSet.load(path)
+        if gs.controller != cfg.controller:
+            raise ConfigError(f"--warm-start {path} holds {gs.controller} gains, not "
+                              f"{cfg.controller}")
+        gs = gs.with_layout(cfg.layout)
+    return layout.to_normalized(gs.values)
+
+
+def tune(cfg: TuneConfig) -> RunResult:
+    """Run (or resume) the study of ``cfg``; write the outputs; return the result."""
+    run_dir = Path(cfg.out)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.toml").write_text(cfg.to_toml())
+    objective = make_objective(cfg)
+    z0 = warm_start(cfg)
+    study = open_study(cfg, run_dir)
+    bar = None
+    t0 = time.perf_counter()
+
+    def on_batch(n: int, best: float) -> None:
+        if bar is not None:
+            bar.update(n)
+            bar.set_postfix(best=f"{best:.4f}", refresh=False)
+
+    search = Search(cfg, objective, study, z0, on_batch)
+    done = search.n_complete()
+    if cfg.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.budget, initial=min(done, cfg.budget), unit="eval",
+                   desc=f"{cfg.optimizer} {cfg.controller}", dynamic_ncols=True)
+    try:
+        search.run()
+    finally:
+        if bar is not None:
+            bar.close()
+        objective.close()
+    wall = time.perf_counter() - t0
+    layout = objective.gain_layout
+    hist = records(study, layout.size)
+    if not hist:
+        raise ConfigError("the study holds no finished evaluation")
+    best = min(hist, key=lambda r: r.cost)
+    best_gains = GainSet(cfg.controller, cfg.layout,
+                         tuple(float(v) for v in layout.from_normalized(best.z)))
+    best_gains.save(run_dir / "best_gains.json")
+    write_history(run_dir / "history.csv", hist, layout)
+    plot_convergence(run_dir / "convergence.png", hist, cfg)
+    if cfg.optimizer == "nsga2":
+        write_pareto(run_dir, hist)
+    return RunResult(run_dir, best_gains, best.cost, len(hist), wall, hist)
+
+
+def write_history(path: Path, hist: list[Record], layout) -> None:
+    parts = sorted(hist[0].parts)
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["trial", "cost", "failed", *parts, *layout.names])
+        for r in hist:
+            w.writerow([r.number, f"{r.cost:.9g}", int(r.failed),
+                        *(f"{r.parts[p]:.9g}" for p in parts),
+                        *(f"{g:.9g}" for g in layout.from_normalized(r.z))])
+
+
+def plot_convergence(path: Path, hist: list[Record], cfg: TuneConfig) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    costs = np.array([r.cost for r in hist])
+    fig = Figure(figsize=(7, 4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(111)
+    ax.plot(np.arange(1, len(costs) + 1), costs, ".", ms=3, alpha=0.4, label="evaluation")
+    ax.plot(np.arange(1, len(costs) + 1), np.minimum.accumulate(costs), "-", lw=2,
+            label="best so far")
+    finite = costs[costs < 1e3]
+    if finite.size:
+        ax.set_ylim(0.95 * finite.min(), np.percentile(finite, 95) * 1.05)
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("cost J")
+    ax.set_title(f"{cfg.optimizer}: {cfg.controller}/{cfg.layout} on "
+                 f"{', '.join(cfg.scenarios)}, {cfg.plant}")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def write_pareto(run_dir: Path, hist: list[Record]) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    pts = np.array([[r.parts["tracking_mm"], r.parts["sync_mm"]] for r in hist
+                    if not r.failed])
+    front = [i for i in range(len(pts))
+             if not np.any(np.all(pts <= pts[i], axis=1) & np.any(pts < pts[i], axis=1))]
+    with (run_dir / "pareto.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["tracking_mm", "sync_mm"])
+        w.writerows(pts[sorted(front, key=lambda i: pts[i, 0])].tolist())
+    fig = Figure(figsize=(6, 4.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(111)
+    ax.plot(pts[:, 0], pts[:, 1], ".", alpha=0.3, label="evaluations")
+    fp = pts[sorted(front, key=lambda i: pts[i, 0])]
+    ax.plot(fp[:, 0], fp[:, 1], "o-", color="tab:red", label="Pareto front")
+    ax.set_xlabel("tracking error (mm)")
+    ax.set_ylabel("pairwise difference error (mm)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(run_dir / "pareto.png", dpi=100)
