@@ -22,8 +22,10 @@ $(FULL): pyproject.toml | $(VENV)/bin/python
 	$(PY) -m pip install --quiet -e ".[test,rl,dask]"
 	touch $(FULL) $(CORE)
 
+# the main job: the quick paper comparison (tune PID and cooperative alike with CMA-ES,
+# 300 evaluations each, then compare them on 5 randomised plants); ~1 min on 2 cores
 demo: $(CORE)
-	$(PY) -m pneuma_gym.demo
+	$(PY) -m tuning.cli compare --budget 300 --eval-plants 5 --out runs/demo
 
 test: $(FULL)
 	$(VENV)/bin/ruff check .
@@ -33,6 +35,7 @@ bench: $(FULL)
 	$(PY) benchmarks/bench_plant.py
 	$(PY) benchmarks/bench_eval.py
 	$(PY) benchmarks/bench_envs.py
+	$(PY) benchmarks/bench_tune.py
 
 lint: $(FULL)
 	$(VENV)/bin/ruff check .

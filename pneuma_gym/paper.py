@@ -66,6 +66,13 @@ def _fmt(value: float, scale: float) -> str:
     return f"{v:.3g}" if abs(v) < 100 else f"{v:.0f}"
 
 
+def _mean_std(mean: float, std: float) -> str:
+    """'mean ± std' with three significant digits on the mean, std to the same decimals."""
+    mag = np.floor(np.log10(abs(mean))) if mean != 0 else 0
+    dec = int(max(0, 2 - mag))
+    return f"{mean:.{dec}f} ± {std:.{dec}f}"
+
+
 def markdown_table(columns: Mapping[str, Mapping[str, float | Sequence[float]]],
                    paper: Mapping[str, Mapping[str, float]] | None = None) -> str:
     """A Markdown table: one row per quantity, one column per entry of ``columns``.
@@ -86,7 +93,7 @@ def markdown_table(columns: Mapping[str, Mapping[str, float | Sequence[float]]],
             if isinstance(v, (list, tuple, np.ndarray)):
                 arr = np.asarray(v, dtype=float)
                 if np.all(np.isfinite(arr)):
-                    row.append(f"{_fmt(arr.mean(), scale)} ± {_fmt(arr.std(), scale)}")
+                    row.append(_mean_std(arr.mean() * scale, arr.std() * scale))
                 else:
                     row.append(f"{int(np.sum(~np.isfinite(arr)))}/{arr.size} did not settle")
             else:

@@ -27,6 +27,6 @@ def test_markdown_table_has_paper_columns_and_mean_std() -> None:
             "cooperative": {"h_settling": np.inf}}
     table = markdown_table(cols, PAPER_REPORTED)
     assert "pid (paper)" in table and "cooperative (paper)" in table
-    assert "2 ± 1" in table  # mean +- std of 1 and 3 mm
+    assert "2.00 ± 1.00" in table  # mean +- std of 1 and 3 mm
     assert "did not settle" in table
     assert "~10" in table  # the paper's PID asynchrony, mm

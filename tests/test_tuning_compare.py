@@ -1,0 +1,41 @@
+"""``pneuma-tune compare``: both controllers tuned alike, a table beside the paper's."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from tuning.cli import main
+
+
+@pytest.mark.slow
+def test_compare_writes_the_tables(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    rc = main(["compare", "--budget", "16", "--batch", "8", "--fast", "--no-progress",
+               "--scenarios", "paper-single-0.5", "--eval-plants", "2",
+               "--out", str(tmp_path / "cmp"), "--results", str(tmp_path / "res")])
+    assert rc == 0
+    md = (tmp_path / "res" / "compare.md").read_text()
+    assert md in capsys.readouterr().out  # the report is printed too
+    for col in ("pid (hand-tuned)", "pid (tuned)", "cooperative (tuned)",
+                "cooperative (tuned) (paper)", "max pairwise difference error"):
+        assert col in md
+    assert "~10" in md  # the paper's PID asynchrony beside ours
+    rows = list(csv.DictReader((tmp_path / "res" / "compare.csv").open()))
+    assert len(rows) == 4 * 2
+    assert {r["entry"] for r in rows} == {"pid (hand-tuned)", "pid (tuned)",
+                                          "cooperative (hand-tuned)", "cooperative (tuned)"}
+    for ctrl in ("pid", "cooperative"):  # each tuning run left its study and outputs
+        run = tmp_path / "cmp" / ctrl
+        assert (run / "best_gains.json").is_file() and (run / "study.journal").is_file()
+    tuned = [float(r["J"]) for r in rows if r["entry"] == "pid (tuned)"]
+    assert all(j > 0 for j in tuned)
+
+
+def test_compare_rejects_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["compare", "--eval-plants", "0", "--out", str(tmp_path)]) == 2
+    assert "eval-plants" in capsys.readouterr().err
+    assert main(["compare", "--plant", "paper-rigg", "--budget", "1",
+                 "--out", str(tmp_path)]) == 2
+    assert "did you mean 'paper-rig'" in capsys.readouterr().err
