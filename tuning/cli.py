@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pneuma_gym.errors import ParameterError, ScenarioError
+from pneuma_gym.errors import ParameterError, ScenarioError, did_you_mean
 from tuning.config import ConfigError, add_arguments, resolve_config
 
 
@@ -62,7 +62,15 @@ def main(argv: list[str] | None = None) -> int:
                        help="randomised plants for the comparison (default 5)")
     p_cmp.add_argument("--results", type=Path, default=None,
                        help="also write compare.md/.csv here (e.g. results)")
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        sub_parser = p_run if args.command == "run" else p_cmp
+        flags = [o for a in sub_parser._actions for o in a.option_strings]
+        bad = next((e for e in extra if e.startswith("-")), extra[0])
+        print(f"pneuma-tune {args.command}: error: unknown argument {bad!r}"
+              f"{did_you_mean(bad.split('=')[0], flags)}; see pneuma-tune {args.command} "
+              "--help", file=sys.stderr)
+        return 2
     try:
         cfg = resolve_config(args)
         if args.command == "run":
