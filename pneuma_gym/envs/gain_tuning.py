@@ -57,26 +57,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from pneuma_gym.controllers.config import Options
 from pneuma_gym.cost import CostWeights, cost_from_sums
 from pneuma_gym.envs import common
-from pneuma_gym.envs.render import PlatformRenderer
+from pneuma_gym.envs.base import PneumaEnv
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.randomization import DomainRandomization
-from pneuma_gym.rollout_kernel import N_REC_CL, closed_loop
 
 
-class GainTuningEnv(gym.Env):
+class GainTuningEnv(PneumaEnv):
     """See the module docstring."""
-
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
 
     def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
                  scenario: common.ScenarioLike | Sequence[common.ScenarioLike]
@@ -88,20 +84,10 @@ class GainTuningEnv(gym.Env):
                  **unknown: Any) -> None:
         common.reject_unknown(type(self), unknown)
         self.layout = common.resolve_layout(controller, gain_layout)
-        self.solver = solver or Solver()
-        self.weights = weights or CostWeights()
         self.options = options
-        self.source = common.EpisodeSource(scenario, plant, randomization, self.solver,
-                                           options)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not one of "
-                             f"{self.metadata['render_modes']}")
-        self.render_mode = render_mode
-        g = self.layout.size
-        self.action_space = spaces.Box(-1.0, 1.0, (g,), dtype=np.float32)
+        self._setup(scenario, plant, randomization, weights, solver, options, render_mode)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.layout.size,), dtype=np.float32)
         self.observation_space = spaces.Box(-10.0, 10.0, (20,), dtype=np.float32)
-        self._episode: common.Episode | None = None
-        self._renderer: PlatformRenderer | None = None
         self._last_state: common.KernelState | None = None
 
     def _obs(self) -> np.ndarray:
@@ -118,17 +104,6 @@ class GainTuningEnv(gym.Env):
         self._last_state = None
         return self._obs(), {"scenario": self._episode.scenario}
 
-    def step(self, action):
-        dem, ff, cfg = self.prepare_step(action)
-        st, ep = self._pending, self._episode
-        pk = ep.packed
-        fail = closed_loop(dem, ff, cfg, pk.cyl, pk.glob, pk.mass, pk.coupled, st.y, st.mode,
-                           ep.noise_seed, self.solver.physics_dt, self.solver.substeps,
-                           self.solver.method_id, 0, np.zeros((0, N_REC_CL)), st.acc,
-                           st.impact, st.cs)
-        return self.finish_step(int(fail))
-
-    # --- the two halves of a step (the native vector env runs the kernel between them) --
     def prepare_step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Validate the action; return the demand (N, 3), feed-forward (N, 3) and the
         controller configuration of the whole rollout."""
@@ -154,8 +129,6 @@ class GainTuningEnv(gym.Env):
             "end_stop_fraction": c.end_stop_fraction, "failed": c.failed,
             "scenario": ep.scenario,
         }
-        if self.render_mode == "human":
-            self.render()
         return self._obs(), float(-c.total), True, False, info
 
     @property
@@ -163,19 +136,8 @@ class GainTuningEnv(gym.Env):
         """The kernel state the pending step runs on (for the native vector env)."""
         return self._pending
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode")
-            return None
-        if self._renderer is None:
-            self._renderer = PlatformRenderer(self.source.base, self.render_mode)
-        ep = self._episode
-        st = self._last_state
-        x = np.zeros(3) if st is None else common.positions(st.y)
-        demand = ep.demand[-1] if (ep is not None and st is not None) else np.zeros(3)
-        return self._renderer.draw(x, demand, title="GainTuning-v0")
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _view(self) -> tuple[np.ndarray, np.ndarray, str]:
+        ep, st = self._episode, self._last_state
+        if ep is None or st is None:
+            return np.zeros(3), np.zeros(3), "GainTuning-v0"
+        return common.positions(st.y), ep.demand[-1], "GainTuning-v0 (end of the rollout)"

@@ -2,27 +2,26 @@
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from pneuma_gym.controllers.config import Options
 from pneuma_gym.cost import A_TIME, CostWeights, cost_from_sums
 from pneuma_gym.envs import common
-from pneuma_gym.envs.render import PlatformRenderer
+from pneuma_gym.envs.base import PneumaEnv
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.randomization import DomainRandomization
-from pneuma_gym.rollout_kernel import N_REC_CL, closed_loop
 
 N_BASE_OBS = 27
 
 
-class IntervalEnv(gym.Env, ABC):
+class IntervalEnv(PneumaEnv):
     """Runs the compiled closed loop for ``decision_interval_s`` per step.
 
     Subclasses define the action space and :meth:`_configure` (the controller
@@ -30,17 +29,12 @@ class IntervalEnv(gym.Env, ABC):
     :meth:`_action_features` (the part of the observation that echoes the action).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
-
     def __init__(self, scenario: common.ScenarioLike | Sequence[common.ScenarioLike],
                  plant: str | Path | PlantParams, randomization: DomainRandomization | None,
                  weights: CostWeights | None, solver: Solver | None,
                  decision_interval_s: float, render_mode: str | None,
-                 n_action_features: int, options=None) -> None:
-        self.solver = solver or Solver()
-        self.weights = weights or CostWeights()
-        self.source = common.EpisodeSource(scenario, plant, randomization, self.solver,
-                                           options)
+                 n_action_features: int, options: Options | None = None) -> None:
+        self._setup(scenario, plant, randomization, weights, solver, options, render_mode)
         ticks = decision_interval_s / self.solver.control_period
         if not (np.isfinite(ticks) and ticks >= 1 - 1e-9 and abs(ticks - round(ticks)) < 1e-6):
             raise ValueError(
@@ -48,17 +42,10 @@ class IntervalEnv(gym.Env, ABC):
                 f"of control periods of {self.solver.control_period} s"
             )
         self.ticks = round(ticks)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not one of "
-                             f"{self.metadata['render_modes']}")
-        self.render_mode = render_mode
         self.observation_space = spaces.Box(-10.0, 10.0, (N_BASE_OBS + n_action_features,),
                                             dtype=np.float32)
-        self._episode: common.Episode | None = None
         self._state: common.KernelState | None = None
-        self._renderer: PlatformRenderer | None = None
         self._integ = np.zeros(3)
-        self._rec = np.zeros((0, N_REC_CL))
 
     # --- subclass hooks -------------------------------------------------------------
     @abstractmethod
@@ -86,16 +73,6 @@ class IntervalEnv(gym.Env, ABC):
         self._on_reset()
         return self._obs(), {"scenario": self._episode.scenario}
 
-    def step(self, action):
-        dem, ff, cfg = self.prepare_step(action)
-        st, pk = self._state, self._episode.packed
-        fail = closed_loop(dem, ff, cfg, pk.cyl, pk.glob, pk.mass, pk.coupled, st.y,
-                           st.mode, self._episode.noise_seed, self.solver.physics_dt,
-                           self.solver.substeps, self.solver.method_id, 0, self._rec, st.acc,
-                           st.impact, st.cs)
-        return self.finish_step(int(fail))
-
-    # --- the two halves of a step (the native vector env runs the kernel between them) --
     def prepare_step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Validate the action; return the demand slice (n, 3), feed-forward (n, 3) and
         controller configuration of the next interval."""
@@ -132,8 +109,6 @@ class IntervalEnv(gym.Env, ABC):
         info = {"cost": c.total, "tracking_mm": c.tracking_mm, "sync_mm": c.sync_mm,
                 "chatter": c.chatter, "end_stop_fraction": c.end_stop_fraction,
                 "failed": terminated, "t": k1 * self.solver.control_period}
-        if self.render_mode == "human":
-            self.render()
         return self._obs(), float(reward), bool(terminated), truncated, info
 
     @property
@@ -141,20 +116,10 @@ class IntervalEnv(gym.Env, ABC):
         """The kernel state of the running episode (for the native vector env)."""
         return self._state
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode")
-            return None
-        if self._renderer is None:
-            self._renderer = PlatformRenderer(self.source.base, self.render_mode)
+    def _view(self) -> tuple[np.ndarray, np.ndarray, str]:
         st, ep = self._state, self._episode
-        x = np.zeros(3) if st is None else common.positions(st.y)
-        r = (np.zeros(3) if ep is None or st is None
-             else ep.demand[min(st.tick, ep.demand.shape[0] - 1)])
-        t = 0.0 if st is None else st.tick * self.solver.control_period
-        return self._renderer.draw(x, r, title=f"{type(self).__name__}  t = {t:.2f} s")
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if st is None or ep is None:
+            return np.zeros(3), np.zeros(3), type(self).__name__
+        r = ep.demand[min(st.tick, ep.demand.shape[0] - 1)]
+        t = st.tick * self.solver.control_period
+        return common.positions(st.y), r, f"{type(self).__name__}  t = {t:.2f} s"
