@@ -31,6 +31,7 @@ NON_DEFAULT: dict[str, Any] = {
     "batch": 3,
     "restarts": 2,
     "seed": 5,
+    "worker": 2,
     "workers": 1,
     "warm_start": "none",
     "w_tracking": 2.5,
@@ -178,6 +179,7 @@ def test_unknown_toml_key_suggests_the_right_one(tmp_path: Path) -> None:
     ("budget", True),       # bool for int
     ("budget", 10.5),       # float for int
     ("seed", False),        # bool for int
+    ("w_tracking", True),   # bool for float (bool is an int subclass)
     ("fast", 1),            # int for bool
     ("scenarios", "paper-heave"),  # string for list
     ("controller", 3),      # int for str
@@ -190,14 +192,16 @@ def test_wrong_toml_types_are_config_errors_naming_the_key(tmp_path: Path, key: 
     assert "wrong type" in str(info.value)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG tuning/config.py load_toml: float keys accept (int, float), and bool is a "
-    "subclass of int, so `w_tracking = true` passes load_toml and TuneConfig.__post_init__ "
-    "skips the min check for bools; the config silently holds w_tracking=True"))
-def test_bool_for_a_float_key_is_rejected(tmp_path: Path) -> None:
-    path = _write_toml(tmp_path / "bad.toml", {"w_tracking": True})
-    with pytest.raises(ConfigError, match="w_tracking"):
-        _resolve(["--config", str(path)])
+@pytest.mark.parametrize("value", ["10", True, 2.5])
+def test_python_api_rejects_wrong_types_with_a_config_error(value: Any) -> None:
+    try:
+        TuneConfig(budget=value)
+    except ConfigError as exc:
+        assert "--budget" in str(exc)
+    except TypeError as exc:
+        raise AssertionError(f"TypeError, not ConfigError: {exc}") from None
+    else:
+        raise AssertionError(f"TuneConfig(budget={value!r}) was accepted")
 
 
 @pytest.mark.parametrize(("argv", "flag"), [
@@ -206,6 +210,7 @@ def test_bool_for_a_float_key_is_rejected(tmp_path: Path) -> None:
     (["--batch", "0"], "--batch"),
     (["--n-plants", "-2"], "--n-plants"),
     (["--w-sync", "-0.1"], "--w-sync"),
+    (["--worker", "-1"], "--worker"),
     (["--optimizer", "cmaess"], "--optimizer"),
     (["--controller", "cooperativ"], "--controller"),
     (["--layout", "perloop"], "--layout"),

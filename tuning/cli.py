@@ -36,8 +36,6 @@ def _summary(res) -> str:
         ro = simulate(gains, scenario=cfg["scenarios"][0], plant=cfg["plant"],
                       seed=cfg["seed"], solver=solver)
         rows.append((name, ro))
-        if name == "best":
-            ro.plot(res.run_dir / "best_rollout")
     lines = [f"{'gains':12} {'J':>8} {'tracking_mm':>12} {'sync_mm':>9} {'chatter':>8}"]
     for name, ro in rows:
         c = ro.cost
@@ -83,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
 
             if args.eval_plants < 1:
                 raise ConfigError("--eval-plants must be >= 1")
-            report = compare(cfg, args.eval_plants, args.results or Path(cfg.out))
+            shown = argv if argv is not None else sys.argv[1:]
+            report = compare(cfg, args.eval_plants, args.results or Path(cfg.out),
+                             command="pneuma-tune " + " ".join(shown))
             print(report)
     except (ConfigError, ParameterError, ScenarioError, FileNotFoundError) as exc:
         print(f"pneuma-tune: error: {exc}", file=sys.stderr)

@@ -21,7 +21,8 @@ from tuning.run import RunResult, tune
 
 
 def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = None,
-            title: str = "Tuned PID vs tuned cooperative controller") -> str:
+            title: str = "Tuned PID vs tuned cooperative controller",
+            command: str = "") -> str:
     """Tune both controllers with ``cfg`` (controller ignored), evaluate, write tables.
 
     Returns the Markdown report; writes ``compare.md`` and ``compare.csv`` to
@@ -59,6 +60,7 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
     lines = [
         f"# {title}",
         "",
+        *([f"Made by `{command}`.", ""] if command else []),
         f"Both controllers tuned by `{cfg.optimizer}` with budget {cfg.budget}, seed "
         f"{cfg.seed}, on {', '.join(cfg.scenarios)} / `{cfg.plant}` "
         f"({'nominal plant' if cfg.n_plants == 0 else f'{cfg.n_plants} randomised plants'}"

@@ -48,6 +48,8 @@ class TuneConfig:
     batch: int = _opt(16, "candidates evaluated together (population size)", minimum=1)
     restarts: int = _opt(0, "cmaes: IPOP restarts with doubled population", minimum=0)
     seed: int = _opt(0, "seed of the optimiser, plants and sensor noise")
+    worker: int = _opt(0, "worker number when several processes share one study (tpe, "
+                          "nsga2: distinct numbers explore differently)", minimum=0)
     workers: int = _opt(0, "threads for evaluation (0: all cores)", minimum=0)
     warm_start: str = _opt("hand-tuned", "initial gains: 'hand-tuned', 'none' or a JSON path")
     w_tracking: float = _opt(1.0, "cost weight of the tracking error (per mm)", minimum=0)
@@ -64,16 +66,19 @@ class TuneConfig:
     progress: bool = _opt(True, "show a progress bar")
 
     def __post_init__(self) -> None:
+        if isinstance(self.scenarios, str):
+            self.scenarios = [self.scenarios]
         for f in fields(self):
             v = getattr(self, f.name)
+            if not _has_type(v, str(f.type)):
+                raise ConfigError(f"--{_flag(f.name)} = {v!r} has the wrong type "
+                                  f"(expected {f.type})")
             choices = f.metadata.get("choices")
             if choices and v not in choices:
                 raise ConfigError(unknown_choice(f"--{_flag(f.name)}", str(v), choices))
             lo = f.metadata.get("min")
             if lo is not None and not isinstance(v, bool) and v < lo:
                 raise ConfigError(f"--{_flag(f.name)} = {v} must be >= {lo}")
-        if isinstance(self.scenarios, str):
-            self.scenarios = [self.scenarios]
         if not self.scenarios:
             raise ConfigError("--scenarios needs at least one scenario")
 
@@ -140,9 +145,22 @@ def load_toml(path: Path) -> dict[str, Any]:
     for key, value in data.items():
         if key not in valid:
             raise ConfigError(unknown_choice(f"key in {path}", key, valid))
-        want = {"int": int, "float": (int, float), "bool": bool, "str": str,
-                "list[str]": list}[str(types[key])]
-        if not isinstance(value, want) or (want is int and isinstance(value, bool)):
+        if not _has_type(value, str(types[key])):
             raise ConfigError(f"{path}: {key} = {value!r} has the wrong type "
                               f"(expected {types[key]})")
     return data
+
+
+def _has_type(value: Any, type_name: str) -> bool:
+    """Whether ``value`` fits a TuneConfig field type (bools are not numbers here)."""
+    if type_name == "bool":
+        return isinstance(value, bool)
+    if isinstance(value, bool):
+        return False
+    if type_name == "int":
+        return isinstance(value, int)
+    if type_name == "float":
+        return isinstance(value, (int, float))
+    if type_name == "str":
+        return isinstance(value, str)
+    return isinstance(value, list) and all(isinstance(v, str) for v in value)

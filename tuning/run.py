@@ -70,11 +70,11 @@ def warm_start(cfg: TuneConfig) -> np.ndarray | None:
 
 def tune(cfg: TuneConfig) -> RunResult:
     """Run (or resume) the study of ``cfg``; write the outputs; return the result."""
+    z0 = warm_start(cfg)  # a bad --warm-start fails before anything is written
     run_dir = Path(cfg.out)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.toml").write_text(cfg.to_toml())
     objective = make_objective(cfg)
-    z0 = warm_start(cfg)
     study = open_study(cfg, run_dir)
     bar = None
     t0 = time.perf_counter()
@@ -110,6 +110,10 @@ def tune(cfg: TuneConfig) -> RunResult:
     plot_convergence(run_dir / "convergence.png", hist, cfg)
     if cfg.optimizer == "nsga2":
         write_pareto(run_dir, hist)
+    from pneuma_gym.rollout import simulate
+
+    simulate(best_gains, scenario=cfg.scenarios[0], plant=cfg.plant, seed=cfg.seed,
+             solver=objective.solver).plot(run_dir / "best_rollout")
     return RunResult(run_dir, best_gains, best.cost, len(hist), wall, hist)
 
 

@@ -15,6 +15,9 @@ kept exactly once.
 
 from __future__ import annotations
 
+import datetime
+import os
+import socket
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,19 +60,80 @@ def open_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study:
 
         run_dir.mkdir(parents=True, exist_ok=True)
         storage = JournalStorage(JournalFileBackend(str(run_dir / "study.journal")))
-    sampler = _sampler(cfg)
+    sampler = _sampler(cfg, _count_trials(cfg, storage))
     kw = {"directions": ["minimize", "minimize"]} if cfg.optimizer == "nsga2" else {
         "direction": "minimize"}
     return optuna.create_study(study_name=cfg.name, storage=storage, load_if_exists=True,
                                sampler=sampler, **kw)
 
 
-def _sampler(cfg: TuneConfig) -> optuna.samplers.BaseSampler:
+class TrialSeededRandomSampler(optuna.samplers.RandomSampler):
+    """Uniform sampling whose draws depend only on (seed, trial number).
+
+    Trial numbers are handed out by the storage, so workers sharing a study never draw
+    the same point, and a resumed or re-run study draws exactly the same points.
+    """
+
+    def __init__(self, seed: int) -> None:
+        super().__init__(seed=seed)
+        self.base_seed = seed
+
+    def sample_independent(self, study, trial, param_name, param_distribution):
+        rng = np.random.default_rng([self.base_seed, trial.number,
+                                     sum(map(ord, param_name))])
+        lo, hi = param_distribution.low, param_distribution.high
+        return float(lo + (hi - lo) * rng.random())
+
+
+def _sampler(cfg: TuneConfig, n_existing: int = 0) -> optuna.samplers.BaseSampler:
+    """The optuna sampler of ``cfg``.
+
+    TPE and NSGA-II are seeded with (seed, worker, trials already in the study): a fresh
+    single-process study is reproducible, a resumed one continues reproducibly from its
+    history, and workers started with different ``--worker`` numbers explore differently.
+    """
+    seed = int(np.random.SeedSequence([cfg.seed, cfg.worker, n_existing]).generate_state(1)[0])
     if cfg.optimizer == "tpe":
-        return optuna.samplers.TPESampler(seed=cfg.seed, multivariate=True)
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True)
     if cfg.optimizer == "nsga2":
-        return optuna.samplers.NSGAIISampler(seed=cfg.seed, population_size=max(cfg.batch, 4))
-    return optuna.samplers.RandomSampler(seed=cfg.seed)
+        return optuna.samplers.NSGAIISampler(seed=seed, population_size=max(cfg.batch, 4))
+    return TrialSeededRandomSampler(cfg.seed)
+
+
+def fail_stale_trials(study: optuna.Study, stale_after_s: float = 3600.0) -> int:
+    """Mark RUNNING trials of dead workers FAIL; returns how many.
+
+    A trial is stale when the process that asked it ran on this host and no longer exists,
+    or when it has been running for longer than ``stale_after_s`` (a worker elsewhere that
+    died). The journal storage has no heartbeat, so this is done by the workers themselves;
+    it only tidies the study (RUNNING trials never count against the budget).
+    """
+    host = socket.gethostname()
+    now = datetime.datetime.now()
+    n = 0
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        pid, where = t.user_attrs.get("pid"), t.user_attrs.get("host")
+        dead = False
+        if where == host and isinstance(pid, int) and pid != os.getpid():
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                dead = True
+            except PermissionError:
+                dead = False
+        old = t.datetime_start is not None and (now - t.datetime_start).total_seconds() > \
+            stale_after_s
+        if dead or old:
+            study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+            n += 1
+    return n
+
+
+def _count_trials(cfg: TuneConfig, storage) -> int:
+    try:
+        return len(optuna.load_study(study_name=cfg.name, storage=storage).trials)
+    except KeyError:
+        return 0
 
 
 def records(study: optuna.Study, size: int) -> list[Record]:
@@ -97,6 +161,17 @@ def _values(cfg: TuneConfig, res: BatchResult, i: int) -> list[float] | float:
 def _attrs(res: BatchResult, i: int) -> dict[str, object]:
     return {"cost": float(res.cost[i]), "failed": bool(res.failed[i]),
             "parts": {k: float(v[i]) for k, v in res.parts.items()}}
+
+
+def _record_attrs(rec: Record) -> dict[str, object]:
+    return {"cost": rec.cost, "failed": rec.failed, "parts": dict(rec.parts)}
+
+
+def _record_values(cfg: TuneConfig, rec: Record) -> list[float] | float:
+    if cfg.optimizer != "nsga2":
+        return rec.cost
+    pen = rec.cost if rec.failed else 0.0
+    return [rec.parts["tracking_mm"] + pen, rec.parts["sync_mm"] + pen]
 
 
 class Search:
@@ -167,22 +242,38 @@ class Search:
         return np.zeros(self.size) if self.z0 is None else self.z0
 
     def _optuna(self) -> None:
+        """Ask, evaluate and tell batches until the study holds ``budget`` finished trials.
+
+        Workers sharing a study each stop when the finished trials reach the budget; a
+        worker's batch that was already running then still completes, so a shared study
+        may end up to one batch per additional worker above the budget (trials in flight
+        are not reserved: a killed worker's RUNNING trials would otherwise block it).
+        """
         dist = _distributions(self.size)
+        fail_stale_trials(self.study)
         if self.z0 is not None and not self.study.trials:
             self.study.enqueue_trial({f"z{i}": float(v) for i, v in enumerate(self.z0)})
-        while self.n_complete() < self.cfg.budget:
-            n = min(self.cfg.batch, self.cfg.budget - self.n_complete())
-            trials = [self.study.ask(dist) for _ in range(n)]
+        while (room := self.cfg.budget - self.n_complete()) > 0:
+            trials = [self.study.ask(dist) for _ in range(min(self.cfg.batch, room))]
+            for t in trials:
+                t.set_user_attr("pid", os.getpid())
+                t.set_user_attr("host", socket.gethostname())
             z = np.array([[t.params[f"z{i}"] for i in range(self.size)] for t in trials])
-            res = self.objective(z)
+            new = [i for i in range(len(z)) if _key(z[i]) not in self._cache]
+            res = self.objective(z[new]) if new else None
             for i, t in enumerate(trials):
-                for k, v in _attrs(res, i).items():
+                if i in new:
+                    j = new.index(i)
+                    rec = Record(t.number, z[i], float(res.cost[j]),
+                                 {k: float(v[j]) for k, v in res.parts.items()},
+                                 bool(res.failed[j]))
+                    self._cache[_key(z[i])] = rec
+                else:  # the sampler proposed a known point: reuse its result
+                    rec = self._cache[_key(z[i])]
+                for k, v in _record_attrs(rec).items():
                     t.set_user_attr(k, v)
-                self.study.tell(t, _values(self.cfg, res, i))
-                self._cache[_key(z[i])] = Record(t.number, z[i], float(res.cost[i]),
-                                                 {k: float(v[i]) for k, v in
-                                                  res.parts.items()}, bool(res.failed[i]))
-            self.on_batch(n, self.best())
+                self.study.tell(t, _record_values(self.cfg, rec))
+            self.on_batch(len(trials), self.best())
 
     def _cmaes(self) -> None:
         import cma

@@ -1,0 +1,349 @@
+"""Several processes on one study, killed workers, resumption, and Dask evaluation."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pytest
+from optuna.storages import JournalStorage
+from optuna.storages.journal import JournalFileBackend
+
+import tuning.objective
+import tuning.search
+from tuning.config import TuneConfig
+from tuning.run import make_objective, tune
+from tuning.search import Search, open_study
+
+PNEUMA_TUNE = Path(sys.executable).with_name("pneuma-tune")
+COMPLETE = optuna.trial.TrialState.COMPLETE
+STUDY = "shared"
+BUDGET = 60
+
+Snapshot = dict[int, tuple[tuple[float, ...], float]]
+
+
+def _short_scenario(folder: Path, duration_s: float = 2.0) -> Path:
+    path = folder / "heave-short.toml"
+    path.write_text(f'type = "named"\nscenario = "paper-heave"\nduration_s = {duration_s}\n')
+    return path
+
+
+def _snapshot(journal: Path) -> Snapshot:
+    """number -> (params, value) of the complete trials, read as a third process would."""
+    if not journal.exists():
+        return {}
+    storage = JournalStorage(JournalFileBackend(str(journal)))
+    try:
+        study = optuna.load_study(study_name=STUDY, storage=storage)
+    except KeyError:  # study not created yet
+        return {}
+    return {t.number: (tuple(t.params[k] for k in sorted(t.params)), float(t.value))
+            for t in study.get_trials(deepcopy=False, states=(COMPLETE,))}
+
+
+def _trials(journal: Path) -> list[optuna.trial.FrozenTrial]:
+    storage = JournalStorage(JournalFileBackend(str(journal)))
+    return optuna.load_study(study_name=STUDY, storage=storage).get_trials(deepcopy=False)
+
+
+def _wait_for(journal: Path, n: int, procs: list[subprocess.Popen], timeout: float) -> Snapshot:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        snap = _snapshot(journal)
+        if len(snap) >= n:
+            return snap
+        if all(p.poll() is not None for p in procs):
+            break
+        time.sleep(0.05)
+    raise AssertionError(f"the study never held {n} complete trials "
+                         f"(has {len(_snapshot(journal))}; "
+                         f"return codes {[p.poll() for p in procs]})")
+
+
+def _state(pid: int) -> str:
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+
+
+def _sigkill_mid_evaluation(p: subprocess.Popen, journal: Path) -> None:
+    """SIGKILL ``p`` while it evaluates a batch (its trials RUNNING, carrying its pid).
+
+    Two windows are avoided on purpose (each is covered elsewhere or reported):
+    * inside a journal write: ``study.journal.lock`` stays behind and every other process
+      waits optuna's 30 s grace period before breaking it (the study survives);
+    * between ``study.ask()`` and ``set_user_attr("pid"/"host")``: see
+      ``test_a_trial_orphaned_before_it_got_its_pid_does_not_block_the_study``.
+    So: stop the worker, check, kill; otherwise let it continue and try again.
+    """
+    lock = journal.with_name(journal.name + ".lock")
+    for _ in range(2000):
+        os.kill(p.pid, signal.SIGSTOP)
+        while _state(p.pid) != "T":
+            time.sleep(0.001)
+        if not lock.exists():
+            running = [t for t in _trials(journal)
+                       if t.state == optuna.trial.TrialState.RUNNING]
+            mine = [t for t in running if t.user_attrs.get("pid") == p.pid]
+            if mine and all("pid" in t.user_attrs and "host" in t.user_attrs
+                            for t in running):
+                os.kill(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+                return
+        os.kill(p.pid, signal.SIGCONT)
+        time.sleep(0.002)
+    raise AssertionError("never found a moment to kill the worker")
+
+
+@dataclasses.dataclass
+class KilledStudy:
+    before_first_kill: Snapshot
+    before_second_kill: Snapshot
+    final: Snapshot
+    final_states: dict[str, int]
+    complete_numbers: list[int]
+    failed_pids: set[object]
+    killed_pids: set[int]
+    resume_rc: int
+    resume_out: str
+
+
+@pytest.fixture(scope="module")
+def killed_study(tmp_path_factory: pytest.TempPathFactory) -> Iterator[KilledStudy]:
+    """Two workers on one journal study; SIGKILL one mid-run, later the other; resume."""
+    folder = tmp_path_factory.mktemp("killed")
+    out = folder / "run"
+    journal = out / "study.journal"
+    cmd = [str(PNEUMA_TUNE), "run", "--optimizer", "random", "--batch", "2",
+           "--budget", str(BUDGET), "--fast", "--no-progress", "--workers", "1",
+           "--scenarios", "paper-single-0.5", "--study-name", STUDY, "--out", str(out)]
+    procs: list[subprocess.Popen] = []
+
+    def start() -> subprocess.Popen:
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             cwd=folder, start_new_session=True)
+        procs.append(p)
+        return p
+
+    try:
+        a, b = start(), start()
+        first = _wait_for(journal, 6, [a, b], timeout=60)
+        assert a.poll() is None and b.poll() is None, "a worker ended before the kill"
+        _sigkill_mid_evaluation(a, journal)
+        assert a.returncode == -signal.SIGKILL
+        first = _snapshot(journal)  # everything complete when worker a died
+        second = _wait_for(journal, len(first) + 12, [b], timeout=60)
+        assert b.poll() is None, "worker b finished before the second kill"
+        _sigkill_mid_evaluation(b, journal)
+        assert b.returncode == -signal.SIGKILL
+        second = _snapshot(journal)
+        assert len(second) < BUDGET
+        c = start()
+        out_c, _ = c.communicate(timeout=120)
+        trials = _trials(journal)
+        states = {st.name: sum(t.state == st for t in trials)
+                  for st in optuna.trial.TrialState}
+        failed = {t.user_attrs.get("pid") for t in trials
+                  if t.state == optuna.trial.TrialState.FAIL}
+        numbers = [t.number for t in trials if t.state == COMPLETE]
+        yield KilledStudy(first, second, _snapshot(journal), states, numbers, failed,
+                          {a.pid, b.pid}, c.returncode, out_c)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=10)
+            if p.stdout is not None:
+                p.stdout.close()
+
+
+@pytest.mark.slow
+def test_resumed_run_completes_the_budget(killed_study: KilledStudy) -> None:
+    assert killed_study.resume_rc == 0, killed_study.resume_out
+    assert f"{BUDGET} evaluations in the study" in killed_study.resume_out
+    assert len(killed_study.final) == BUDGET
+
+
+@pytest.mark.slow
+def test_no_completed_trial_is_lost_or_changed(killed_study: KilledStudy) -> None:
+    final = killed_study.final
+    for snap in (killed_study.before_first_kill, killed_study.before_second_kill):
+        assert snap, "nothing was complete before a kill"
+        assert set(snap) <= set(final)
+        for number, (params, value) in snap.items():
+            assert final[number] == (params, value)
+    assert set(killed_study.before_first_kill) <= set(killed_study.before_second_kill)
+    numbers = killed_study.complete_numbers
+    assert len(numbers) == len(set(numbers)) == len(final)
+    assert all(np.isfinite(v) for _, v in final.values())
+
+
+@pytest.mark.slow
+def test_each_finished_trial_is_kept_once(killed_study: KilledStudy) -> None:
+    params = [p for p, _ in killed_study.final.values()]
+    assert len(set(params)) == len(params), (
+        f"{len(params) - len(set(params))} duplicate parameter vectors")
+
+
+@pytest.mark.slow
+def test_the_killed_workers_trials_are_failed_not_left_running(
+        killed_study: KilledStudy) -> None:
+    states = killed_study.final_states
+    assert states["RUNNING"] == 0 and states["WAITING"] == 0, states
+    assert states["COMPLETE"] == BUDGET
+    # what was in flight when the workers died was failed, and only that
+    assert states["FAIL"] >= 2
+    assert killed_study.failed_pids == killed_study.killed_pids
+
+
+@pytest.mark.slow
+def test_two_workers_sharing_a_study_complete_the_budget(tmp_path: Path) -> None:
+    budget = 60
+    out = tmp_path / "run"
+    cmd = [str(PNEUMA_TUNE), "run", "--optimizer", "random", "--batch", "2",
+           "--budget", str(budget), "--fast", "--no-progress", "--workers", "1",
+           "--scenarios", str(_short_scenario(tmp_path)), "--study-name", STUDY,
+           "--out", str(out)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True, cwd=tmp_path) for _ in range(2)]
+    try:
+        outs = [p.communicate(timeout=120)[0] for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=10)
+    assert [p.returncode for p in procs] == [0, 0], outs
+    trials = _trials(out / "study.journal")
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+    # exactly the budget is not guaranteed (see the bounded-overshoot test): overshoot is bounded
+    # by one batch of the other worker
+    assert budget <= len(trials) <= budget + 2
+    params = {tuple(sorted(t.params.items())) for t in trials}
+    assert len(params) == len(trials)
+    assert len({t.user_attrs["pid"] for t in trials}) == 2  # both workers evaluated
+
+
+class _StillEvaluatingError(Exception):
+    pass
+
+
+class _Evaluating:
+    """An objective that never returns: its worker stays in the middle of a batch."""
+
+    def __init__(self, objective: tuning.objective.Objective) -> None:
+        self.gain_layout = objective.gain_layout
+
+    def __call__(self, z: np.ndarray) -> tuning.objective.BatchResult:
+        raise _StillEvaluatingError
+
+
+def test_a_worker_does_not_wait_for_trials_in_flight_and_overshoot_is_bounded(
+        tmp_path: Path) -> None:
+    """Worker B asks its batch between worker A's count of the study and A's asks and never
+    finishes (as if killed). A completes the budget by itself (RUNNING trials are not
+    reserved), and the study can exceed the budget by at most B's batch (README)."""
+    cfg = TuneConfig(optimizer="random", budget=2, batch=2, fast=True, progress=False,
+                     warm_start="none", scenarios=[str(_short_scenario(tmp_path, 0.5))],
+                     study_name=STUDY, out=str(tmp_path / "run"))
+    run_dir = Path(cfg.out)
+    worker_b = Search(cfg, _Evaluating(make_objective(cfg)), open_study(cfg, run_dir), None)
+    with pytest.raises(_StillEvaluatingError):
+        worker_b.run()  # B asks its batch and never finishes it
+    worker_a = Search(cfg, make_objective(cfg), open_study(cfg, run_dir), None)
+    worker_a.run()
+    trials = _trials(run_dir / "study.journal")
+    states = [t.state for t in trials]
+    complete = states.count(optuna.trial.TrialState.COMPLETE)
+    running = states.count(optuna.trial.TrialState.RUNNING)
+    assert running == cfg.batch  # B's batch, still in flight
+    assert complete == cfg.budget
+    assert complete + running <= cfg.budget + cfg.batch
+
+
+def _orphan(cfg: TuneConfig, **attrs: object) -> int:
+    """A RUNNING trial left by a worker that died (asked from another study handle)."""
+    study = open_study(cfg, Path(cfg.out))
+    trial = study.ask(tuning.search._distributions(4))
+    for k, v in attrs.items():
+        trial.set_user_attr(k, v)
+    return trial.number
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen(["true"])
+    p.wait()
+    return p.pid
+
+
+def _orphan_cfg(tmp_path: Path) -> TuneConfig:
+    return TuneConfig(optimizer="random", budget=4, batch=2, fast=True, progress=False,
+                      scenarios=[str(_short_scenario(tmp_path, 0.5))], study_name=STUDY,
+                      out=str(tmp_path / "run"))
+
+
+def test_a_dead_workers_running_trial_is_failed(tmp_path: Path) -> None:
+    cfg = _orphan_cfg(tmp_path)
+    number = _orphan(cfg, pid=_dead_pid(), host=socket.gethostname())
+    res = tune(cfg)
+    assert res.n_evaluations == cfg.budget
+    trials = _trials(Path(cfg.out) / "study.journal")
+    assert trials[number].state == optuna.trial.TrialState.FAIL
+    assert sum(t.state == optuna.trial.TrialState.COMPLETE for t in trials) == cfg.budget
+
+
+@pytest.mark.slow
+def test_a_trial_orphaned_before_it_got_its_pid_does_not_block_the_study(
+        tmp_path: Path) -> None:
+    cfg = _orphan_cfg(tmp_path)
+    _orphan(cfg)  # killed right after ask(): no pid, no host
+    res = tune(cfg)
+    assert res.n_evaluations == cfg.budget
+
+
+# ----------------------------------------------------------------------------------- Dask
+
+
+@pytest.fixture(scope="module")
+def dask_cluster() -> Iterator[str]:
+    from distributed import LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           host="127.0.0.1", dashboard_address=None)
+    try:
+        yield cluster.scheduler_address
+    finally:
+        cluster.close()
+
+
+@pytest.mark.slow
+def test_dask_cluster_gives_the_local_result(tmp_path: Path, dask_cluster: str,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = TuneConfig(optimizer="cmaes", budget=24, batch=8, seed=2, fast=True,
+                     progress=False, scenarios=[str(_short_scenario(tmp_path))],
+                     out=str(tmp_path / "local"))
+    local = tune(cfg)
+
+    def no_local_evaluation(*args: object, **kwargs: object) -> None:
+        raise AssertionError("evaluated in the driver process, not on the cluster")
+
+    # the workers import their own tuning.objective; the driver must not evaluate
+    monkeypatch.setattr(tuning.objective, "evaluate", no_local_evaluation)
+    remote = tune(dataclasses.replace(cfg, out=str(tmp_path / "dask"),
+                                      dask_scheduler=dask_cluster))
+    assert remote.n_evaluations == local.n_evaluations == 24
+    assert [r.cost for r in remote.history] == [r.cost for r in local.history]
+    for a, b in zip(remote.history, local.history, strict=True):
+        np.testing.assert_array_equal(a.z, b.z)
+        assert a.parts == b.parts and a.failed == b.failed
+    assert remote.best == local.best
+    assert (tmp_path / "dask" / "history.csv").read_text() == \
+        (tmp_path / "local" / "history.csv").read_text()
