@@ -77,8 +77,13 @@ class TrialSeededRandomSampler(optuna.samplers.RandomSampler):
     def __init__(self, seed: int) -> None:
         super().__init__(seed=seed)
         self.base_seed = seed
+        #: normalised gains that trial 0 takes (the warm start): exactly one trial gets
+        #: them however many workers start at once
+        self.warm_start: np.ndarray | None = None
 
     def sample_independent(self, study, trial, param_name, param_distribution):
+        if trial.number == 0 and self.warm_start is not None:
+            return float(self.warm_start[int(param_name[1:])])
         rng = np.random.default_rng([self.base_seed, trial.number,
                                      sum(map(ord, param_name))])
         lo, hi = param_distribution.low, param_distribution.high
@@ -251,8 +256,13 @@ class Search:
         """
         dist = _distributions(self.size)
         fail_stale_trials(self.study)
-        if self.z0 is not None and not self.study.trials:
-            self.study.enqueue_trial({f"z{i}": float(v) for i, v in enumerate(self.z0)})
+        if isinstance(self.study.sampler, TrialSeededRandomSampler):
+            self.study.sampler.warm_start = self.z0
+        elif self.z0 is not None and not self.study.trials:
+            # two workers starting on an empty study at the same instant may both enqueue
+            # it; skip_if_exists narrows that to simultaneous starts
+            self.study.enqueue_trial({f"z{i}": float(v) for i, v in enumerate(self.z0)},
+                                     skip_if_exists=True)
         while (room := self.cfg.budget - self.n_complete()) > 0:
             trials = [self.study.ask(dist) for _ in range(min(self.cfg.batch, room))]
             for t in trials:
