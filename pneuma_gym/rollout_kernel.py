@@ -20,7 +20,7 @@ R_DEMAND = L.N_REC
 N_REC_CL = L.N_REC + 3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _at_stop(mode) -> bool:
     for c in range(3):  # noqa: SIM110 (numba compiles no generator any())
         if mode[c] == L.MODE_UPPER_STOP or mode[c] == L.MODE_LOWER_STOP:
@@ -28,7 +28,7 @@ def _at_stop(mode) -> bool:
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
                 physics_dt, substeps, method, record_every, rec, acc, impact, cs) -> int:
     """Run one platform in closed loop over the demand (N, 3), m.
@@ -73,7 +73,7 @@ def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
     return -1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def closed_loop_batch(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seeds,
                       physics_dt, substeps, method, acc, impact, fail):
     """J independent rollouts of the same demand, no recording, in parallel.
@@ -91,7 +91,7 @@ def closed_loop_batch(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, 
                               acc[j], impact[j], cs)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def closed_loop_batch_continue(demand, lengths, feedforward, cfg, cp, gp, mass, coupled, y,
                                mode, seeds, physics_dt, substeps, method, acc, impact, cs,
                                fail):

@@ -27,13 +27,13 @@ from pneuma_gym.plant import layout as L
 from pneuma_gym.plant.valve import edge_opening, signed_flow
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _weighted(q: float, alpha_in: float, alpha_out: float) -> float:
     """Signed mass flow into a chamber times its charging/discharging exponent."""
     return alpha_in * q if q > 0.0 else alpha_out * q
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def applied_force(y, c: int, cp) -> float:
     """Force on leg ``c`` (N, + up) from pressures, weight and viscous friction.
 
@@ -49,19 +49,19 @@ def applied_force(y, c: int, cp) -> float:
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def is_held(m: int) -> bool:
     """True for the modes in which a leg does not move (stuck or on a stop)."""
     return m == L.MODE_STUCK or m == L.MODE_UPPER_STOP or m == L.MODE_LOWER_STOP
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def any_held(mode) -> bool:
     """True when at least one leg is held (constraint forces are then needed)."""
     return is_held(mode[0]) or is_held(mode[1]) or is_held(mode[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def friction_magnitude(v: float, cp, c: int) -> float:
     """Coulomb + Stribeck friction magnitude (N): F_c + (F_s - F_c) exp(-(v/v_s)^2)."""
     z = v / cp[c, L.C_STRIBECK_V]
@@ -69,7 +69,7 @@ def friction_magnitude(v: float, cp, c: int) -> float:
     return fc + (cp[c, L.C_STATIC] - fc) * math.exp(-z * z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def leg_force(y, mode, c: int, cp) -> float:
     """Force on leg ``c`` (N) except the constraint force: applied force plus sliding
     friction, whose direction is that of the mode (frozen within a step, so the
@@ -83,7 +83,7 @@ def leg_force(y, mode, c: int, cp) -> float:
     return f
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def solve_accelerations(force, mode, mass, coupled: bool, acc, lam, work) -> None:
     """Solve M a = F + lambda with a_i = 0 on held legs and lambda_i = 0 on sliding ones.
 
@@ -132,7 +132,7 @@ def solve_accelerations(force, mode, mass, coupled: bool, acc, lam, work) -> Non
             lam[i] = s - force[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def rhs(y, mode, u, cp, gp, mass, coupled: bool, dydt, force, acc, lam, work) -> None:
     """Time derivative of the packed state ``y`` (N_STATE,) for valve commands ``u`` (3,).
 
@@ -198,7 +198,7 @@ EVENT_LOWER_STOP = 3    # a sliding leg reaches -stroke/2
 EVENT_RELEASE = 4       # a held leg's constraint force reaches its limit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def constraint_forces(y, mode, cp, mass, coupled: bool, force, acc, lam, work) -> None:
     """Constraint forces ``lam`` (3,) N of the held legs at state ``y`` (modes frozen)."""
     if not coupled:  # diagonal mass matrix: a held leg's constraint balances its own forces
@@ -210,7 +210,7 @@ def constraint_forces(y, mode, cp, mass, coupled: bool, force, acc, lam, work) -
     solve_accelerations(force, mode, mass, coupled, acc, lam, work)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _release_excess(m: int, lam: float, fs: float) -> float:
     """How far a held leg's constraint force is beyond what holds it (> 0: released)."""
     if m == L.MODE_STUCK:
@@ -220,7 +220,7 @@ def _release_excess(m: int, lam: float, fs: float) -> float:
     return -lam  # lower stop: can only push up
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def find_event(y0, y1, mode, lam0, lam1, cp):
     """Earliest mode event in a step from ``y0`` to ``y1``, located by linear interpolation.
 
@@ -262,7 +262,7 @@ def find_event(y0, y1, mode, lam0, lam1, cp):
     return theta, leg, kind
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _event_function(y, f, c: int, kind: int, m: int, lam: float, cp):
     """Value and time derivative of the function whose zero is the event (see
     :func:`refine_event`); ``f`` is the state derivative at ``y``."""
@@ -286,7 +286,7 @@ def _event_function(y, f, c: int, kind: int, m: int, lam: float, cp):
     return -lam, -dlam
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def refine_event(theta: float, leg: int, kind: int, mode, y0, f0, lam0, y1, f1, lam1,
                  dt: float, cp) -> float:
     """Refine a linearly located event time with a cubic Hermite model of the event
@@ -319,7 +319,7 @@ def refine_event(theta: float, leg: int, kind: int, mode, y0, f0, lam0, y1, f1, 
     return th
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def settle_held_leg(leg: int, y, mode, cp, mass, coupled: bool, force, acc, lam,
                     work) -> None:
     """Give a leg at rest the mode its forces allow: held by its stop or by static
@@ -343,7 +343,7 @@ def settle_held_leg(leg: int, y, mode, cp, mass, coupled: bool, force, acc, lam,
         mode[leg] = L.MODE_SLIDING_DOWN
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def apply_event(y, mode, leg: int, kind: int, cp, mass, coupled: bool, force, acc, lam,
                 work, impact) -> None:
     """Switch the mode of ``leg`` at a located event (in place).
@@ -371,7 +371,7 @@ def apply_event(y, mode, leg: int, kind: int, cp, mass, coupled: bool, force, ac
     settle_held_leg(leg, y, mode, cp, mass, coupled, force, acc, lam, work)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def update_modes(y, mode, cp, mass, coupled: bool, force, acc, lam, work, impact) -> None:
     """Apply end stops and static friction after a physics step (in place).
 

@@ -79,7 +79,7 @@ class Solver:
         return METHODS[self.method]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def make_workspace():
     """Scratch for :func:`advance_tick`: stages (7, N_STATE), small (7, 3), work (3, 4) and
     the spool transition cache; callable from Python and from compiled code."""
@@ -95,7 +95,7 @@ _RK_B = np.array([[1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0], [0.5, 0.5, 0.0, 
 _RK_STAGES = np.array([4, 2, 3])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int, stages, small,
             work, spool_cache) -> None:
     """One explicit Runge-Kutta step of length ``dt`` (s) with modes frozen, in place.
@@ -137,7 +137,7 @@ def rk_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int, sta
 STRIBECK_REFINE = 2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int,
                  stages, small, work, impact, spool_cache) -> None:
     """Advance ``y`` by one physics step ``dt`` (s) in place.
@@ -163,7 +163,7 @@ def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int
 MAX_EVENTS_PER_STEP = 8
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def event_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int,
                stages, small, work, impact, spool_cache) -> None:
     """Advance ``y`` by ``dt`` (s) in place, locating mode events.
@@ -212,7 +212,7 @@ def event_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int,
     update_modes(y, mode, cp, mass, coupled, force, acc, lam, work, impact)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def check_state(y, cp, gp) -> int:
     """Status code (layout.STATUS_*) of a state: finite, pressures and positions in bounds."""
     p_max = 10.0 * gp[L.G_P_SUPPLY]
@@ -231,7 +231,7 @@ def check_state(y, cp, gp) -> int:
     return L.STATUS_OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_tick(y, mode, u, cp, gp, mass, coupled: bool, dt: float, substeps: int,
                  method: int, stages, small, work, impact, spool_cache) -> int:
     """One control tick: ``substeps`` physics steps with commands ``u`` (3,) held.

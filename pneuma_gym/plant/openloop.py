@@ -35,7 +35,7 @@ _STATUS_TEXT = {
 }
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
              record_every, rec, impact) -> int:
     """Simulate one platform; returns the failing tick or -1. ``y``/``mode`` in/out."""
@@ -54,7 +54,7 @@ def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, metho
     return -1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def _run_batch(commands, cp, gp, mass, coupled, y, mode, seeds, dt, substeps, method,
                record_every, rec, impact, fail):
     for b in prange(commands.shape[0]):

@@ -23,7 +23,7 @@ SLOT_SIZE = 1 + 3 * 4 * 4
 CACHE_SIZE = 2 * SLOT_SIZE
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def make_cache():
     """An empty spool transition cache (CACHE_SIZE,)."""
     cache = np.zeros(CACHE_SIZE)
@@ -32,7 +32,7 @@ def make_cache():
     return cache
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def transition(omega: float, zeta: float, tau: float):
     """Phi(tau) of z'' + 2 zeta omega z' + omega^2 z = 0: (p11, p12, p21, p22)."""
     if tau == 0.0:
@@ -58,7 +58,7 @@ def transition(omega: float, zeta: float, tau: float):
             (r1 * e1 - r2 * e2) / d)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def coefficients(cache, cp, h: float, stage_times) -> int:
     """Offset in ``cache`` of the transition matrices for step length ``h`` (s).
 
@@ -84,7 +84,7 @@ def coefficients(cache, cp, h: float, stage_times) -> int:
     return off
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def set_exact(dst, y0, u, cache, off: int, j: int) -> None:
     """Write into ``dst`` the spool states at stage ``j`` from the step start ``y0``."""
     for c in range(3):

@@ -44,7 +44,7 @@ def iso6358_phi(r: float, b: float) -> float:
     return math.sqrt(max(0.0, 1.0 - z * z))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def sanville_flow(p_up: float, p_dn: float, area: float, gp) -> float:
     """Sanville mass flow (kg/s) from p_up to p_dn (Pa, p_up >= p_dn) through ``area`` (m^2).
 
@@ -61,7 +61,7 @@ def sanville_flow(p_up: float, p_dn: float, area: float, gp) -> float:
     return base * gp[L.G_LAMINAR_SLOPE] * (1.0 - r)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def iso6358_flow(p_up: float, p_dn: float, conductance: float, gp) -> float:
     """ISO 6358 mass flow (kg/s): m = C rho_ANR p_up sqrt(T_ANR/T) phi(r).
 
@@ -80,7 +80,7 @@ def iso6358_flow(p_up: float, p_dn: float, conductance: float, gp) -> float:
     return base * gp[L.G_ISO_LAMINAR_SLOPE] * (1.0 - r)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def signed_flow(p_a: float, p_b: float, area: float, gp) -> float:
     """Mass flow (kg/s) from port a to port b, negative when it runs b -> a.
 
@@ -98,7 +98,7 @@ def signed_flow(p_a: float, p_b: float, area: float, gp) -> float:
     return sign * iso6358_flow(up, dn, area * gp[L.G_ISO_C_PER_AREA], gp)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def edge_opening(s: float, underlap: float) -> float:
     """Open fraction (0..1) of one metering edge at signed spool position ``s``.
 
