@@ -196,3 +196,22 @@ def test_native_vector_env_is_thread_independent() -> None:
             numba.set_num_threads(old)
 
     np.testing.assert_array_equal(run(1), run(2))
+
+
+def test_human_render_draws_without_a_display() -> None:
+    """'human' shows the same 3-D view in a matplotlib window (headless here: Agg)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    env = gym.make("PneumaGym/GainScheduling-v0", scenario=SHORT, render_mode="human")
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # Agg is non-interactive
+        env.step(np.zeros(4, dtype=np.float32))  # steps render in human mode
+        assert env.render() is None
+    renderer = env.unwrapped._renderer
+    assert renderer is not None and renderer._window is not None
+    img = renderer._window[1].get_array()
+    assert img.shape[2] == 3 and np.asarray(img).std() > 5
+    env.close()
+    assert env.unwrapped._renderer is None
