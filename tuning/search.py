@@ -45,6 +45,12 @@ class Record:
     parts: dict[str, float]
     failed: bool
 
+    @classmethod
+    def from_batch(cls, number: int, z: np.ndarray, res: BatchResult, i: int) -> Record:
+        """Candidate ``i`` of a batch result."""
+        return cls(number, np.array(z, dtype=float), float(res.cost[i]),
+                   {k: float(v[i]) for k, v in res.parts.items()}, bool(res.failed[i]))
+
 
 def _key(z: np.ndarray) -> tuple[float, ...]:
     return tuple(np.round(np.asarray(z, dtype=float), 12))
@@ -156,23 +162,14 @@ def _distributions(size: int) -> dict[str, optuna.distributions.FloatDistributio
     return {f"z{i}": optuna.distributions.FloatDistribution(-1.0, 1.0) for i in range(size)}
 
 
-def _values(cfg: TuneConfig, res: BatchResult, i: int) -> list[float] | float:
-    if cfg.optimizer != "nsga2":
-        return float(res.cost[i])
-    pen = float(res.cost[i]) if res.failed[i] else 0.0
-    return [float(res.parts["tracking_mm"][i]) + pen, float(res.parts["sync_mm"][i]) + pen]
-
-
-def _attrs(res: BatchResult, i: int) -> dict[str, object]:
-    return {"cost": float(res.cost[i]), "failed": bool(res.failed[i]),
-            "parts": {k: float(v[i]) for k, v in res.parts.items()}}
-
-
 def _record_attrs(rec: Record) -> dict[str, object]:
+    """What a trial stores besides its objective values."""
     return {"cost": rec.cost, "failed": rec.failed, "parts": dict(rec.parts)}
 
 
 def _record_values(cfg: TuneConfig, rec: Record) -> list[float] | float:
+    """The objective value(s) of a trial: J, or (tracking, sync) for nsga2 (penalised
+    by J when the rollout failed)."""
     if cfg.optimizer != "nsga2":
         return rec.cost
     pen = rec.cost if rec.failed else 0.0
@@ -201,15 +198,14 @@ class Search:
     def _store(self, z: np.ndarray, res: BatchResult) -> None:
         dist = _distributions(self.size)
         for i in range(len(z)):
-            values = _values(self.cfg, res, i)
+            rec = Record.from_batch(-1, z[i], res, i)
+            values = _record_values(self.cfg, rec)
             trial = optuna.trial.create_trial(
                 params={f"z{j}": float(z[i, j]) for j in range(self.size)},
-                distributions=dist, user_attrs=_attrs(res, i),
+                distributions=dist, user_attrs=_record_attrs(rec),
                 **({"values": values} if isinstance(values, list) else {"value": values}))
             self.study.add_trial(trial)
-            self._cache[_key(z[i])] = Record(-1, z[i].copy(), float(res.cost[i]),
-                                             {k: float(v[i]) for k, v in res.parts.items()},
-                                             bool(res.failed[i]))
+            self._cache[_key(z[i])] = rec
 
     def evaluate_cached(self, z: np.ndarray) -> np.ndarray:
         """Costs (B,) of candidates (B, G): from the study where known, else evaluated
@@ -273,10 +269,7 @@ class Search:
             res = self.objective(z[new]) if new else None
             for i, t in enumerate(trials):
                 if i in new:
-                    j = new.index(i)
-                    rec = Record(t.number, z[i], float(res.cost[j]),
-                                 {k: float(v[j]) for k, v in res.parts.items()},
-                                 bool(res.failed[j]))
+                    rec = Record.from_batch(t.number, z[i], res, new.index(i))
                     self._cache[_key(z[i])] = rec
                 else:  # the sampler proposed a known point: reuse its result
                     rec = self._cache[_key(z[i])]
