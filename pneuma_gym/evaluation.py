@@ -115,7 +115,7 @@ def evaluate(
             fail = np.full(m * k, -1, dtype=np.int64)
             closed_loop_batch(demand, np.zeros_like(demand), cfg, cp, gp, mass, coupled, y,
                               mode, seeds, solver.physics_dt, solver.substeps,
-                              solver.method_id, acc, impact, fail)
+                              solver.method_id, solver.max_rate_dt, acc, impact, fail)
             for j in range(m * k):
                 c = cost_from_sums(acc[j], dem.duration_s, demand.shape[0], fail[j] >= 0,
                                    weights)

@@ -186,7 +186,8 @@ def _python_loop(ctrl: Controller, demand: np.ndarray, packed, y, mode, seed, so
         rec[k, R_DEMAND:] = demand[k]
         status = advance_tick(y, mode, u, packed.cyl, packed.glob, packed.mass,
                               packed.coupled, solver.physics_dt, solver.substeps,
-                              solver.method_id, stages, small, work, impact, spool_cache)
+                              solver.method_id, solver.max_rate_dt, stages, small, work,
+                              impact, spool_cache)
         u_prev = u
         if status != L.STATUS_OK:
             return rec[: k + 1], impact, k * 16 + status
@@ -260,8 +261,8 @@ def simulate(
         impact = np.zeros(3)
         fail = closed_loop(demand, np.zeros_like(demand), cfg, packed.cyl, packed.glob,
                            packed.mass, packed.coupled, y, mode, pseed, solver.physics_dt,
-                           solver.substeps, solver.method_id, record_every, rec, acc, impact,
-                           np.zeros(K.N_CS))
+                           solver.substeps, solver.method_id, solver.max_rate_dt,
+                           record_every, rec, acc, impact, np.zeros(K.N_CS))
         if fail >= 0:
             rec = rec[: fail // 16 // record_every + 1]
     elif isinstance(controller, Controller):

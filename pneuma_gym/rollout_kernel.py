@@ -30,7 +30,8 @@ def _at_stop(mode) -> bool:
 
 @njit(cache=True, error_model="numpy")
 def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
-                physics_dt, substeps, method, record_every, rec, acc, impact, cs) -> int:
+                physics_dt, substeps, method, rate_dt, record_every, rec, acc, impact,
+                cs) -> int:
     """Run one platform in closed loop over the demand (N, 3), m.
 
     ``feedforward`` (N, 3) is added to the controller output before saturation (the whole
@@ -65,7 +66,7 @@ def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
             for c in range(3):
                 row[R_DEMAND + c] = demand[k, c]
         status = advance_tick(y, mode, u, cp, gp, mass, coupled, physics_dt, substeps,
-                              method, stages, small, work, impact, spool_cache)
+                              method, rate_dt, stages, small, work, impact, spool_cache)
         for c in range(3):
             u_prev[c] = u[c]
         if status != L.STATUS_OK:
@@ -75,7 +76,7 @@ def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def closed_loop_batch(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seeds,
-                      physics_dt, substeps, method, acc, impact, fail):
+                      physics_dt, substeps, method, rate_dt, acc, impact, fail):
     """J independent rollouts of the same demand, no recording, in parallel.
 
     ``cfg`` (J, N_CFG), ``cp`` (J, 3, N_CYL_PARAMS), ``gp`` (J, N_GLOBAL_PARAMS), ``mass``
@@ -87,13 +88,13 @@ def closed_loop_batch(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, 
     for j in prange(cfg.shape[0]):
         cs = np.zeros(K.N_CS)
         fail[j] = closed_loop(demand, feedforward, cfg[j], cp[j], gp[j], mass[j], coupled[j],
-                              y[j], mode[j], seeds[j], physics_dt, substeps, method, 0, rec,
-                              acc[j], impact[j], cs)
+                              y[j], mode[j], seeds[j], physics_dt, substeps, method, rate_dt,
+                              0, rec, acc[j], impact[j], cs)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def closed_loop_batch_continue(demand, lengths, feedforward, cfg, cp, gp, mass, coupled, y,
-                               mode, seeds, physics_dt, substeps, method, acc, impact, cs,
+                               mode, seeds, physics_dt, substeps, method, rate_dt, acc, impact, cs,
                                fail):
     """J rollouts continued in parallel, each over its own demand ``demand[j, :lengths[j]]``.
 
@@ -110,4 +111,5 @@ def closed_loop_batch_continue(demand, lengths, feedforward, cfg, cp, gp, mass, 
             continue
         fail[j] = closed_loop(demand[j, :n], feedforward[j, :n], cfg[j], cp[j], gp[j],
                               mass[j], coupled[j], y[j], mode[j], seeds[j], physics_dt,
-                              substeps, method, 0, rec, acc[j], impact[j], cs[j])
+                              substeps, method, rate_dt, 0, rec, acc[j], impact[j],
+                              cs[j])

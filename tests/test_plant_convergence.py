@@ -40,23 +40,41 @@ def _varied_commands(n: int = 2000) -> np.ndarray:
 
 @pytest.mark.parametrize("name", list(PLANTS))
 def test_halving_the_step_changes_a_2s_trajectory_by_less_than_1um(name: str) -> None:
+    """Halving means every segment length (Solver.halved): the physics step and the
+    bound on the split segments. The default is also within 1 um of a 16-times finer
+    solver, so the halving is not hiding a slowly converging error."""
     default = Solver()
-    half = Solver(physics_dt=default.physics_dt / 2, method=default.method)
     u = _varied_commands()
     a = simulate_open_loop(u, PLANTS[name], solver=default)
-    b = simulate_open_loop(u, PLANTS[name], solver=half)
+    b = simulate_open_loop(u, PLANTS[name], solver=default.halved())
+    fine = simulate_open_loop(u, PLANTS[name], solver=default.halved(16))
     assert np.ptp(a.x) > 0.04  # a real workout: large strokes, a stop, reversals
     assert np.abs(a.x - b.x).max() < 1e-6  # m
+    assert np.abs(a.x - fine.x).max() < 1e-6  # m
+
+
+def test_splitting_at_fast_local_dynamics_is_what_makes_1ms_accurate() -> None:
+    """Without the splits (max_rate_dt so large that no step is split) the 1 ms step is
+    off a fine reference by several um on paper-rig (near-stick in the Stribeck zone and the
+    stiff air spring near a stop); with them, by well under 1 um."""
+    u = _varied_commands()
+    p = PLANTS["paper-rig"]
+    ref = simulate_open_loop(u, p, solver=Solver().halved(16)).x
+    split = simulate_open_loop(u, p, solver=Solver()).x
+    unsplit = simulate_open_loop(u, p, solver=Solver(max_rate_dt=1e3)).x
+    assert np.abs(split - ref).max() < 0.5e-6
+    assert np.abs(unsplit - ref).max() > 4 * np.abs(split - ref).max()
 
 
 def test_heun_error_decreases_with_the_step() -> None:
-    """Heun (2nd order) at 1, 0.5, 0.25 ms: successive differences shrink, and so does the
-    error against a fine RK4 reference; the halvings gain at least a factor 2 each."""
+    """Heun (2nd order) at 1, 0.5, 0.25 ms (segments halved with the step): successive
+    differences shrink, and so does the error against a fine RK4 reference; the halvings
+    gain at least a factor 2 each."""
     u = _varied_commands()
     p = PLANTS["paper-rig"]
-    ref = simulate_open_loop(u, p, solver=Solver(physics_dt=6.25e-5)).x
-    runs = [simulate_open_loop(u, p, solver=Solver(physics_dt=dt, method="heun")).x
-            for dt in (1e-3, 5e-4, 2.5e-4)]
+    ref = simulate_open_loop(u, p, solver=Solver().halved(16)).x
+    heun = Solver(method="heun")
+    runs = [simulate_open_loop(u, p, solver=heun.halved(f)).x for f in (1, 2, 4)]
     diffs = [np.abs(runs[i + 1] - runs[i]).max() for i in range(2)]
     errors = [np.abs(r - ref).max() for r in runs]
     assert diffs[1] < diffs[0]
@@ -165,7 +183,7 @@ def test_agrees_with_scipy_radau_on_the_same_rhs(name: str) -> None:
     assert np.abs(_channel(ref, L.S_V) - tr.v).max() < 1e-4  # m/s
     assert np.abs(_channel(ref, L.S_SPOOL) - tr.spool).max() < 1e-8
     # the remaining difference is truncation error of the fixed step: it shrinks with it
-    fine = simulate_open_loop(u, p, solver=Solver(physics_dt=Solver().physics_dt / 4))
+    fine = simulate_open_loop(u, p, solver=Solver().halved(4))
     err_p_fine = max(np.abs(_channel(ref, L.S_P_CAP) - fine.p_cap).max(),
                      np.abs(_channel(ref, L.S_P_ROD) - fine.p_rod).max())
     assert err_p_fine < 0.5 * err_p

@@ -80,8 +80,8 @@ def test_closed_valve_keeps_p_v_alpha_constant(alpha: float) -> None:
     p V^a is a constant of motion per chamber while the piston bounces on its air springs.
 
     A 2 kg payload keeps the air-spring oscillation (~10 Hz, 1.3 m/s peak) well resolved
-    by the default step; a bare 0.4 kg piston bounces at ~3.5 m/s and RK4 at 0.5 ms then
-    drifts by ~3e-5 relative over 2 s.
+    by the default step, which conserves p V^a to ~2e-6 relative over 2 s; the drift is
+    truncation error, so it must fall ~16-fold (RK4) when the steps are halved.
     """
     p = preset("ideal").replace(
         valve={"effective_area": 0.0},
@@ -89,14 +89,19 @@ def test_closed_valve_keeps_p_v_alpha_constant(alpha: float) -> None:
         gas={"alpha_volume": alpha},
         branches=[{"payload": 2.0}] * 3,
     )
-    tr = simulate_open_loop(np.zeros((2000, 3)), p, initial=InitialState(pressures=(4e5, 2e5)))
-    assert np.ptp(tr.x) > 0.02  # the piston really moves
-    assert np.all(np.abs(tr.x) < p.cylinder.half_stroke)
-    vd, vu = _volumes(p, tr.x)
-    inv_d = tr.p_cap * vd**alpha
-    inv_u = tr.p_rod * vu**alpha
-    assert np.abs(inv_d / inv_d[0] - 1.0).max() < 1e-6
-    assert np.abs(inv_u / inv_u[0] - 1.0).max() < 1e-6
+    drifts = []
+    for solver in (Solver(), Solver().halved()):
+        tr = simulate_open_loop(np.zeros((2000, 3)), p, solver=solver,
+                                initial=InitialState(pressures=(4e5, 2e5)))
+        assert np.ptp(tr.x) > 0.02  # the piston really moves
+        assert np.all(np.abs(tr.x) < p.cylinder.half_stroke)
+        vd, vu = _volumes(p, tr.x)
+        inv_d = tr.p_cap * vd**alpha
+        inv_u = tr.p_rod * vu**alpha
+        drifts.append(max(np.abs(inv_d / inv_d[0] - 1.0).max(),
+                          np.abs(inv_u / inv_u[0] - 1.0).max()))
+    assert drifts[0] < 5e-6
+    assert drifts[1] < drifts[0] / 10.0
 
 
 # ----------------------------------------------------------------- mass conservation
@@ -277,7 +282,7 @@ def test_commands_outside_range_saturate() -> None:
     ("plant", "solver"),
     [
         (preset("ideal").replace(sensors={"position_rate": 50.0}),
-         Solver(control_period=0.02, physics_dt=0.02)),
+         Solver(control_period=0.02, physics_dt=0.02, max_rate_dt=1e3)),
         (preset("ideal").replace(cylinder={"dead_volume_cap": 1e-8, "dead_volume_rod": 1e-8}),
          Solver()),
     ],

@@ -161,9 +161,10 @@ def test_paper_heave_hand_tuned_settles_below_1mm(heave, controller: str) -> Non
 
 
 def _coarse():
-    """A 20 ms explicit step (one RK4 step per tick): the plant diverges within 0.1 s."""
+    """A 20 ms explicit step (one RK4 step per tick, never split): the plant diverges
+    within 0.1 s."""
     plant = preset("ideal").replace(sensors={"position_rate": 50.0})
-    return dict(plant=plant, solver=Solver(control_period=0.02, physics_dt=0.02))
+    return dict(plant=plant, solver=Solver(control_period=0.02, physics_dt=0.02, max_rate_dt=1e3))
 
 
 def test_diverging_rollout_stops_with_finite_flagged_cost() -> None:

@@ -73,7 +73,8 @@ class PneumaEnv(gym.Env, ABC):
         pk = ep.packed
         fail = closed_loop(dem, ff, cfg, pk.cyl, pk.glob, pk.mass, pk.coupled, st.y, st.mode,
                            ep.noise_seed, self.solver.physics_dt, self.solver.substeps,
-                           self.solver.method_id, 0, self._no_rec, st.acc, st.impact, st.cs)
+                           self.solver.method_id, self.solver.max_rate_dt, 0, self._no_rec,
+                           st.acc, st.impact, st.cs)
         out = self.finish_step(int(fail))
         if self.render_mode == "human":
             self.render()

@@ -117,7 +117,8 @@ class NativeVectorEnv(VectorEnv):
         fail = np.full(m, -1, dtype=np.int64)
         closed_loop_batch_continue(demand, lengths, ff, cfg, cp, gp, mass, coupled, y, mode,
                                    seeds, self.solver.physics_dt, self.solver.substeps,
-                                   self.solver.method_id, acc, impact, cs, fail)
+                                   self.solver.method_id, self.solver.max_rate_dt, acc,
+                                   impact, cs, fail)
         for j, s in enumerate(states):
             s.y[:], s.mode[:], s.acc[:], s.impact[:], s.cs[:] = (y[j], mode[j], acc[j],
                                                                  impact[j], cs[j])

@@ -37,7 +37,7 @@ _STATUS_TEXT = {
 
 @njit(cache=True, error_model="numpy")
 def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
-             record_every, rec, impact) -> int:
+             rate_dt, record_every, rec, impact) -> int:
     """Simulate one platform; returns the failing tick or -1. ``y``/``mode`` in/out."""
     stages, small, work, spool_cache = make_workspace()
     meas_x = np.zeros(3)
@@ -48,7 +48,7 @@ def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, metho
         if k % record_every == 0:
             record(rec[k // record_every], y, commands[k], meas_x, meas_p)
         status = advance_tick(y, mode, commands[k], cp, gp, mass, coupled, dt, substeps,
-                              method, stages, small, work, impact, spool_cache)
+                              method, rate_dt, stages, small, work, impact, spool_cache)
         if status != L.STATUS_OK:
             return k * 16 + status
     return -1
@@ -56,10 +56,10 @@ def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, metho
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def _run_batch(commands, cp, gp, mass, coupled, y, mode, seeds, dt, substeps, method,
-               record_every, rec, impact, fail):
+               rate_dt, record_every, rec, impact, fail):
     for b in prange(commands.shape[0]):
         fail[b] = _run_one(commands[b], cp[b], gp[b], mass[b], coupled[b], y[b], mode[b],
-                           seeds[b], dt, substeps, method, record_every, rec[b], impact[b])
+                           seeds[b], dt, substeps, method, rate_dt, record_every, rec[b], impact[b])
 
 
 @dataclass(frozen=True)
@@ -242,7 +242,8 @@ def simulate_open_loop(
         numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
     try:
         _run_batch(u, cp, gp, mass, coupled, y, mode, seeds, solver.physics_dt,
-                   solver.substeps, solver.method_id, record_every, rec, impact, fail)
+                   solver.substeps, solver.method_id, solver.max_rate_dt, record_every, rec,
+                   impact, fail)
     finally:
         numba.set_num_threads(old_threads)
     for b in range(n_plat):

@@ -94,3 +94,80 @@ def set_exact(dst, y0, u, cache, off: int, j: int) -> None:
         base = off + 1 + (c * 4 + j) * 4
         dst[b + L.S_SPOOL] = u[c] + cache[base] * z0 + cache[base + 1] * zd0
         dst[b + L.S_SPOOL_RATE] = cache[base + 2] * z0 + cache[base + 3] * zd0
+
+
+@njit(cache=True, error_model="numpy")
+def _crossing_time(omega: float, zeta: float, z0: float, zd0: float, u: float, level: float,
+                   h: float, g0: float, g1: float) -> float:
+    """Time in (0, h) s at which the exact spool solution from (u + z0, zd0) reaches
+    ``level``, given g0 = s(0) - level and g1 = s(h) - level of opposite signs.
+
+    Safeguarded Newton (regula falsi start, bisection whenever Newton leaves the bracket),
+    to 1e-13 h.
+    """
+    lo, hi = 0.0, h
+    t = h * g0 / (g0 - g1)
+    for _ in range(12):
+        p11, p12, p21, p22 = transition(omega, zeta, t)
+        g = u + p11 * z0 + p12 * zd0 - level
+        if g == 0.0:
+            return t
+        if (g > 0.0) == (g0 > 0.0):
+            lo = t
+        else:
+            hi = t
+        d = p21 * z0 + p22 * zd0
+        t_new = t - g / d if d != 0.0 else 0.5 * (lo + hi)
+        if not lo < t_new < hi:
+            t_new = 0.5 * (lo + hi)
+        if abs(t_new - t) < 1e-13 * h:
+            return t_new
+        t = t_new
+    return t
+
+
+#: A spool closer than this to a corner of its edge map at the start of a segment is
+#: taken as on it (the segment before ended there), so the same crossing is not found twice.
+KINK_TOLERANCE = 1e-12
+
+
+@njit(cache=True, error_model="numpy")
+def first_kink(y, u, cp, cache, off: int, h: float) -> float:
+    """Earliest time (s) in (0, h) at which a spool crosses a corner of the edge map, or h.
+
+    The metering areas are piecewise linear in the spool position: an edge closes at
+    s + null = -+underlap and opens fully at s + null = +-1. A corner inside a Runge-Kutta
+    step makes the flows non-smooth in time and the step only first order (one 1 ms
+    step across the closing edge of a valve leaving its centre was off by 4 Pa, against
+    0.1 Pa for two 0.5 ms steps); ending the step at the corner restores the method's
+    order. ``off`` is the cache offset of the transition matrices for step length ``h``
+    (:func:`coefficients`): the end-of-step spool positions come from it, so a step with
+    no crossing costs a few multiplications. A double crossing within one step (a turning
+    point just beyond a corner) is not detected.
+    """
+    best = h
+    for c in range(3):
+        b = c * L.N_CYL_STATE
+        s0 = y[b + L.S_SPOOL]
+        z0 = s0 - u[c]
+        zd0 = y[b + L.S_SPOOL_RATE]
+        base = off + 1 + (c * 4 + 3) * 4
+        s1 = u[c] + cache[base] * z0 + cache[base + 1] * zd0
+        null = cp[c, L.C_NULL_OFFSET]
+        w = cp[c, L.C_UNDERLAP]
+        for k in range(4):
+            if k == 0:
+                level = -w - null
+            elif k == 1:
+                level = w - null
+            elif k == 2:
+                level = 1.0 - null
+            else:
+                level = -1.0 - null
+            g0 = s0 - level
+            g1 = s1 - level
+            if g0 * g1 < 0.0 and abs(g0) > KINK_TOLERANCE:
+                t = _crossing_time(cp[c, L.C_SPOOL_OMEGA], cp[c, L.C_SPOOL_ZETA], z0, zd0,
+                                   u[c], level, h, g0, g1)
+                best = min(best, t)
+    return best

@@ -51,10 +51,10 @@ def sanville_flow(p_up: float, p_dn: float, area: float, gp) -> float:
     ``gp`` holds the precomputed constants (C1, P_cr, 1/sqrt(T), 1/k, ...), see
     :func:`pneuma_gym.plant.pack.pack`.
     """
-    r = p_dn / p_up
     base = area * p_up * gp[L.G_INV_SQRT_T]
-    if r <= gp[L.G_PCR]:
+    if p_dn <= gp[L.G_PCR] * p_up:  # choked; no division needed
         return base * gp[L.G_C1]
+    r = p_dn / p_up
     if r < gp[L.G_LAMINAR]:
         q = r ** gp[L.G_INV_K]  # one pow: r^(2/k) = q^2, r^((k+1)/k) = r q
         return base * gp[L.G_SUBSONIC_COEF] * math.sqrt(q * q - r * q)
