@@ -55,7 +55,11 @@ G_INV_K = 24            # 1/k
 G_LAMINAR_SLOPE = 25    # Sanville flow function at laminar_ratio / (1 - laminar_ratio)
 G_ISO_LAMINAR_SLOPE = 26  # ISO 6358 phi at laminar_ratio / (1 - laminar_ratio)
 G_ISO_INV_1MB = 27      # 1/(1 - b)
-N_GLOBAL_PARAMS = 28
+G_PSI_CENTRE = 28       # (P_cr + 1)/2: centre of the subsonic polynomial's interval
+G_PSI_INV_HALF = 29     # 2/(1 - P_cr)
+G_PSI = 30              # PSI_DEGREE + 1 power-series coefficients, see valve.subsonic_psi
+PSI_DEGREE = 16
+N_GLOBAL_PARAMS = G_PSI + PSI_DEGREE + 1
 
 # --- state, flat array shape (N_STATE,) -------------------------------------------------
 # cylinder c occupies [c * N_CYL_STATE, (c + 1) * N_CYL_STATE)
