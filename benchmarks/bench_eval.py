@@ -6,8 +6,8 @@ Run with ``make bench``. Prints figures, then as its last lines::
     evals_per_s_batch64=<throughput for 64 gain vectors on all cores>
     parallel_speedup=<all cores vs 1 on the same batch of 64>
 
-Default solver (RK4 at 0.5 ms); the fast solver's single-evaluation time (1 ms step) is
-printed for reference.
+Default solver (RK4 at 1 ms, split where the mechanics is locally fast); the halved
+solver's single-evaluation time is printed for reference.
 """
 
 from __future__ import annotations
@@ -31,14 +31,14 @@ def main() -> None:
     z = np.random.default_rng(0).uniform(-1.0, 1.0, (64, 4))
     evaluate("cooperative", gains)  # compile (or load the cache)
     single = best_of(lambda: evaluate("cooperative", gains, threads=1))
-    fast = best_of(lambda: evaluate("cooperative", gains, threads=1,
-                                    solver=Solver(physics_dt=1e-3)))
+    halved = best_of(lambda: evaluate("cooperative", gains, threads=1,
+                                      solver=Solver().halved()))
     one = best_of(lambda: evaluate("cooperative", z, normalized=True, threads=1), 1)
     allc = best_of(lambda: evaluate("cooperative", z, normalized=True), 2)
     cores = numba.config.NUMBA_NUM_THREADS
     print(f"paper-heave (20 s), paper-rig, cooperative/shared, {cores} cores")
-    print(f"single evaluation: {single * 1e3:.1f} ms (fast solver, 1 ms step: "
-          f"{fast * 1e3:.1f} ms)")
+    print(f"single evaluation: {single * 1e3:.1f} ms (halved solver: "
+          f"{halved * 1e3:.1f} ms)")
     print(f"64 random gain vectors: {one:.2f} s on 1 core, {allc:.2f} s on {cores} cores")
     print(f"eval_ms_single={single * 1e3:.1f}")
     print(f"evals_per_s_batch64={64 / allc:.1f}")

@@ -7,9 +7,10 @@ its last lines::
     rtf_batch64=<aggregate, 64 platforms at once, all cores>
     ratio_vs_solve_ivp=<speed-up over a straightforward solve_ivp run, same model>
 
-All at the default :class:`~pneuma_gym.plant.Solver` (1 kHz control, RK4 at 0.5 ms), the
-step at which halving changes a 2 s trajectory by < 1 um (tests/test_plant_convergence.py).
-The "fast" line repeats rtf_single at a 1 ms step for reference.
+All at the default :class:`~pneuma_gym.plant.Solver` (1 kHz control, RK4 at 1 ms, split
+where the mechanics is locally fast), at which halving changes a 2 s trajectory by < 1 um
+(tests/test_plant_convergence.py). The "halved" line repeats rtf_single with every step
+halved (Solver().halved()) for reference.
 """
 
 from __future__ import annotations
@@ -77,10 +78,11 @@ def solve_ivp_rtf(duration_s: float) -> float:
 
 def main() -> None:
     u = open_loop_commands(DURATION_S)
-    default, fast = Solver(), Solver(physics_dt=1e-3)
+    default = Solver()
+    halved = default.halved()
     simulate_open_loop(u[:10], PLANT)  # compile (or load the cache)
     single = best_of(lambda: simulate_open_loop(u, PLANT, threads=1))
-    single_fast = best_of(lambda: simulate_open_loop(u, PLANT, threads=1, solver=fast))
+    single_halved = best_of(lambda: simulate_open_loop(u, PLANT, threads=1, solver=halved))
     batch_u = np.broadcast_to(u, (64, *u.shape))
     batch = best_of(lambda: simulate_open_loop(batch_u, PLANT, seed=1, record_every=10), 2)
     ivp_rtf = solve_ivp_rtf(1.0)
@@ -90,7 +92,8 @@ def main() -> None:
           f"{default.method} dt={default.physics_dt * 1e3:g} ms, "
           f"{numba.config.NUMBA_NUM_THREADS} cores")
     print(f"single platform: {single * 1e3:.1f} ms wall ({single / 2e4 * 1e6:.2f} us per tick)")
-    print(f"fast solver (dt=1 ms): rtf {DURATION_S / single_fast:.0f}")
+    print(f"halved solver (dt={halved.physics_dt * 1e3:g} ms, max_rate_dt="
+          f"{halved.max_rate_dt:g}): rtf {DURATION_S / single_halved:.0f}")
     print(f"batch of 64 (record every 10th tick): {batch:.2f} s wall, "
           f"{rtf_batch / rtf_single:.2f}x the single-platform rate")
     print(f"solve_ivp LSODA on the same RHS (1 s simulated): rtf {ivp_rtf:.2f}")

@@ -198,7 +198,7 @@ EVENT_LOWER_STOP = 3    # a sliding leg reaches -stroke/2
 EVENT_RELEASE = 4       # a held leg's constraint force reaches its limit
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def constraint_forces(y, mode, cp, mass, coupled: bool, force, acc, lam, work) -> None:
     """Constraint forces ``lam`` (3,) N of the held legs at state ``y`` (modes frozen)."""
     if not coupled:  # diagonal mass matrix: a held leg's constraint balances its own forces
@@ -220,7 +220,7 @@ def _release_excess(m: int, lam: float, fs: float) -> float:
     return -lam  # lower stop: can only push up
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def find_event(y0, y1, mode, lam0, lam1, cp):
     """Earliest mode event in a step from ``y0`` to ``y1``, located by linear interpolation.
 
@@ -371,7 +371,7 @@ def apply_event(y, mode, leg: int, kind: int, cp, mass, coupled: bool, force, ac
     settle_held_leg(leg, y, mode, cp, mass, coupled, force, acc, lam, work)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def update_modes(y, mode, cp, mass, coupled: bool, force, acc, lam, work, impact) -> None:
     """Apply end stops and static friction after a physics step (in place).
 

@@ -179,7 +179,7 @@ def _stribeck_rate(y, mode, c: int, cp, speed: float, v: float, vs: float) -> fl
     return slope - cp[c, L.C_VISCOUS]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def split_count(y, mode, cp, gp, dt: float, rate_dt: float) -> int:
     """Equal parts (1..MAX_SPLIT) into which a step ``dt`` (s) from state ``y`` is split.
 
@@ -292,7 +292,7 @@ def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int
     update_modes(y, mode, cp, mass, coupled, force, acc, lam, work, impact)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def check_state(y, cp, gp) -> int:
     """Status code (layout.STATUS_*) of a state: finite, pressures and positions in bounds."""
     p_max = 10.0 * gp[L.G_P_SUPPLY]

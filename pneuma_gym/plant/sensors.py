@@ -25,21 +25,21 @@ _S11 = np.uint64(11)
 _TWO_M53 = 1.0 / 9007199254740992.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _mix(z):
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def uniform(seed, counter) -> float:
     """Uniform deviate in (0, 1) for a uint64 ``seed`` and uint64 ``counter``."""
     z = _mix(seed * _GOLDEN + counter + np.uint64(1))
     return (float(z >> _S11) + 0.5) * _TWO_M53
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def normal_pair(seed, tick: int, pair: int):
     """Two independent standard normal deviates for (seed, tick, pair); pair in 0..7."""
     base = np.uint64(tick) * np.uint64(16) + np.uint64(2 * pair)
@@ -49,7 +49,7 @@ def normal_pair(seed, tick: int, pair: int):
     return rad * math.cos(2.0 * math.pi * u2), rad * math.sin(2.0 * math.pi * u2)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def quantize(value: float, resolution: float) -> float:
     """Round to the sensor resolution (no rounding when ``resolution`` is 0)."""
     if resolution <= 0.0:
@@ -57,7 +57,7 @@ def quantize(value: float, resolution: float) -> float:
     return resolution * math.floor(value / resolution + 0.5)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def measure(y, tick: int, seed, gp, meas_x, meas_p) -> None:
     """Update the sensor readings at the start of control tick ``tick`` (in place).
 
@@ -76,7 +76,7 @@ def measure(y, tick: int, seed, gp, meas_x, meas_p) -> None:
         meas_p[c] = quantize(y[b + L.S_P_CAP] + gp[L.G_P_NOISE] * n_p, gp[L.G_P_RES])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def record(row, y, u, meas_x, meas_p) -> None:
     """Write one sample of the recorded channels (layout.R_*) into ``row`` (N_REC,)."""
     for c in range(3):

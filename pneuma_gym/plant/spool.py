@@ -58,7 +58,7 @@ def transition(omega: float, zeta: float, tau: float):
             (r1 * e1 - r2 * e2) / d)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def coefficients(cache, cp, h: float, stage_times) -> int:
     """Offset in ``cache`` of the transition matrices for step length ``h`` (s).
 
@@ -131,7 +131,7 @@ def _crossing_time(omega: float, zeta: float, z0: float, zd0: float, u: float, l
 KINK_TOLERANCE = 1e-12
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def first_kink(y, u, cp, cache, off: int, h: float) -> float:
     """Earliest time (s) in (0, h) at which a spool crosses a corner of the edge map, or h.
 
