@@ -46,23 +46,13 @@ class NativeSB3VecEnv(VecEnv):
 
     def step_wait(self):
         assert self._actions is not None, "step_async first"
-        envs = self.vec.envs
-        prepared = [env.prepare_step(a) for env, a in zip(envs, self._actions, strict=True)]
-        fails = self.vec._run(list(range(self.num_envs)), prepared)
-        obs, rews, dones, infos = [], np.zeros(self.num_envs, np.float32), \
-            np.zeros(self.num_envs, bool), []
-        for i, env in enumerate(envs):
-            o, r, term, trunc, info = env.finish_step(int(fails[i]))
-            info = dict(info)
-            if term or trunc:
-                info["terminal_observation"] = o
-                info["TimeLimit.truncated"] = bool(trunc and not term)
-                o, _ = env.reset()
-            obs.append(o)
-            rews[i] = r
-            dones[i] = term or trunc
-            infos.append(info)
-        return np.stack(obs), rews, dones, infos
+        res = self.vec.step_envs(self._actions)
+        obs, dones, infos = res.obs, res.terminated | res.truncated, res.info_dicts()
+        for i in np.flatnonzero(dones):
+            infos[i]["terminal_observation"] = obs[i].copy()
+            infos[i]["TimeLimit.truncated"] = bool(res.truncated[i] and not res.terminated[i])
+            obs[i], _ = self.vec.envs[i].reset()
+        return obs, res.reward.astype(np.float32), dones, infos
 
     def close(self) -> None:
         self.vec.close()

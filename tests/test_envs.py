@@ -12,7 +12,9 @@ from gymnasium.utils.env_checker import check_env
 import pneuma_gym
 from pneuma_gym import scenarios
 from pneuma_gym.controllers.defaults import hand_tuned
+from pneuma_gym.cost import A_TIME, cost_from_sums
 from pneuma_gym.envs import ENV_IDS
+from pneuma_gym.plant import layout
 from pneuma_gym.randomization import DomainRandomization
 from pneuma_gym.rollout import simulate
 
@@ -113,6 +115,42 @@ def test_valve_control_direct_commands_reach_the_valves() -> None:
     np.testing.assert_allclose(obs[-3:], [1.0, 0.0, -1.0])
 
 
+def test_interval_reward_and_observation_follow_their_formulas() -> None:
+    """The compiled interval math is, bit for bit, cost_from_sums of the interval's sums
+    and the observation table of GainScheduling-v0 written in numpy."""
+    env = gym.make("PneumaGym/GainScheduling-v0", scenario=SHORT,
+                   randomization=DomainRandomization()).unwrapped
+    env.reset(seed=3)
+    st, ep, dt = env.kernel_state, env._episode, env.solver.control_period
+    g = ep.packed.glob
+    p_atm, span = g[layout.G_P_ATM], g[layout.G_P_SUPPLY] - g[layout.G_P_ATM]
+    rng, integ, n = np.random.default_rng(1), np.zeros(3), ep.demand.shape[0]
+    for _ in range(13):  # to the end of the 0.6 s episode
+        a = rng.uniform(-1.5, 1.5, 4).astype(np.float32)
+        before = st.acc.copy()
+        obs, r, _term, trunc, info = env.step(a)
+        delta, k = st.acc - before, st.tick
+        c = cost_from_sums(delta, delta[A_TIME], env.ticks, False, env.weights)
+        assert (r, info["cost"], info["tracking_mm"], info["sync_mm"], info["chatter"],
+                info["end_stop_fraction"], info["t"]) == (
+            -c.total, c.total, c.tracking_mm, c.sync_mm, c.chatter, c.end_stop_fraction,
+            k * dt)
+        cyl = st.y[: 3 * layout.N_CYL_STATE].reshape(3, layout.N_CYL_STATE)
+        x, v = cyl[:, layout.S_X], cyl[:, layout.S_V]
+        integ += (ep.demand[k - 1] - x) * delta[A_TIME]
+        d, d_next = ep.demand[min(k, n - 1)], ep.demand[min(k + 1, n - 1)]
+        e, j = d - x, [1, 2, 0]
+        gains = env.layout.to_normalized(env.gains_for(np.clip(a.astype(float), -1, 1)))
+        ref = np.concatenate([
+            e / 0.03, 0.5 * (e + e[j]) / 0.01, (e - e[j]) / 0.01, integ / 0.03, d / 0.05,
+            v / 0.3, (cyl[:, layout.S_P_CAP] - p_atm) / span,
+            (cyl[:, layout.S_P_ROD] - p_atm) / span, (d_next - d) / 0.03, gains])
+        np.testing.assert_array_equal(obs, np.clip(ref, -10.0, 10.0).astype(np.float32))
+        if trunc:
+            break
+    assert trunc
+
+
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_bad_actions_raise_and_out_of_range_clips(env_id: str) -> None:
     env = gym.make(env_id, scenario=SHORT)
@@ -155,29 +193,61 @@ def test_rgb_array_render(env_id: str) -> None:
     env.close()
 
 
-def test_native_vector_env_matches_single_envs_and_autoresets() -> None:
+def test_native_vector_env_autoresets_in_next_step_mode() -> None:
     n = 3
     venv = gym.make_vec("PneumaGym/GainScheduling-v0", num_envs=n,
                         vectorization_mode="vector_entry_point", scenario=SHORT)
-    singles = [gym.make("PneumaGym/GainScheduling-v0", scenario=SHORT) for _ in range(n)]
+    venv.reset(seed=10)
+    for step in range(14):
+        _, rew, term, trunc, infos = venv.step(np.zeros((n, 4), dtype=np.float32))
+        if step == 11:
+            assert trunc.all() and not term.any()  # 0.6 s / 50 ms
+            assert infos["_cost"].all() and "scenario" not in infos
+        if step == 12:  # NEXT_STEP autoreset: reward 0, flags cleared, the reset's info
+            assert np.all(rew == 0) and not term.any() and not trunc.any()
+            assert infos["_scenario"].all() and "cost" not in infos
+            assert list(infos["scenario"]) == ["paper-heave"] * n
+    assert infos["_cost"].all() and infos["cost"].dtype == np.float64
+
+
+@pytest.mark.parametrize(("env_id", "steps"), [("PneumaGym/GainTuning-v0", 5),
+                                               ("PneumaGym/GainScheduling-v0", 30),
+                                               ("PneumaGym/ValveControl-v0", 110)])
+def test_native_vector_env_is_exactly_independent_single_envs(env_id: str, steps: int) -> None:
+    """Same seeds and actions: bit for bit the observations, rewards, flags and infos of
+    independent single envs, through NEXT_STEP autoresets that the two episode lengths
+    (0.6 s and 0.43 s, drawn per episode) stagger; 0.43 s ends in a partial interval."""
+    n = 3
+    kw = {"scenario": [SHORT, scenarios.get_scenario("paper-heave", duration_s=0.43)],
+          "randomization": DomainRandomization()}
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    singles = [gym.make(env_id, **kw) for _ in range(n)]
     obs, _ = venv.reset(seed=10)
     for i, env in enumerate(singles):
-        o, _ = env.reset(seed=10 + i)
-        np.testing.assert_array_equal(obs[i], o)
+        np.testing.assert_array_equal(obs[i], env.reset(seed=10 + i)[0])
     rng = np.random.default_rng(0)
-    for step in range(14):
-        acts = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+    done, resets, lengths = np.zeros(n, dtype=bool), 0, set()
+    for _ in range(steps):
+        acts = rng.uniform(-1.2, 1.2, venv.action_space.shape).astype(np.float32)
         obs, rew, term, trunc, infos = venv.step(acts)
-        if step < 12:
-            for i, env in enumerate(singles):
-                o, r, te, tr, _ = env.step(acts[i])
-                np.testing.assert_allclose(obs[i], o, rtol=0, atol=0)
-                assert rew[i] == r and term[i] == te and trunc[i] == tr
-        if step == 11:
-            assert trunc.all()
-        if step == 12:  # NEXT_STEP autoreset: reward 0, flags cleared
-            assert np.all(rew == 0) and not term.any() and not trunc.any()
-    assert "cost" in infos and "_cost" in infos
+        assert obs.dtype == np.float32 and rew.dtype == np.float64
+        for i, env in enumerate(singles):
+            if done[i]:
+                (o, info), r, te, tr = env.reset(), 0.0, False, False
+                resets += 1
+            else:
+                o, r, te, tr, info = env.step(acts[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert (rew[i], term[i], trunc[i]) == (r, te, tr)
+            for k in (k for k in infos if not k.startswith("_")):
+                assert infos[f"_{k}"][i] == (k in info)
+                if k in info:
+                    assert infos[k][i] == info[k], k
+            if te or tr:
+                lengths.add(env.unwrapped.kernel_state.tick)
+        done = term | trunc
+    assert resets >= n  # every sub-env was autoreset
+    assert env_id.endswith("GainTuning-v0") or len(lengths) == 2  # both lengths ran
 
 
 def test_native_vector_env_is_thread_independent() -> None:

@@ -1,9 +1,11 @@
 """The base of every PneumaGym environment: common arguments, the kernel call, rendering.
 
-A step is split in two halves around the compiled closed loop --
-:meth:`PneumaEnv.prepare_step` (validate the action, say what to run) and
-:meth:`PneumaEnv.finish_step` (observation, reward, flags, info) -- so that the native
-vector env can run the kernels of all its sub-environments in one parallel call.
+A step is split in two halves around the compiled closed loop -- prepare (validate the
+actions, write the kernel's inputs) and finish (observations, rewards, flags, infos) --
+and both work on rows of a :class:`~pneuma_gym.envs.common.KernelRows`, many at once. A
+single env owns a one-row instance; the native vector env shares one among its
+sub-environments and runs the kernels of all of them in one parallel call, with the same
+code and so bit for bit the same results.
 """
 
 from __future__ import annotations
@@ -48,20 +50,47 @@ class PneumaEnv(gym.Env, ABC):
         self._renderer: PlatformRenderer | None = None
         self._no_rec = np.zeros((0, N_REC_CL))
 
-    # --- the two halves of a step ---------------------------------------------------
+    # --- the two halves of a step, on rows ------------------------------------------
     @abstractmethod
+    def _make_rows(self, b: int) -> common.KernelRows:
+        """Empty storage for ``b`` episodes of this env."""
+
+    def _bind(self, rows: common.KernelRows, i: int) -> None:
+        """Keep this env's episode in row ``i`` of ``rows`` (the native vector env binds
+        its sub-environments to the rows of one shared instance)."""
+        self._rows, self._row = rows, i
+        self._row_idx = slice(i, i + 1)
+        self._state = rows.state(i)
+
+    @abstractmethod
+    def _prepare_rows(self, rows: common.KernelRows, idx: common.Rows,
+                      actions: np.ndarray) -> None:
+        """Validate ``actions`` (m, *action shape) of the episodes in rows ``idx``;
+        write the inputs of the next kernel call (``rows.lengths`` 0 for the others)."""
+
+    @abstractmethod
+    def _finish_rows(self, rows: common.KernelRows, idx: common.Rows) -> common.StepBatch:
+        """Observations, rewards, flags and infos of rows ``idx`` after the kernel ran."""
+
+    # --- the two halves of a step, for this env --------------------------------------
     def prepare_step(self, action: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Validate the action; return the demand (n, 3), feed-forward (n, 3) and the
         controller configuration of what the kernel runs next."""
+        if self._episode is None:
+            raise RuntimeError("call reset() before step()")
+        self._prepare_rows(self._rows, self._row_idx,
+                           np.asarray(action, dtype=np.float64)[None])
+        return self._rows.inputs(self._row)
 
-    @abstractmethod
     def finish_step(self, fail: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Observation, reward, terminated, truncated and info after the kernel ran."""
+        self._rows.fail[self._row] = fail
+        return self._finish_rows(self._rows, self._row_idx).row(0)
 
     @property
-    @abstractmethod
     def kernel_state(self) -> common.KernelState:
-        """The state the kernel continues from (updated in place by the kernel)."""
+        """The state the kernel continues from (views, updated in place by the kernel)."""
+        return self._state
 
     @abstractmethod
     def _view(self) -> tuple[np.ndarray, np.ndarray, str]:
@@ -69,12 +98,11 @@ class PneumaEnv(gym.Env, ABC):
 
     def step(self, action):
         dem, ff, cfg = self.prepare_step(action)
-        st, ep = self.kernel_state, self._episode
+        st, ep, s = self._state, self._episode, self.solver
         pk = ep.packed
         fail = closed_loop(dem, ff, cfg, pk.cyl, pk.glob, pk.mass, pk.coupled, st.y, st.mode,
-                           ep.noise_seed, self.solver.physics_dt, self.solver.substeps,
-                           self.solver.method_id, self.solver.max_rate_dt, 0, self._no_rec,
-                           st.acc, st.impact, st.cs)
+                           ep.noise_seed, s.physics_dt, s.substeps, s.method_id,
+                           s.max_rate_dt, 0, self._no_rec, st.acc, st.impact, st.cs)
         out = self.finish_step(int(fail))
         if self.render_mode == "human":
             self.render()

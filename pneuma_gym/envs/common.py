@@ -8,7 +8,7 @@ commands) between calls.
 from __future__ import annotations
 
 import inspect
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,6 +29,7 @@ from pneuma_gym.plant.state import initial_state
 from pneuma_gym.randomization import DomainRandomization
 
 ScenarioLike = str | Path | S.Scenario
+Rows = np.ndarray | slice  #: a selection of rows: an index array (m,) or a slice
 
 
 def reject_unknown(cls: type, kwargs: dict[str, Any]) -> None:
@@ -124,52 +125,163 @@ def scenario_features(demand: np.ndarray, pose: np.ndarray, dt: float) -> np.nda
     ], dtype=np.float32), -10.0, 10.0)
 
 
-class KernelState:
-    """Plant, controller and cost state of one running episode (continued call by call)."""
+_X = np.array([c * L.N_CYL_STATE + L.S_X for c in range(3)])  # positions in a state
 
-    def __init__(self, episode: Episode) -> None:
-        self.y, self.mode = initial_state(episode.packed)
-        self.cs = np.zeros(K.N_CS)
-        self.acc = np.zeros(N_ACC)
-        self.impact = np.zeros(3)
-        self.tick = 0
-        self.failed = False
+
+class KernelRows:
+    """Inputs and state of the compiled closed loop for ``b`` platforms, one row each.
+
+    A single env owns a one-row instance; the native vector env shares one among its
+    sub-environments (row i = sub-env i), so that one call of
+    :func:`~pneuma_gym.rollout_kernel.closed_loop_batch_continue` steps them all and nothing
+    is stacked or scattered per step. The kernel updates the state rows in place.
+
+    State, continued call by call: ``y`` (b, N_STATE), ``mode`` (b, 3) int64, ``acc``
+    (b, N_ACC), ``impact`` (b, 3), ``cs`` (b, N_CS); ``tick`` (b,) control ticks done,
+    ``failed`` (b,) bool. The plant and demand of each row's episode (:meth:`load`):
+    ``cp`` (b, 3, N_CYL_PARAMS), ``gp`` (b, N_GLOBAL_PARAMS), ``mass`` (b, 3, 3) kg,
+    ``coupled`` (b,) bool, ``seeds`` (b,) uint64, ``demand`` (b, capacity, 3) leg demands
+    in m (row i valid for ``n_ticks[i]`` ticks), ``scenario`` names, and the initial state
+    ``y0``, ``mode0``. The next call: ``cfg`` (b, N_CFG) and ``lengths`` (b,) ticks to run
+    (0 skips the row); after it, ``fail`` (b,) (-1, or tick * 16 + status).
+
+    Methods take a selection of rows ``idx`` (:data:`Rows`): a slice reads views, an
+    index array copies. Subclasses say where the kernel reads its demand and feed-forward
+    (:meth:`batch_inputs`) and add their own per-episode rows.
+    """
+
+    def __init__(self, b: int) -> None:
+        self.b = b
+        self.index = np.arange(b)
+        self.y = np.zeros((b, L.N_STATE))
+        self.mode = np.zeros((b, 3), dtype=np.int64)
+        self.acc = np.zeros((b, N_ACC))
+        self.impact = np.zeros((b, 3))
+        self.cs = np.zeros((b, K.N_CS))
+        self.tick = np.zeros(b, dtype=np.int64)
+        self.failed = np.zeros(b, dtype=bool)
+        self.cp = np.zeros((b, 3, L.N_CYL_PARAMS))
+        self.gp = np.zeros((b, L.N_GLOBAL_PARAMS))
+        self.mass = np.zeros((b, 3, 3))
+        self.coupled = np.zeros(b, dtype=bool)
+        self.seeds = np.zeros(b, dtype=np.uint64)
+        self.demand = np.zeros((b, 0, 3))
+        self.n_ticks = np.zeros(b, dtype=np.int64)
+        self.scenario: list[str] = [""] * b
+        self.y0 = np.zeros_like(self.y)
+        self.mode0 = np.zeros_like(self.mode)
+        self.cfg = np.zeros((b, K.N_CFG))
+        self.lengths = np.zeros(b, dtype=np.int64)
+        self.fail = np.full(b, -1, dtype=np.int64)
+
+    def load(self, i: int, episode: Episode) -> None:
+        """Put a new episode in row ``i``, at its initial state."""
+        pk = episode.packed
+        self.cp[i], self.gp[i], self.mass[i] = pk.cyl, pk.glob, pk.mass
+        self.coupled[i] = pk.coupled
+        self.seeds[i] = episode.noise_seed
+        n = episode.demand.shape[0]
+        if n > self.demand.shape[1]:
+            self._grow(n)
+        self.demand[i, :n] = episode.demand
+        self.n_ticks[i] = n
+        self.scenario[i] = episode.scenario
+        self.y0[i], self.mode0[i] = initial_state(pk)
+        self.restart(i)
+
+    def restart(self, idx: Rows | int) -> None:
+        """Rows ``idx`` back to the initial state of their episodes."""
+        self.y[idx] = self.y0[idx]
+        self.mode[idx] = self.mode0[idx]
+        self.acc[idx] = 0.0
+        self.impact[idx] = 0.0
+        self.cs[idx] = 0.0
+        self.tick[idx] = 0
+        self.failed[idx] = False
+
+    def _grow(self, n: int) -> None:
+        grown = np.zeros((self.b, n, 3))
+        grown[:, : self.demand.shape[1]] = self.demand
+        self.demand = grown
+
+    def batch_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Demand and feed-forward (b, >= max(lengths), 3) of the next call."""
+        raise NotImplementedError
+
+    def inputs(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Row ``i`` of the next call: demand (n, 3), feed-forward (n, 3) and cfg."""
+        dem, ff = self.batch_inputs()
+        n = self.lengths[i]
+        return dem[i, :n], ff[i, :n], self.cfg[i]
+
+    def state(self, i: int) -> KernelState:
+        """The state of row ``i``, as views."""
+        return KernelState(self, i)
+
+
+class KernelState:
+    """Plant, controller and cost state of one running episode: views of one row of a
+    :class:`KernelRows` (the kernel updates them in place)."""
+
+    def __init__(self, rows: KernelRows, i: int) -> None:
+        self.y, self.mode, self.cs = rows.y[i], rows.mode[i], rows.cs[i]
+        self.acc, self.impact = rows.acc[i], rows.impact[i]
+        self._rows, self._i = rows, i
+
+    @property
+    def tick(self) -> int:
+        """Control ticks done in the episode."""
+        return int(self._rows.tick[self._i])
+
+    @tick.setter
+    def tick(self, value: int) -> None:
+        self._rows.tick[self._i] = value
+
+    @property
+    def failed(self) -> bool:
+        return bool(self._rows.failed[self._i])
+
+    @failed.setter
+    def failed(self, value: bool) -> None:
+        self._rows.failed[self._i] = value
+
+
+@dataclass
+class StepBatch:
+    """One step of m platforms: ``obs`` (m, O) float32, ``reward`` (m,) float64,
+    ``terminated`` and ``truncated`` (m,) bool, ``info`` key -> (m,) array (float64, bool
+    or object)."""
+
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    info: dict[str, np.ndarray]
+
+    def row(self, j: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Row ``j`` as a single env's step result (Python scalars)."""
+        info = {k: v[j] if v.dtype == object else v[j].item() for k, v in self.info.items()}
+        return (self.obs[j], float(self.reward[j]), bool(self.terminated[j]),
+                bool(self.truncated[j]), info)
+
+    def info_dicts(self) -> list[dict[str, Any]]:
+        """The info of every row as a dict of Python scalars."""
+        cols = {k: v.tolist() for k, v in self.info.items()}
+        return [dict(zip(cols, vals, strict=True)) for vals in zip(*cols.values(), strict=True)]
+
+
+def object_array(values: Iterable[Any]) -> np.ndarray:
+    """1-D object array of ``values`` (never split into a 2-D array, whatever they are)."""
+    values = list(values)
+    out = np.empty(len(values), dtype=object)
+    for j, v in enumerate(values):
+        out[j] = v
+    return out
 
 
 def positions(y: np.ndarray) -> np.ndarray:
-    """(3,) piston positions, m, from a packed state."""
-    return y[[c * L.N_CYL_STATE + L.S_X for c in range(3)]]
-
-
-def interval_features(state: KernelState, episode: Episode, k: int, integ: np.ndarray,
-                      gains_norm: np.ndarray) -> np.ndarray:
-    """Observation of the scheduling/valve envs at tick ``k`` (after the last interval).
-
-    Leg errors (/30 mm), pair average and difference errors (/10 mm), error integrals
-    over the episode (/30 mm s), demands (/50 mm), velocities (/0.3 m/s), cap and rod
-    pressures ((p - p_atm)/(p_s - p_atm) in 0..1), demand change over the next interval
-    (/30 mm), and the current normalised gains (or commands).
-    """
-    y = state.y
-    x = positions(y)
-    v = y[[c * L.N_CYL_STATE + L.S_V for c in range(3)]]
-    pc = y[[c * L.N_CYL_STATE + L.S_P_CAP for c in range(3)]]
-    pr = y[[c * L.N_CYL_STATE + L.S_P_ROD for c in range(3)]]
-    n = episode.demand.shape[0]
-    r = episode.demand[min(k, n - 1)]
-    r_next = episode.demand[min(k + 1, n - 1)]
-    e = r - x
-    j = [1, 2, 0]
-    e_avg = 0.5 * (e + e[j])
-    e_diff = e - e[j]
-    g = episode.packed.glob
-    p_atm, p_s = g[L.G_P_ATM], g[L.G_P_SUPPLY]
-    obs = np.concatenate([
-        e / 0.03, e_avg / 0.01, e_diff / 0.01, integ / 0.03, r / 0.05, v / 0.3,
-        (pc - p_atm) / (p_s - p_atm), (pr - p_atm) / (p_s - p_atm), (r_next - r) / 0.03,
-        gains_norm,
-    ])
-    return np.clip(obs, -10.0, 10.0).astype(np.float32)
+    """(..., 3) piston positions, m, from packed states (..., N_STATE)."""
+    return y[..., _X]
 
 
 def make_config(gl: GainLayout, gains: np.ndarray, options: Options | None,
@@ -180,17 +292,39 @@ def make_config(gl: GainLayout, gains: np.ndarray, options: Options | None,
                            solver.control_period)
 
 
+class ConfigPacker:
+    """Configuration vectors (M, N_CFG) for physical gains (M, G): row j is
+    :func:`make_config` of ``gains[j]``. The options part is packed once, by
+    :func:`make_config` at the first call (so a wrong options type raises there), and
+    again only when another layout, options or solver object is passed."""
+
+    def __init__(self) -> None:
+        self._for: tuple[Any, ...] = ()
+        self._template = np.zeros(K.N_CFG)
+
+    def __call__(self, gl: GainLayout, gains: np.ndarray, options: Options | None,
+                 solver: Solver) -> np.ndarray:
+        key = (gl, options, solver)
+        if len(self._for) != 3 or any(a is not b for a, b in zip(key, self._for, strict=True)):
+            self._template = make_config(gl, gains[0], options, solver)
+            self._for = key
+        cfg = np.empty((gains.shape[0], K.N_CFG))
+        cfg[:] = self._template
+        cfg[:, K.K_GAINS:] = gl.expand(gains)
+        return cfg
+
+
 def resolve_layout(controller: str, gain_layout: str) -> GainLayout:
     return layout_for(controller, gain_layout)
 
 
-def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """float64 action of ``shape``; NaN/inf or a wrong shape raise ValueError; values
-    outside [-1, 1] are clipped (documented in each env)."""
-    a = np.asarray(action, dtype=np.float64)
-    if a.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"action must be finite, got {a}")
+def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """float64 actions (M, *shape); NaN/inf or a wrong shape raise ValueError (naming the
+    first bad action); values outside [-1, 1] are clipped (documented in each env)."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape[1:] != shape:
+        raise ValueError(f"action must have shape {shape}, got {a.shape[1:]}")
+    finite = np.isfinite(a).reshape(a.shape[0], -1).all(axis=1)
+    if not finite.all():
+        raise ValueError(f"action must be finite, got {a[np.argmin(finite)]}")
     return np.clip(a, -1.0, 1.0)
-

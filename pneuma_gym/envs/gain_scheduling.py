@@ -61,7 +61,7 @@ from pneuma_gym.controllers.config import Options
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.cost import CostWeights
 from pneuma_gym.envs import common
-from pneuma_gym.envs.interval import IntervalEnv
+from pneuma_gym.envs.interval import IntervalEnv, IntervalRows
 from pneuma_gym.errors import unknown_choice
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
@@ -98,22 +98,20 @@ class GainSchedulingEnv(IntervalEnv):
         super().__init__(scenario, plant, randomization, weights, solver, decision_interval_s,
                          render_mode, self.layout.size, options)
         self.action_space = spaces.Box(-1.0, 1.0, (self.layout.size,), dtype=np.float32)
-        self._gains_norm = self.layout.to_normalized(self.base_gains)
+        self._packer = common.ConfigPacker()
 
     def gains_for(self, action: np.ndarray) -> np.ndarray:
-        """Physical gains (G,) for a (clipped) action."""
+        """Physical gains (..., G) for (clipped) actions (..., G)."""
         if self.action_mode == "scale":
             return np.clip(self.base_gains * self.max_scale ** action, self.layout.lower,
                            self.layout.upper)
         return self.layout.from_normalized(action)
 
-    def _on_reset(self) -> None:
-        self._gains_norm = self.layout.to_normalized(self.base_gains)
+    def _reset_features(self) -> np.ndarray:
+        return self.layout.to_normalized(self.base_gains)
 
-    def _configure(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        gains = self.gains_for(action)
-        self._gains_norm = self.layout.to_normalized(gains)
-        return common.make_config(self.layout, gains, self.options, self.solver), np.zeros(3)
-
-    def _action_features(self) -> np.ndarray:
-        return self._gains_norm
+    def _configure(self, rows: IntervalRows, idx: common.Rows,
+                   actions: np.ndarray) -> None:
+        gains = self.gains_for(actions)
+        rows.features[idx] = self.layout.to_normalized(gains)
+        rows.cfg[idx] = self._packer(self.layout, gains, self.options, self.solver)

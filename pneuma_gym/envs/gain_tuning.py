@@ -70,6 +70,30 @@ from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.randomization import DomainRandomization
 
+#: info key -> CostBreakdown field, in the order of the info dict
+_COST_INFO = (("cost", "total"), ("tracking_mm", "tracking_mm"), ("sync_mm", "sync_mm"),
+              ("effort", "effort"), ("chatter", "chatter"),
+              ("end_stop_fraction", "end_stop_fraction"), ("failed", "failed"))
+
+
+class TuningRows(common.KernelRows):
+    """:class:`~pneuma_gym.envs.common.KernelRows` of GainTuning-v0, plus per row: the
+    observation of the episode ``obs`` (b, 20) float32, the physical gains of the last
+    rollout ``gains`` (b, G) and ``stepped`` (b,) bool. The kernel runs the whole episode
+    demand with zero feed-forward."""
+
+    def __init__(self, b: int, n_gains: int) -> None:
+        super().__init__(b)
+        self.obs = np.zeros((b, 20), dtype=np.float32)
+        self.gains = np.zeros((b, n_gains))
+        self.stepped = np.zeros(b, dtype=bool)
+        self._zeros = np.zeros_like(self.demand)
+
+    def batch_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._zeros.shape != self.demand.shape:
+            self._zeros = np.zeros_like(self.demand)
+        return self.demand, self._zeros
+
 
 class GainTuningEnv(PneumaEnv):
     """See the module docstring."""
@@ -88,11 +112,11 @@ class GainTuningEnv(PneumaEnv):
         self._setup(scenario, plant, randomization, weights, solver, options, render_mode)
         self.action_space = spaces.Box(-1.0, 1.0, (self.layout.size,), dtype=np.float32)
         self.observation_space = spaces.Box(-10.0, 10.0, (20,), dtype=np.float32)
-        self._last_state: common.KernelState | None = None
+        self._packer = common.ConfigPacker()
+        self._bind(self._make_rows(1), 0)
 
-    def _obs(self) -> np.ndarray:
-        ep = self._episode
-        assert ep is not None
+    def _features(self, ep: common.Episode) -> np.ndarray:
+        """The observation (20,) of an episode (fixed for the episode)."""
         return np.concatenate([
             common.plant_features(ep.params, self.source.base),
             common.scenario_features(ep.demand, ep.pose_demand, self.solver.control_period),
@@ -101,43 +125,46 @@ class GainTuningEnv(PneumaEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._episode = self.source.draw(self.np_random)
-        self._last_state = None
-        return self._obs(), {"scenario": self._episode.scenario}
+        rows, i = self._rows, self._row
+        rows.load(i, self._episode)
+        rows.obs[i] = self._features(self._episode)
+        rows.stepped[i] = False
+        return rows.obs[i].copy(), {"scenario": self._episode.scenario}
 
-    def prepare_step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Validate the action; return the demand (N, 3), feed-forward (N, 3) and the
-        controller configuration of the whole rollout."""
-        if self._episode is None:
-            raise RuntimeError("call reset() before step()")
-        z = common.check_action(action, self.action_space.shape)
-        self._gains = self.layout.from_normalized(z)
-        self._pending = common.KernelState(self._episode)
-        dem = self._episode.demand
-        return dem, np.zeros_like(dem), common.make_config(self.layout, self._gains,
-                                                           self.options, self.solver)
+    # --- rows -----------------------------------------------------------------------
+    def _make_rows(self, b: int) -> TuningRows:
+        return TuningRows(b, self.layout.size)
 
-    def finish_step(self, fail: int):
-        ep, st = self._episode, self._pending
-        c = cost_from_sums(st.acc, ep.demand.shape[0] * self.solver.control_period,
-                           ep.demand.shape[0], fail >= 0, self.weights)
-        self._last_state = st
-        info = {
-            "gains": dict(zip(self.layout.names, (float(v) for v in self._gains),
-                              strict=True)),
-            "cost": c.total, "tracking_mm": c.tracking_mm, "sync_mm": c.sync_mm,
-            "effort": c.effort, "chatter": c.chatter,
-            "end_stop_fraction": c.end_stop_fraction, "failed": c.failed,
-            "scenario": ep.scenario,
-        }
-        return self._obs(), float(-c.total), True, False, info
+    def _prepare_rows(self, rows: TuningRows, idx: common.Rows, actions: np.ndarray) -> None:
+        """The whole rollout of rows ``idx`` with the gains of ``actions``, from the
+        initial state."""
+        z = common.check_actions(actions, self.action_space.shape)
+        gains = self.layout.from_normalized(z)
+        rows.gains[idx] = gains
+        rows.restart(idx)
+        rows.cfg[idx] = self._packer(self.layout, gains, self.options, self.solver)
+        rows.lengths[:] = 0
+        rows.lengths[idx] = rows.n_ticks[idx]
 
-    @property
-    def kernel_state(self) -> common.KernelState:
-        """The kernel state the pending step runs on (for the native vector env)."""
-        return self._pending
+    def _finish_rows(self, rows: TuningRows, idx: common.Rows) -> common.StepBatch:
+        sel = rows.index[idx]
+        m = sel.shape[0]
+        rows.stepped[sel] = True
+        dt = self.solver.control_period
+        costs = [cost_from_sums(rows.acc[i], rows.n_ticks[i] * dt, rows.n_ticks[i],
+                                rows.fail[i] >= 0, self.weights) for i in sel.tolist()]
+        names = self.layout.names
+        info = {"gains": common.object_array(dict(zip(names, g, strict=True))
+                                             for g in rows.gains[sel].tolist())}
+        for key, field in _COST_INFO:
+            info[key] = np.array([getattr(c, field) for c in costs])
+        info["scenario"] = common.object_array(rows.scenario[i] for i in sel.tolist())
+        return common.StepBatch(rows.obs[sel], -info["cost"], np.ones(m, dtype=bool),
+                                np.zeros(m, dtype=bool), info)
 
     def _view(self) -> tuple[np.ndarray, np.ndarray, str]:
-        ep, st = self._episode, self._last_state
-        if ep is None or st is None:
+        ep = self._episode
+        if ep is None or not self._rows.stepped[self._row]:
             return np.zeros(3), np.zeros(3), "GainTuning-v0"
-        return common.positions(st.y), ep.demand[-1], "GainTuning-v0 (end of the rollout)"
+        return (common.positions(self._state.y), ep.demand[-1],
+                "GainTuning-v0 (end of the rollout)")

@@ -11,22 +11,58 @@ import numpy as np
 from gymnasium import spaces
 
 from pneuma_gym.controllers.config import Options
-from pneuma_gym.cost import A_TIME, CostWeights, cost_from_sums
+from pneuma_gym.cost import N_ACC, CostWeights
 from pneuma_gym.envs import common
 from pneuma_gym.envs.base import PneumaEnv
+from pneuma_gym.envs.interval_math import INFO_KEYS, N_BASE_OBS, finish_rows, observe_rows
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.randomization import DomainRandomization
 
-N_BASE_OBS = 27
+
+class IntervalRows(common.KernelRows):
+    """:class:`~pneuma_gym.envs.common.KernelRows` of the interval envs, plus per row: the
+    error integrals ``integ`` (b, 3) m s, the action features of the observation
+    ``features`` (b, F), the cost sums before the running interval ``acc_before``
+    (b, N_ACC), and the kernel's inputs for one interval: ``window`` (b, ticks, 3) leg
+    demands, m, gathered from ``demand`` for the batched call, and ``ff`` (b, ticks, 3)
+    feed-forward commands."""
+
+    def __init__(self, b: int, ticks: int, n_features: int) -> None:
+        super().__init__(b)
+        self.ticks = ticks
+        self.integ = np.zeros((b, 3))
+        self.features = np.zeros((b, n_features))
+        self.acc_before = np.zeros((b, N_ACC))
+        self.window = np.zeros((b, ticks, 3))
+        self.ff = np.zeros((b, ticks, 3))
+        self._offsets = np.arange(ticks)
+
+    def interval_end(self, idx: common.Rows) -> np.ndarray:
+        """(m,) tick at which the running interval of rows ``idx`` ends."""
+        return np.minimum(self.tick[idx] + self.ticks, self.n_ticks[idx])
+
+    def batch_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Gathers the demands of the next interval of every row into ``window``."""
+        last = np.maximum(self.n_ticks - 1, 0)
+        flat = (np.minimum(self.tick[:, None] + self._offsets, last[:, None])
+                + (self.index * self.demand.shape[1])[:, None])
+        np.take(self.demand.reshape(-1, 3), flat.ravel(), axis=0,
+                out=self.window.reshape(-1, 3), mode="clip")  # indices are in range
+        return self.window, self.ff
+
+    def inputs(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Row ``i`` of the next call; the demand is a view of the episode's table."""
+        k0, n = self.tick[i], self.lengths[i]
+        return self.demand[i, k0:k0 + n], self.ff[i, :n], self.cfg[i]
 
 
 class IntervalEnv(PneumaEnv):
     """Runs the compiled closed loop for ``decision_interval_s`` per step.
 
-    Subclasses define the action space and :meth:`_configure` (the controller
-    configuration and feed-forward commands for the next interval) and
-    :meth:`_action_features` (the part of the observation that echoes the action).
+    Subclasses define the action space, :meth:`_configure` (the controller configuration,
+    feed-forward commands and action features for the next interval) and
+    :meth:`_reset_features` (the action features at the start of an episode).
     """
 
     def __init__(self, scenario: common.ScenarioLike | Sequence[common.ScenarioLike],
@@ -42,83 +78,70 @@ class IntervalEnv(PneumaEnv):
                 f"of control periods of {self.solver.control_period} s"
             )
         self.ticks = round(ticks)
+        self._n_features = n_action_features
         self.observation_space = spaces.Box(-10.0, 10.0, (N_BASE_OBS + n_action_features,),
                                             dtype=np.float32)
-        self._state: common.KernelState | None = None
-        self._integ = np.zeros(3)
+        self._bind(self._make_rows(1), 0)
 
     # --- subclass hooks -------------------------------------------------------------
     @abstractmethod
-    def _configure(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(cfg, feedforward (3,)) for the next interval."""
+    def _configure(self, rows: IntervalRows, idx: common.Rows, actions: np.ndarray) -> None:
+        """Write ``rows.cfg``, ``rows.ff`` and ``rows.features`` of rows ``idx`` for
+        the next interval, from clipped actions (m, *action shape)."""
 
     @abstractmethod
-    def _action_features(self) -> np.ndarray:
-        """The normalised action (gains or commands) echoed in the observation."""
+    def _reset_features(self) -> np.ndarray:
+        """The action features (F,) at the start of an episode."""
 
-    def _on_reset(self) -> None:
-        """Reset the subclass's per-episode state (before the first observation)."""
+    # --- rows -----------------------------------------------------------------------
+    def _make_rows(self, b: int) -> IntervalRows:
+        return IntervalRows(b, self.ticks, self._n_features)
+
+    def _observe(self, rows: IntervalRows, idx: common.Rows) -> np.ndarray:
+        """Observations (m, O) of rows ``idx`` at their current tick."""
+        sel = rows.index[idx]
+        obs = np.empty((sel.shape[0], *self.observation_space.shape), dtype=np.float32)
+        observe_rows(sel, rows.tick, rows.n_ticks, rows.y, rows.demand, rows.integ, rows.gp,
+                     rows.features, obs)
+        return obs
+
+    def _prepare_rows(self, rows: IntervalRows, idx: common.Rows, actions: np.ndarray) -> None:
+        if (rows.failed[idx] | (rows.tick[idx] >= rows.n_ticks[idx])).any():
+            raise RuntimeError("the episode has ended; call reset()")
+        self._configure(rows, idx, common.check_actions(actions, self.action_space.shape))
+        rows.lengths[:] = 0
+        rows.lengths[idx] = rows.interval_end(idx) - rows.tick[idx]
+        rows.acc_before[idx] = rows.acc[idx]
+
+    def _finish_rows(self, rows: IntervalRows, idx: common.Rows) -> common.StepBatch:
+        sel = rows.index[idx]
+        m = sel.shape[0]
+        reward, info = np.empty(m), np.empty((len(INFO_KEYS), m))
+        terminated, truncated = np.empty(m, dtype=bool), np.empty(m, dtype=bool)
+        w = self.weights
+        weights = (float(w.tracking), float(w.sync), float(w.effort), float(w.chatter),
+                   float(w.end_stop), float(w.failure_penalty))
+        finish_rows(sel, self.ticks, rows.tick, rows.n_ticks, rows.fail, rows.failed, rows.acc,
+                    rows.acc_before, rows.y, rows.demand, rows.integ, weights,
+                    float(self.solver.control_period), reward, terminated, truncated, info)
+        cols = dict(zip(INFO_KEYS, info, strict=True))
+        t = cols.pop("t")
+        return common.StepBatch(self._observe(rows, idx), reward, terminated, truncated,
+                                {**cols, "failed": terminated.copy(), "t": t})
 
     # --- gymnasium API --------------------------------------------------------------
-    def _obs(self) -> np.ndarray:
-        assert self._state is not None and self._episode is not None
-        return common.interval_features(self._state, self._episode, self._state.tick,
-                                        self._integ, self._action_features())
-
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._episode = self.source.draw(self.np_random)
-        self._state = common.KernelState(self._episode)
-        self._integ = np.zeros(3)
-        self._on_reset()
-        return self._obs(), {"scenario": self._episode.scenario}
-
-    def prepare_step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Validate the action; return the demand slice (n, 3), feed-forward (n, 3) and
-        controller configuration of the next interval."""
-        if self._episode is None or self._state is None:
-            raise RuntimeError("call reset() before step()")
-        if self._state.failed or self._state.tick >= self._episode.demand.shape[0]:
-            raise RuntimeError("the episode has ended; call reset()")
-        a = common.check_action(action, self.action_space.shape)
-        cfg, ff = self._configure(a)
-        k0 = self._state.tick
-        k1 = min(k0 + self.ticks, self._episode.demand.shape[0])
-        dem = self._episode.demand[k0:k1]
-        self._acc_before = self._state.acc.copy()
-        return dem, np.ascontiguousarray(np.broadcast_to(ff, dem.shape)), cfg
-
-    def finish_step(self, fail: int):
-        """Observation, reward, terminated, truncated and info after the kernel ran."""
-        ep, st = self._episode, self._state
-        k0 = st.tick
-        k1 = min(k0 + self.ticks, ep.demand.shape[0])
-        st.tick = k1
-        delta = st.acc - self._acc_before
-        dt_int = delta[A_TIME]
-        c = cost_from_sums(delta, dt_int, k1 - k0, False, self.weights)
-        x = common.positions(st.y)
-        self._integ += (ep.demand[k1 - 1] - x) * dt_int
-        terminated = fail >= 0
-        if terminated:
-            st.failed = True
-            reward = -self.weights.failure_penalty
-        else:
-            reward = -c.total
-        truncated = bool(not terminated and k1 >= ep.demand.shape[0])
-        info = {"cost": c.total, "tracking_mm": c.tracking_mm, "sync_mm": c.sync_mm,
-                "chatter": c.chatter, "end_stop_fraction": c.end_stop_fraction,
-                "failed": terminated, "t": k1 * self.solver.control_period}
-        return self._obs(), float(reward), bool(terminated), truncated, info
-
-    @property
-    def kernel_state(self) -> common.KernelState:
-        """The kernel state of the running episode (for the native vector env)."""
-        return self._state
+        rows, i = self._rows, self._row
+        rows.load(i, self._episode)
+        rows.integ[i] = 0.0
+        rows.features[i] = self._reset_features()
+        return self._observe(rows, self._row_idx)[0], {"scenario": self._episode.scenario}
 
     def _view(self) -> tuple[np.ndarray, np.ndarray, str]:
         st, ep = self._state, self._episode
-        if st is None or ep is None:
+        if ep is None:
             return np.zeros(3), np.zeros(3), type(self).__name__
         r = ep.demand[min(st.tick, ep.demand.shape[0] - 1)]
         t = st.tick * self.solver.control_period

@@ -50,7 +50,7 @@ from pneuma_gym.controllers.config import Options
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.cost import CostWeights
 from pneuma_gym.envs import common
-from pneuma_gym.envs.interval import IntervalEnv
+from pneuma_gym.envs.interval import IntervalEnv, IntervalRows
 from pneuma_gym.errors import unknown_choice
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
@@ -82,7 +82,6 @@ class ValveControlEnv(IntervalEnv):
         super().__init__(scenario, plant, randomization, weights, solver, decision_interval_s,
                          render_mode, 3, options if mode == "residual" else None)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
-        self._last = np.zeros(3)
         if mode == "residual":
             layout = common.resolve_layout(base_controller, "shared")
             gains = (hand_tuned(base_controller).values if base_gains is None
@@ -93,13 +92,12 @@ class ValveControlEnv(IntervalEnv):
             self._cfg[K.K_KIND] = K.KIND_NONE
             self._cfg[K.K_DT] = self.solver.control_period
 
-    def _on_reset(self) -> None:
-        self._last = np.zeros(3)
+    def _reset_features(self) -> np.ndarray:
+        return np.zeros(3)
 
-    def _configure(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        self._last = action
-        ff = action * (self.residual_scale if self.mode == "residual" else 1.0)
-        return self._cfg, ff
-
-    def _action_features(self) -> np.ndarray:
-        return self._last
+    def _configure(self, rows: IntervalRows, idx: common.Rows,
+                   actions: np.ndarray) -> None:
+        rows.features[idx] = actions
+        ff = actions * (self.residual_scale if self.mode == "residual" else 1.0)
+        rows.ff[idx] = ff[:, None, :]
+        rows.cfg[idx] = self._cfg

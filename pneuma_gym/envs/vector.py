@@ -2,10 +2,16 @@
 
 ``gym.make_vec("PneumaGym/GainScheduling-v0", num_envs=64,
 vectorization_mode="vector_entry_point")`` returns one of these. Each sub-environment is
-an ordinary single env (its own ``np_random``, episode and bookkeeping); only the kernel
-runs batched (:func:`pneuma_gym.rollout_kernel.closed_loop_batch_continue`), spread over
-all cores. Autoreset follows Gymnasium's default NEXT_STEP mode: the step after a
-sub-environment's episode ended resets it and returns its first observation with reward 0.
+an ordinary single env (its own ``np_random``, episode draws and resets), but all of them
+keep their episodes in the rows of one shared
+:class:`~pneuma_gym.envs.common.KernelRows`: a step validates and configures all rows at
+once, runs the kernel (:func:`pneuma_gym.rollout_kernel.closed_loop_batch_continue`,
+spread over all cores) in place on them, and computes all observations, rewards and
+infos at once -- with the code a single env runs on its one row, so the results are bit
+for bit those of independent single envs. The batched code uses the arguments of the
+first sub-environment (all are built from the same keyword arguments). Autoreset follows
+Gymnasium's default NEXT_STEP mode: the step after a sub-environment's episode ended
+resets it and returns its first observation with reward 0.
 
 Stable-baselines3 does not take Gymnasium VectorEnvs; ``agents/sb3_vec.py`` adapts this
 class to SB3's VecEnv interface.
@@ -19,10 +25,10 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from pneuma_gym.envs.common import Rows, StepBatch, object_array
 from pneuma_gym.envs.gain_scheduling import GainSchedulingEnv
 from pneuma_gym.envs.gain_tuning import GainTuningEnv
 from pneuma_gym.envs.valve_control import ValveControlEnv
-from pneuma_gym.plant.openloop import stack_packed
 from pneuma_gym.rollout_kernel import closed_loop_batch_continue
 
 
@@ -46,6 +52,10 @@ class NativeVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.solver = first.solver
+        self._rows = first._make_rows(num_envs)
+        for i, env in enumerate(self.envs):
+            env._bind(self._rows, i)
+        self._index = np.arange(num_envs)
         self._done = np.zeros(num_envs, dtype=bool)
 
     def reset(self, *, seed: int | list[int] | None = None,
@@ -58,86 +68,95 @@ class NativeVectorEnv(VectorEnv):
             if len(seed) != self.num_envs:
                 raise ValueError(f"got {len(seed)} seeds for {self.num_envs} envs")
             seeds = list(seed)
-        obs, infos = [], []
-        for env, s in zip(self.envs, seeds, strict=True):
-            o, i = env.reset(seed=s, options=options)
-            obs.append(o)
-            infos.append(i)
+        obs = self._new_obs()
+        parts = [self._reset_env(i, obs, seed=s, options=options)
+                 for i, s in enumerate(seeds)]
         self._done[:] = False
-        return np.stack(obs), self._merge(infos)
+        return obs, self._merge(self.num_envs, parts)
 
     def step(self, actions):
+        actions = self._check(actions)
+        n = self.num_envs
+        done = self._done
+        if not done.any():
+            res = self._step_rows(actions, slice(None))
+            obs, rew, term, trunc = res.obs, res.reward, res.terminated, res.truncated
+            parts = [(self._index, res.info)]
+        else:
+            obs, rew = self._new_obs(), np.zeros(n)
+            term, trunc = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+            parts = []
+            idx = np.flatnonzero(~done)
+            if idx.size:
+                res = self._step_rows(actions[idx], idx)
+                obs[idx], rew[idx] = res.obs, res.reward
+                term[idx], trunc[idx] = res.terminated, res.truncated
+                parts.append((idx, res.info))
+            parts += [self._reset_env(i, obs) for i in np.flatnonzero(done)]
+        self._done = term | trunc
+        return obs, rew, term, trunc, self._merge(n, parts)
+
+    def step_envs(self, actions) -> StepBatch:
+        """Step every sub-environment once, without autoreset (for adapters that reset
+        sub-environments themselves, e.g. ``agents/sb3_vec.py``)."""
+        return self._step_rows(self._check(actions), slice(None))
+
+    def _check(self, actions) -> np.ndarray:
         actions = np.asarray(actions)
         if actions.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, "
                              f"got {actions.shape}")
-        n = self.num_envs
-        obs = [None] * n
-        rew = np.zeros(n)
-        term = np.zeros(n, dtype=bool)
-        trunc = np.zeros(n, dtype=bool)
-        infos: list[dict[str, Any]] = [{} for _ in range(n)]
-        jobs: list[int] = []
-        prepared = []
-        for i, env in enumerate(self.envs):
-            if self._done[i]:
-                obs[i], infos[i] = env.reset()
-                continue
-            prepared.append(env.prepare_step(actions[i]))
-            jobs.append(i)
-        if jobs:
-            fails = self._run(jobs, prepared)
-            for i, fail in zip(jobs, fails, strict=True):
-                obs[i], rew[i], term[i], trunc[i], infos[i] = self.envs[i].finish_step(
-                    int(fail))
-        self._done = term | trunc
-        return np.stack(obs), rew, term, trunc, self._merge(infos)
+        if not self._rows.n_ticks.all():  # a row without an episode
+            raise RuntimeError("call reset() before step()")
+        return actions
 
-    def _run(self, jobs: list[int], prepared: list) -> np.ndarray:
-        """One compiled call for all jobs: stack their inputs, run, scatter the state."""
-        m = len(jobs)
-        n_max = max(p[0].shape[0] for p in prepared)
-        demand = np.zeros((m, n_max, 3))
-        ff = np.zeros((m, n_max, 3))
-        lengths = np.zeros(m, dtype=np.int64)
-        for j, (dem, f, _) in enumerate(prepared):
-            lengths[j] = dem.shape[0]
-            demand[j, : dem.shape[0]] = dem
-            ff[j, : dem.shape[0]] = f
-        cfg = np.stack([p[2] for p in prepared])
-        states = [self.envs[i].kernel_state for i in jobs]
-        episodes = [self.envs[i]._episode for i in jobs]
-        cp, gp, mass, coupled = stack_packed([e.packed for e in episodes])
-        y = np.stack([s.y for s in states])
-        mode = np.stack([s.mode for s in states])
-        acc = np.stack([s.acc for s in states])
-        impact = np.stack([s.impact for s in states])
-        cs = np.stack([s.cs for s in states])
-        seeds = np.array([e.noise_seed for e in episodes], dtype=np.uint64)
-        fail = np.full(m, -1, dtype=np.int64)
-        closed_loop_batch_continue(demand, lengths, ff, cfg, cp, gp, mass, coupled, y, mode,
-                                   seeds, self.solver.physics_dt, self.solver.substeps,
-                                   self.solver.method_id, self.solver.max_rate_dt, acc,
-                                   impact, cs, fail)
-        for j, s in enumerate(states):
-            s.y[:], s.mode[:], s.acc[:], s.impact[:], s.cs[:] = (y[j], mode[j], acc[j],
-                                                                 impact[j], cs[j])
-        return fail
+    def _new_obs(self) -> np.ndarray:
+        return np.zeros(self.observation_space.shape, dtype=self.single_observation_space.dtype)
+
+    def _reset_env(self, i: int, obs: np.ndarray, **kwargs: Any
+                   ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Reset sub-env ``i`` into ``obs[i]``; its info as a part for :meth:`_merge`."""
+        obs[i], info = self.envs[i].reset(**kwargs)
+        return np.array([i]), {k: _column([v]) for k, v in info.items()}
+
+    def _step_rows(self, actions: np.ndarray, idx: Rows) -> StepBatch:
+        """Step the sub-envs ``idx`` with ``actions`` (m, *action shape)."""
+        lead = self.envs[0]
+        lead._prepare_rows(self._rows, idx, actions)
+        self._run()
+        return lead._finish_rows(self._rows, idx)
+
+    def _run(self) -> None:
+        """One compiled call over all rows (rows with length 0 are skipped)."""
+        r, s = self._rows, self.solver
+        demand, ff = r.batch_inputs()
+        closed_loop_batch_continue(demand, r.lengths, ff, r.cfg, r.cp, r.gp, r.mass,
+                                   r.coupled, r.y, r.mode, r.seeds, s.physics_dt, s.substeps,
+                                   s.method_id, s.max_rate_dt, r.acc, r.impact, r.cs, r.fail)
 
     @staticmethod
-    def _merge(infos: list[dict[str, Any]]) -> dict[str, Any]:
-        """Gymnasium's vector info convention: key -> array, plus ``_key`` masks."""
+    def _merge(n: int, parts: list[tuple[np.ndarray, dict[str, np.ndarray]]]
+               ) -> dict[str, Any]:
+        """Gymnasium's vector info convention: key -> (n,) array, plus ``_key`` masks.
+
+        ``parts``: (rows (m,), key -> values (m,) of those rows). A key's array is bool if
+        all its values are, float64 if all are numbers, else object; rows without the
+        key hold False, 0.0 or None.
+        """
+        keys = sorted({k for _, cols in parts for k in cols})
+        whole = len(parts) == 1 and len(parts[0][0]) == n
         out: dict[str, Any] = {}
-        keys = {k for i in infos for k in i}
-        for k in sorted(keys):
-            vals = [i.get(k) for i in infos]
-            mask = np.array([k in i for i in infos])
-            if all(isinstance(v, (bool, np.bool_)) for v in vals if v is not None):
-                arr = np.array([bool(v) if v is not None else False for v in vals])
-            elif all(isinstance(v, (int, float, np.number)) for v in vals if v is not None):
-                arr = np.array([float(v) if v is not None else 0.0 for v in vals])
+        for k in keys:
+            chunks = [(rows, cols[k]) for rows, cols in parts if k in cols]
+            dtype = _merged_dtype([v for _, v in chunks])
+            if whole:
+                arr, mask = chunks[0][1].astype(dtype, copy=False), np.ones(n, dtype=bool)
             else:
-                arr = np.array(vals, dtype=object)
+                arr = np.full(n, None, dtype=object) if dtype is object else np.zeros(n, dtype)
+                mask = np.zeros(n, dtype=bool)
+                for rows, v in chunks:
+                    arr[rows] = v
+                    mask[rows] = True
             out[k] = arr
             out[f"_{k}"] = mask
         return out
@@ -148,6 +167,22 @@ class NativeVectorEnv(VectorEnv):
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:
             env.close()
+
+
+def _column(values: list[Any]) -> np.ndarray:
+    """Info values of several sub-envs as an array: bool, float64 or object."""
+    if all(isinstance(v, (bool, np.bool_)) for v in values):
+        return np.array([bool(v) for v in values])
+    if all(isinstance(v, (int, float, np.number)) for v in values):
+        return np.array([float(v) for v in values])
+    return object_array(values)
+
+
+def _merged_dtype(columns: list[np.ndarray]) -> type:
+    kinds = {c.dtype.kind for c in columns}
+    if kinds == {"b"}:
+        return bool
+    return float if kinds <= {"b", "i", "u", "f"} else object
 
 
 class GainTuningVectorEnv(NativeVectorEnv):
