@@ -21,6 +21,7 @@ Simscape do). Flow is exactly zero at r = 1 and changes sign when the pressures 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -51,13 +52,16 @@ def psi_exact(r: np.ndarray, k: float) -> np.ndarray:
     return -(r ** (2.0 / k)) * np.expm1((k - 1.0) / k * np.log(r)) / (1.0 - r)
 
 
+@functools.lru_cache(maxsize=64)
 def psi_coefficients(k: float) -> tuple[float, float, np.ndarray]:
     """(centre, 1/half-width, coefficients) of a degree-PSI_DEGREE power series in
     s = (r - centre)/half-width for :func:`psi_exact` on [P_cr, 1].
 
     Interpolated at Chebyshev points; the relative error is below 2e-14 for every k the
     parameters allow (1.01..2), far below the model's own accuracy, and the series is
-    checked against the exact function here (a ValueError if it were not).
+    checked against the exact function here (a ValueError if it were not). Cached per k
+    (the fit and its check take ~1 ms, and every plant of a batch is packed); the
+    returned array is read-only.
     """
     p_cr = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
     centre, half = 0.5 * (p_cr + 1.0), 0.5 * (1.0 - p_cr)
@@ -71,6 +75,7 @@ def psi_coefficients(k: float) -> tuple[float, float, np.ndarray]:
                  / psi_exact(r, k) - 1.0).max()
     if not err < 1e-13:
         raise ValueError(f"subsonic flow polynomial for k = {k} is off by {err:.1e}")
+    coef.setflags(write=False)
     return centre, 1.0 / half, coef
 
 
