@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from pneuma_gym.errors import ParameterError, ScenarioError, did_you_mean
-from tuning.config import ConfigError, add_arguments, resolve_config
+from tuning.config import ConfigError, add_arguments, resolve_config, solver_for
 
 
 def _summary(res) -> str:
@@ -28,9 +28,7 @@ def _summary(res) -> str:
 
     cfg = tomllib.loads(cfg_scen.read_text())
     rows = []
-    from pneuma_gym.plant import Solver
-
-    solver = Solver(physics_dt=1e-3) if cfg["fast"] else Solver()
+    solver = solver_for(cfg["fast"])
     for name, gains in (("hand-tuned", hand_tuned(res.best.controller)
                          .with_layout(res.best.layout)), ("best", res.best)):
         ro = simulate(gains, scenario=cfg["scenarios"][0], plant=cfg["plant"],

@@ -13,10 +13,9 @@ from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainSet
 from pneuma_gym.paper import PAPER_REPORTED, QUANTITIES, markdown_table, paper_quantities
 from pneuma_gym.params import resolve
-from pneuma_gym.plant import Solver
 from pneuma_gym.randomization import randomized_plants
 from pneuma_gym.rollout import simulate
-from tuning.config import TuneConfig
+from tuning.config import TuneConfig, solver_for
 from tuning.run import RunResult, tune
 
 
@@ -37,7 +36,7 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
         runs[controller] = tune(c)
     base = resolve(cfg.plant)
     plants = randomized_plants(base, n_eval_plants, seed=10_000 + cfg.seed)
-    solver = Solver(physics_dt=1e-3) if cfg.fast else Solver()
+    solver = solver_for(cfg.fast)
     entries: dict[str, GainSet] = {
         "pid (hand-tuned)": hand_tuned("pid"),
         "pid (tuned)": runs["pid"].best,
@@ -66,7 +65,7 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
         f"({'nominal plant' if cfg.n_plants == 0 else f'{cfg.n_plants} randomised plants'}"
         f"); evaluated on {n_eval_plants} randomised plants (seed {10_000 + cfg.seed}, not "
         "used in tuning), mean ± std. "
-        f"Solver: {'fast (1 ms step)' if cfg.fast else 'default (0.5 ms step)'}.",
+        f"Solver: {'fast (1 ms steps, never split)' if cfg.fast else 'default'}.",
         "",
         "Tuned gains: " + "; ".join(f"{c}: {r.best.as_dict()} (J = {r.best_cost:.3f} in "
                                     f"{r.n_evaluations} evaluations, {r.wall_s:.0f} s)"

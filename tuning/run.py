@@ -18,9 +18,8 @@ import numpy as np
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainSet
 from pneuma_gym.cost import CostWeights
-from pneuma_gym.plant import Solver
 from pneuma_gym.randomization import DomainRandomization
-from tuning.config import ConfigError, TuneConfig
+from tuning.config import ConfigError, TuneConfig, solver_for
 from tuning.objective import Objective
 from tuning.search import Record, Search, open_study, records
 
@@ -43,7 +42,7 @@ def make_objective(cfg: TuneConfig) -> Objective:
         plant=cfg.plant, n_plants=cfg.n_plants, seed=cfg.seed,
         weights=CostWeights(tracking=cfg.w_tracking, sync=cfg.w_sync, effort=cfg.w_effort,
                             chatter=cfg.w_chatter, end_stop=cfg.w_end_stop),
-        solver=Solver(physics_dt=1e-3) if cfg.fast else Solver(),
+        solver=solver_for(cfg.fast),
         randomization=DomainRandomization() if cfg.n_plants else None,
         threads=cfg.workers or None, dask_scheduler=cfg.dask_scheduler or None)
 
