@@ -60,7 +60,7 @@ class TuneConfig:
     w_chatter: float = _opt(0.1, "cost weight of the command chatter", minimum=0)
     w_end_stop: float = _opt(10.0, "cost weight of the time on end stops", minimum=0)
     fast: bool = _opt(False, "1 ms steps without splitting at fast local mechanics "
-                      "(~15 % faster, up to ~9 um off instead of 0.3 um)")
+                      "(about 15 percent faster; up to ~9 um off instead of 0.3 um)")
     storage: str = _opt("", "optuna storage URL; default: a journal file in the run folder")
     study_name: str = _opt("", "study name (default: derived from the settings)")
     dask_scheduler: str = _opt("", "evaluate batches on this Dask scheduler (host:port)")
