@@ -13,13 +13,12 @@ import tuning.objective
 from pneuma_gym import evaluate, simulate
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainSet
-from pneuma_gym.plant import Solver
 from pneuma_gym.randomization import DomainRandomization
-from tuning.config import OPTIMIZERS, ConfigError, TuneConfig
+from tuning.config import OPTIMIZERS, ConfigError, TuneConfig, solver_for
 from tuning.run import make_objective, tune, warm_start
 from tuning.search import Search, open_study
 
-FAST = Solver(physics_dt=1e-3)
+FAST = solver_for(True)  # the solver of the runs below, made with fast = True
 
 
 @pytest.fixture(scope="module")
