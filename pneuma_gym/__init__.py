@@ -8,6 +8,10 @@ Main entry points::
     pneuma_gym.plant.simulate_open_loop(...)   # valve commands in, time series out
 """
 
+# first: drops numba caches made from other kernel sources (see pneuma_gym.kernel_cache)
+from pneuma_gym import kernel_cache as kernel_cache
+
+# isort: split
 from pneuma_gym import envs as envs  # registers the PneumaGym/* environments
 from pneuma_gym.controllers.config import CooperativeOptions, PIDOptions
 from pneuma_gym.controllers.gains import GainLayout, GainSet, layout_for
