@@ -2,8 +2,9 @@
 
 A control tick (default 1 ms, 1 kHz as on a VeriStand-class loop) holds the valve commands
 constant (zero-order hold) and advances the plant by ``substeps`` physics steps of an
-explicit Runge-Kutta method; the contact modes (stick, end stops) are updated after each
-physics step (:func:`~pneuma_gym.plant.dynamics.update_modes`). The closed-loop kernels of
+explicit Runge-Kutta method, each taken as segments with smooth dynamics: cut at contact
+events, at valve-edge corners and where the mechanics is locally fast
+(:func:`physics_step`). The closed-loop kernels of
 :mod:`pneuma_gym.rollout` call :func:`advance_tick` between controller updates, so
 controllers and plant run in the same compiled loop.
 """
