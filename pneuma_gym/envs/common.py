@@ -8,6 +8,7 @@ commands) between calls.
 from __future__ import annotations
 
 import inspect
+from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -128,7 +129,7 @@ def scenario_features(demand: np.ndarray, pose: np.ndarray, dt: float) -> np.nda
 _X = np.array([c * L.N_CYL_STATE + L.S_X for c in range(3)])  # positions in a state
 
 
-class KernelRows:
+class KernelRows(ABC):
     """Inputs and state of the compiled closed loop for ``b`` platforms, one row each.
 
     A single env owns a one-row instance; the native vector env shares one among its
@@ -204,9 +205,9 @@ class KernelRows:
         grown[:, : self.demand.shape[1]] = self.demand
         self.demand = grown
 
+    @abstractmethod
     def batch_inputs(self) -> tuple[np.ndarray, np.ndarray]:
         """Demand and feed-forward (b, >= max(lengths), 3) of the next call."""
-        raise NotImplementedError
 
     def inputs(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Row ``i`` of the next call: demand (n, 3), feed-forward (n, 3) and cfg."""
