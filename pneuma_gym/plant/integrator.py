@@ -45,9 +45,11 @@ class Solver:
     fast, so that every Runge-Kutta segment satisfies rate * segment <= ``max_rate_dt``
     (:func:`split_count`); halving the step means halving both (:meth:`halved`).
 
-    Default: 1 kHz control, one RK4 step of 1 ms per tick, ``max_rate_dt`` 0.5: halving
-    changes a 2 s trajectory by <= 0.17 um, and so does a 16-times finer solver, against
-    the 1 um criterion (``tests/test_plant_convergence.py``).
+    ``max_rate_dt`` is the largest product of a segment and the fastest local rate of the
+    mechanics (the air spring's angular frequency, or the growth rate of the Stribeck
+    zone's negative damping). Default: 1 kHz control, one RK4 step of 1 ms per tick,
+    ``max_rate_dt`` 0.5: halving changes a 2 s trajectory by <= 0.3 um, and so does a
+    16-times finer solver, against the 1 um criterion (``tests/test_plant_convergence.py``).
     """
 
     control_period: float = 1e-3
@@ -147,9 +149,6 @@ def rk_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int, sta
     spool.set_exact(y, y0, u, spool_cache, off, 3)
 
 
-#: Largest product of a step and the fastest local rate of the mechanics (the pneumatic
-#: spring's angular frequency, or the growth rate of the Stribeck zone's negative damping)
-#: that a Runge-Kutta segment may take; see :func:`split_count`.
 #: Weight of the Stribeck growth rate against the air spring's frequency in the split
 #: rule. RK4 tolerates the (real, negative-damping) growth better than the oscillation:
 #: at 0.7 the test trajectories stay within 0.3 um of a 16-times finer solver, as at 1.0,

@@ -106,7 +106,6 @@ def pack(params: PlantParams, control_period: float = 1e-3) -> PackedPlant:
     k, rl = gas.heat_capacity_ratio, valve.laminar_ratio
     g[L.G_INV_SQRT_T] = 1.0 / math.sqrt(gas.temperature)
     g[L.G_SUBSONIC_COEF] = math.sqrt(2.0 * k / (gas.gas_constant * (k - 1.0)))
-    g[L.G_INV_K] = 1.0 / k
     g[L.G_PSI_CENTRE], g[L.G_PSI_INV_HALF], g[L.G_PSI : L.G_PSI + L.PSI_DEGREE + 1] = (
         psi_coefficients(k))
     g[L.G_LAMINAR_SLOPE] = sanville_phi(rl, k, gas.gas_constant) / (1.0 - rl)
