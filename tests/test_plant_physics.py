@@ -418,6 +418,34 @@ def test_sensor_noise_statistics() -> None:
     assert abs(np.corrcoef(tr.x_meas[:, 0], tr.x_meas[:, 1])[0, 1]) < 0.05
 
 
+@pytest.mark.parametrize("position_rate", [1000.0, 250.0])
+def test_skipping_the_pressure_channel_leaves_positions_unchanged(position_rate) -> None:
+    """Loops that read no pressure (closed-loop evaluation, unrecorded ticks) call
+    measure(..., pressure=False): the position readings are the same to the last bit,
+    and the pressure readings are left as they were."""
+    pk = pack(preset("paper-rig").replace(sensors={"position_rate": position_rate}))
+    y, _ = initial_state(pk)
+    rng = np.random.default_rng(1)
+    both_x, both_p = np.zeros(3), np.zeros(3)
+    only_x, kept_p = np.zeros(3), np.full(3, -1.0)
+    seed = np.uint64(7)
+    for tick in range(400):
+        y[np.arange(3) * L.N_CYL_STATE + L.S_X] = rng.uniform(-0.04, 0.04, 3)
+        measure(y, tick, seed, pk.glob, both_x, both_p, True)
+        measure(y, tick, seed, pk.glob, only_x, kept_p, False)
+        np.testing.assert_array_equal(only_x, both_x)
+    assert np.all(kept_p == -1.0) and np.all(both_p > 1e5)
+
+
+def test_recorded_sensor_readings_do_not_depend_on_record_every() -> None:
+    """The open loop measures pressure only on recorded ticks; every 5th row of a full
+    record equals the record taken every 5th tick."""
+    u = _mixed_commands(500)
+    full = simulate_open_loop(u, "paper-rig", seed=3)
+    sparse = simulate_open_loop(u, "paper-rig", seed=3, record_every=5)
+    np.testing.assert_array_equal(sparse.records, full.records[:, ::5])
+
+
 def test_sensor_quantisation() -> None:
     """Without noise, readings are the true values rounded to the sensor resolution."""
     p = preset("ideal").replace(sensors={"position_noise": 0.0, "pressure_noise": 0.0})

@@ -40,13 +40,26 @@ def uniform(seed, counter) -> float:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def normal_pair(seed, tick: int, pair: int):
-    """Two independent standard normal deviates for (seed, tick, pair); pair in 0..7."""
+def _box_muller(seed, tick: int, pair: int):
+    """(radius, angle) of Box-Muller for (seed, tick, pair); pair in 0..7."""
     base = np.uint64(tick) * np.uint64(16) + np.uint64(2 * pair)
     u1 = uniform(seed, base)
     u2 = uniform(seed, base + np.uint64(1))
-    rad = math.sqrt(-2.0 * math.log(u1))
-    return rad * math.cos(2.0 * math.pi * u2), rad * math.sin(2.0 * math.pi * u2)
+    return math.sqrt(-2.0 * math.log(u1)), 2.0 * math.pi * u2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def normal_pair(seed, tick: int, pair: int):
+    """Two independent standard normal deviates for (seed, tick, pair); pair in 0..7."""
+    rad, angle = _box_muller(seed, tick, pair)
+    return rad * math.cos(angle), rad * math.sin(angle)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def normal_first(seed, tick: int, pair: int) -> float:
+    """The first deviate of :func:`normal_pair` alone (one sine fewer)."""
+    rad, angle = _box_muller(seed, tick, pair)
+    return rad * math.cos(angle)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -58,22 +71,30 @@ def quantize(value: float, resolution: float) -> float:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def measure(y, tick: int, seed, gp, meas_x, meas_p) -> None:
+def measure(y, tick: int, seed, gp, meas_x, meas_p, pressure: bool = True) -> None:
     """Update the sensor readings at the start of control tick ``tick`` (in place).
 
     ``meas_x`` (3,) m: position sensors, sampled every ``G_POS_DECIM`` ticks and held in
     between; ``meas_p`` (3,) Pa: cap-chamber (piston-side) pressure sensors, every tick.
     Cylinder c draws its position noise and its pressure noise from normal pair c.
+    ``pressure`` False leaves ``meas_p`` as it is (for loops that read no pressure this
+    tick: the built-in controllers only read positions); the positions are the same
+    either way, as each reading is a function of (seed, tick, channel) alone.
     """
     decim = int(gp[L.G_POS_DECIM])
     sample_x = tick % decim == 0
     noisy = gp[L.G_POS_NOISE] > 0.0 or gp[L.G_P_NOISE] > 0.0
     for c in range(3):
         b = c * L.N_CYL_STATE
-        n_x, n_p = normal_pair(seed, tick, c) if noisy else (0.0, 0.0)
+        if pressure:
+            n_x, n_p = normal_pair(seed, tick, c) if noisy else (0.0, 0.0)
+            meas_p[c] = quantize(y[b + L.S_P_CAP] + gp[L.G_P_NOISE] * n_p, gp[L.G_P_RES])
+        elif sample_x:
+            n_x = normal_first(seed, tick, c) if noisy else 0.0
+        else:
+            continue
         if sample_x:
             meas_x[c] = quantize(y[b + L.S_X] + gp[L.G_POS_NOISE] * n_x, gp[L.G_POS_RES])
-        meas_p[c] = quantize(y[b + L.S_P_CAP] + gp[L.G_P_NOISE] * n_p, gp[L.G_P_RES])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
