@@ -39,7 +39,7 @@ A_STOP_TIME = 9    # time with any piston on a stop, s
 N_ACC = 10
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def accumulate(acc, r, x, u, u_prev, at_stop: bool, dt: float) -> None:
     """Add one control tick (demand ``r``, true positions ``x``, commands ``u``, (3,))."""
     for c in range(3):

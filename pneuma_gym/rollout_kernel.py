@@ -20,7 +20,7 @@ R_DEMAND = L.N_REC
 N_REC_CL = L.N_REC + 3
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _at_stop(mode) -> bool:
     for c in range(3):  # noqa: SIM110 (numba compiles no generator any())
         if mode[c] == L.MODE_UPPER_STOP or mode[c] == L.MODE_LOWER_STOP:
@@ -42,17 +42,32 @@ def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
     of the tick at which the state left its bounds.
     """
     stages, small, work, spool_cache = make_workspace()
-    meas_x = np.zeros(3)
-    meas_p = np.zeros(3)
-    u = np.zeros(3)
+    loop_vectors = np.zeros((4, 3))
+    return _closed_loop_ticks(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
+                              physics_dt, substeps, method, rate_dt, record_every, rec, acc,
+                              impact, cs, stages, small, work, spool_cache, loop_vectors)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _closed_loop_ticks(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
+                       physics_dt, substeps, method, rate_dt, record_every, rec, acc, impact,
+                       cs, stages, small, work, spool_cache, loop_vectors) -> int:
+    """The tick loop of :func:`closed_loop`, given its scratch arrays (``loop_vectors``
+    (4, 3): sensor positions and pressures, command, positions). Allocates nothing, so it
+    runs without reference counting (docs/decisions.md, "No reference counting in the
+    kernels")."""
+    meas_x = loop_vectors[0]
+    meas_p = loop_vectors[1]
+    u = loop_vectors[2]
+    x = loop_vectors[3]
     u_prev = cs[K.CS_U_PREV : K.CS_U_PREV + 3]
-    x = np.zeros(3)
     dt = cfg[K.K_DT]
     tick0 = round(acc[C.A_TIME] / dt)
     n = demand.shape[0]
     for k in range(n):
         tick = tick0 + k
-        measure(y, tick, seed, gp, meas_x, meas_p)
+        recording = record_every > 0 and k % record_every == 0
+        measure(y, tick, seed, gp, meas_x, meas_p, recording)
         for c in range(3):
             u[c] = 0.0
         K.controller_step(cfg, cs, demand[k], meas_x, u)
@@ -60,7 +75,7 @@ def closed_loop(demand, feedforward, cfg, cp, gp, mass, coupled, y, mode, seed,
             u[c] = min(1.0, max(-1.0, u[c] + feedforward[k, c]))
             x[c] = y[c * L.N_CYL_STATE + L.S_X]
         C.accumulate(acc, demand[k], x, u, u_prev, _at_stop(mode), dt)
-        if record_every > 0 and k % record_every == 0:
+        if recording:
             row = rec[k // record_every]
             record(row, y, u, meas_x, meas_p)
             for c in range(3):

@@ -72,18 +72,18 @@ def _pair_pinv() -> np.ndarray:
 _PINV = _pair_pinv()  # (3, 6)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _clip(u: float) -> float:
     return min(1.0, max(-1.0, u))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _pushes(u: float, e: float) -> bool:
     """True when command ``u`` is saturated in the direction error ``e`` drives it."""
     return (u > 1.0 and e > 0.0) or (u < -1.0 and e < 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def pid_step(cfg, cs, r, y, u) -> None:
     """One PID update for the three cylinders (in place on ``cs`` and ``u``)."""
     dt = cfg[K_DT]
@@ -111,7 +111,7 @@ def pid_step(cfg, cs, r, y, u) -> None:
     cs[CS_STARTED] = 1.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def pair_errors(cfg, r, y, p: int):
     """(e_a, e_d) of pair ``p`` (0 = A, 1 = B, 2 = C), metres."""
     i = _PAIR_I[p]
@@ -127,7 +127,7 @@ def pair_errors(cfg, r, y, p: int):
     return e_a, e_d
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _combine(cfg, ua, ud, u) -> None:
     if cfg[K_COMBINE] == 0.0:
         for c in range(3):
@@ -143,7 +143,7 @@ def _combine(cfg, ua, ud, u) -> None:
             u[c] = s
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def cooperative_step(cfg, cs, r, y, u) -> None:
     """One cooperative update (three pair controllers, combined) in place."""
     dt = cfg[K_DT]
@@ -190,7 +190,7 @@ def cooperative_step(cfg, cs, r, y, u) -> None:
     cs[CS_STARTED] = 1.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def controller_step(cfg, cs, r, y, u) -> None:
     """Dispatch on ``cfg[K_KIND]``; KIND_NONE leaves ``u`` as it is (feed-forward)."""
     kind = cfg[K_KIND]

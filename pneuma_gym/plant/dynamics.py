@@ -262,7 +262,7 @@ def find_event(y0, y1, mode, lam0, lam1, cp):
     return theta, leg, kind
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _event_function(y, f, c: int, kind: int, m: int, lam: float, cp):
     """Value and time derivative of the function whose zero is the event (see
     :func:`refine_event`); ``f`` is the state derivative at ``y``."""
@@ -286,7 +286,7 @@ def _event_function(y, f, c: int, kind: int, m: int, lam: float, cp):
     return -lam, -dlam
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def refine_event(theta: float, leg: int, kind: int, mode, y0, f0, lam0, y1, f1, lam1,
                  dt: float, cp) -> float:
     """Refine a linearly located event time with a cubic Hermite model of the event
@@ -319,7 +319,7 @@ def refine_event(theta: float, leg: int, kind: int, mode, y0, f0, lam0, y1, f1, 
     return th
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def settle_held_leg(leg: int, y, mode, cp, mass, coupled: bool, force, acc, lam,
                     work) -> None:
     """Give a leg at rest the mode its forces allow: held by its stop or by static
@@ -343,7 +343,7 @@ def settle_held_leg(leg: int, y, mode, cp, mass, coupled: bool, force, acc, lam,
         mode[leg] = L.MODE_SLIDING_DOWN
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def apply_event(y, mode, leg: int, kind: int, cp, mass, coupled: bool, force, acc, lam,
                 work, impact) -> None:
     """Switch the mode of ``leg`` at a located event (in place).

@@ -111,7 +111,7 @@ _RK_B = np.array([[1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0], [0.5, 0.5, 0.0, 
 _RK_STAGES = np.array([4, 2, 3])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def rk_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int, stages, small,
             work, spool_cache) -> None:
     """One explicit Runge-Kutta step of length ``dt`` (s) with modes frozen, in place.
@@ -225,7 +225,7 @@ MAX_EVENTS_PER_STEP = 8
 MAX_SEGMENTS = 48
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int,
                  rate_dt: float, stages, small, work, impact, spool_cache) -> None:
     """Advance ``y`` by one physics step ``dt`` (s) in place.
@@ -311,7 +311,7 @@ def check_state(y, cp, gp) -> int:
     return L.STATUS_OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def advance_tick(y, mode, u, cp, gp, mass, coupled: bool, dt: float, substeps: int,
                  method: int, rate_dt: float, stages, small, work, impact, spool_cache) -> int:
     """One control tick: ``substeps`` physics steps with commands ``u`` (3,) held.

@@ -40,12 +40,25 @@ def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, metho
              rate_dt, record_every, rec, impact) -> int:
     """Simulate one platform; returns the failing tick or -1. ``y``/``mode`` in/out."""
     stages, small, work, spool_cache = make_workspace()
-    meas_x = np.zeros(3)
-    meas_p = np.zeros(3)
+    meas = np.zeros((2, 3))
+    return _run_ticks(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
+                      rate_dt, record_every, rec, impact, stages, small, work, spool_cache,
+                      meas)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _run_ticks(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
+               rate_dt, record_every, rec, impact, stages, small, work, spool_cache,
+               meas) -> int:
+    """The tick loop of :func:`_run_one` given its scratch (``meas`` (2, 3): position and
+    pressure readings); allocates nothing, so it runs without reference counting."""
+    meas_x = meas[0]
+    meas_p = meas[1]
     n = commands.shape[0]
     for k in range(n):
-        measure(y, k, seed, gp, meas_x, meas_p)
-        if k % record_every == 0:
+        recording = k % record_every == 0
+        measure(y, k, seed, gp, meas_x, meas_p, recording)
+        if recording:
             record(rec[k // record_every], y, commands[k], meas_x, meas_p)
         status = advance_tick(y, mode, commands[k], cp, gp, mass, coupled, dt, substeps,
                               method, rate_dt, stages, small, work, impact, spool_cache)

@@ -32,7 +32,7 @@ def make_cache():
     return cache
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def transition(omega: float, zeta: float, tau: float):
     """Phi(tau) of z'' + 2 zeta omega z' + omega^2 z = 0: (p11, p12, p21, p22)."""
     if tau == 0.0:
@@ -96,7 +96,7 @@ def set_exact(dst, y0, u, cache, off: int, j: int) -> None:
         dst[b + L.S_SPOOL_RATE] = cache[base + 2] * z0 + cache[base + 3] * zd0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _crossing_time(omega: float, zeta: float, z0: float, zd0: float, u: float, level: float,
                    h: float, g0: float, g1: float) -> float:
     """Time in (0, h) s at which the exact spool solution from (u + z0, zd0) reaches
