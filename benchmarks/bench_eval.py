@@ -30,7 +30,7 @@ def main() -> None:
     gains = hand_tuned("cooperative")
     z = np.random.default_rng(0).uniform(-1.0, 1.0, (64, 4))
     evaluate("cooperative", gains)  # compile (or load the cache)
-    single = best_of(lambda: evaluate("cooperative", gains, threads=1))
+    single = best_of(lambda: evaluate("cooperative", gains, threads=1), 7)
     halved = best_of(lambda: evaluate("cooperative", gains, threads=1,
                                       solver=Solver().halved()))
     one = best_of(lambda: evaluate("cooperative", z, normalized=True, threads=1), 1)

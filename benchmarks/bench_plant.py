@@ -81,7 +81,7 @@ def main() -> None:
     default = Solver()
     halved = default.halved()
     simulate_open_loop(u[:10], PLANT)  # compile (or load the cache)
-    single = best_of(lambda: simulate_open_loop(u, PLANT, threads=1))
+    single = best_of(lambda: simulate_open_loop(u, PLANT, threads=1), 7)
     single_halved = best_of(lambda: simulate_open_loop(u, PLANT, threads=1, solver=halved))
     batch_u = np.broadcast_to(u, (64, *u.shape))
     batch = best_of(lambda: simulate_open_loop(batch_u, PLANT, seed=1, record_every=10), 2)
