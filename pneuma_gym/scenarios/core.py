@@ -1,0 +1,323 @@
+"""Scenario containers, spaces and channels, and the checks every demand goes through.
+
+Holds :class:`Demand` (a sampled demand) and :class:`Scenario` (metadata plus a generator
+evaluated on the control grid), the spaces and channel names (:data:`SPACES`,
+:data:`CHANNELS`), :data:`EVAL_SEED_START`, and the private validation and channel helpers
+shared by the other modules of :mod:`pneuma_gym.scenarios` (number checks, finiteness and
+stroke-limit checks, channel lists). This module imports none of the others.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Literal
+
+import numpy as np
+
+from pneuma_gym.errors import ScenarioError, unknown_choice
+from pneuma_gym.kinematics import DEFAULT_HALF_STROKE, DEFAULT_RADIUS, forward, inverse
+
+Space = Literal["pose", "legs"]
+SPACES: tuple[str, ...] = ("pose", "legs")
+CHANNELS: Mapping[str, tuple[str, str, str]] = MappingProxyType(
+    {"pose": ("alpha", "beta", "h"), "legs": ("x1", "x2", "x3")}
+)
+"""Channel names of each space, in column order."""
+_UNITS = {"alpha": "rad", "beta": "rad", "h": "m", "x1": "m", "x2": "m", "x3": "m"}
+
+EVAL_SEED_START = 1000
+"""``random-smooth`` seeds below this are for training, seeds from it on for evaluation."""
+
+_LIMIT_TOL = 1e-12  # m, absorbs round-off for demands exactly at the limit
+
+
+# =========================================================================== containers
+
+
+@dataclass(frozen=True, eq=False)
+class Demand:
+    """A sampled demand, ready for a rollout. Arrays are read-only.
+
+    Attributes:
+        t: sample times ``k dt``, s, shape ``(N,)``.
+        legs: leg demands from mid-stroke, m, shape ``(N, 3)``.
+        pose: pose demands ``(alpha rad, beta rad, h m)``, shape ``(N, 3)``; for leg-space
+            scenarios computed with forward kinematics.
+        dt: sample interval, s.
+        radius: platform radius used for the kinematics, m.
+        scenario: name of the scenario that produced it.
+        space: the scenario's own space (``"pose"`` or ``"legs"``).
+    """
+
+    t: np.ndarray
+    legs: np.ndarray
+    pose: np.ndarray
+    dt: float
+    radius: float
+    scenario: str = ""
+    space: str = "legs"
+
+    def __post_init__(self) -> None:
+        t = np.array(self.t, dtype=float)
+        legs = np.array(self.legs, dtype=float)
+        pose = np.array(self.pose, dtype=float)
+        n = t.shape[0] if t.ndim == 1 else -1
+        if t.ndim != 1 or legs.shape != (n, 3) or pose.shape != (n, 3):
+            raise ScenarioError(
+                f"Demand needs t (N,), legs (N, 3) and pose (N, 3); got {t.shape}, "
+                f"{legs.shape}, {pose.shape}"
+            )
+        for name, arr in (("t", t), ("legs", legs), ("pose", pose)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        """``N dt``, s: the time span covered by the samples (each held for ``dt``)."""
+        return len(self) * self.dt
+
+    def to_csv(self, path: str | Path, space: Space = "legs") -> None:
+        """Write the demand as CSV readable by :func:`from_csv`.
+
+        Header ``t,x1,x2,x3`` (``space="legs"``) or ``t,alpha,beta,h`` (``"pose"``), SI
+        units, full float precision. A closing row at ``t = N dt`` repeats the last value, so
+        the file covers ``[0, N dt]`` and ``from_csv(path).sample(dt)`` reproduces the
+        samples.
+        """
+        if space not in SPACES:
+            raise ScenarioError(unknown_choice("space", str(space), SPACES))
+        values = self.legs if space == "legs" else self.pose
+        t = np.append(self.t, len(self) * self.dt)
+        values = np.vstack([values, values[-1:]])
+        np.savetxt(
+            Path(path),
+            np.column_stack([t, values]),
+            fmt="%.17g",
+            delimiter=",",
+            header=",".join(("t", *CHANNELS[space])),
+            comments="",
+        )
+
+
+Generator = Callable[..., np.ndarray]
+"""``generator(t, *, space, radius, **params) -> (N, 3)`` values in the scenario's space."""
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A demand trajectory: metadata plus a generator evaluated on the control grid.
+
+    Attributes:
+        name: registry or user name.
+        description: one line on what it is (units included).
+        source: where it comes from, e.g. ``"Huang et al. 2024, Sec. 5.2"``.
+        duration_s: length, s.
+        space: ``"pose"`` (alpha rad, beta rad, h m) or ``"legs"`` (x1, x2, x3 in m).
+        generator: ``generator(t, *, space, radius, **params) -> (N, 3)`` in ``space``.
+        params: the generator's keyword parameters (read-only); each key can be overridden
+            with :meth:`with_overrides`.
+
+    The generator is evaluated once at ``t = 0`` on construction, so bad parameters fail
+    early. Equality is identity (parameters may hold arrays).
+    """
+
+    name: str
+    description: str
+    source: str
+    duration_s: float
+    space: Space
+    generator: Generator = field(repr=False)
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.space not in SPACES:
+            raise ScenarioError(unknown_choice("scenario space", str(self.space), SPACES))
+        duration = _number("duration_s", self.duration_s, positive=True, where=self.name)
+        object.__setattr__(self, "duration_s", duration)
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        self._values(np.zeros(1), DEFAULT_RADIUS)  # validate the parameters now
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Scenario:
+        return self  # immutable: Gymnasium deep-copies env kwargs
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # the read-only params view cannot be pickled; rebuild from a plain dict
+        return (Scenario, (self.name, self.description, self.source, self.duration_s,
+                           self.space, self.generator, dict(self.params)))
+
+    @property
+    def override_keys(self) -> tuple[str, ...]:
+        """Keys accepted by :meth:`with_overrides` / :func:`get_scenario`."""
+        return ("duration_s", *self.params)
+
+    def with_overrides(self, **overrides: Any) -> Scenario:
+        """A copy with ``duration_s`` and/or generator parameters replaced.
+
+        Raises:
+            ScenarioError: for an unknown key (listing the valid ones) or an invalid value.
+        """
+        valid = self.override_keys
+        for key in overrides:
+            if key not in valid:
+                raise ScenarioError(
+                    unknown_choice(f"override for scenario {self.name!r}", key, valid)
+                )
+        if not overrides:
+            return self
+        note = ", ".join(f"{k}={_fmt(v)}" for k, v in overrides.items())
+        duration = overrides.pop("duration_s", self.duration_s)
+        return replace(
+            self,
+            description=f"{self.description} [overridden: {note}]",
+            duration_s=duration,
+            params={**self.params, **overrides},
+        )
+
+    def _values(self, t: np.ndarray, radius: float) -> np.ndarray:
+        try:
+            values = self.generator(t, space=self.space, radius=radius, **self.params)
+        except ScenarioError as exc:
+            raise ScenarioError(f"scenario {self.name!r}: {exc}") from None
+        values = np.asarray(values, dtype=float)
+        if values.shape != (t.shape[0], 3):
+            raise ScenarioError(
+                f"scenario {self.name!r}: generator returned shape {values.shape}, "
+                f"expected ({t.shape[0]}, 3)"
+            )
+        return values
+
+    def sample(
+        self,
+        dt: float,
+        radius: float = DEFAULT_RADIUS,
+        *,
+        margin_m: float = 0.0,
+        stroke_limit_m: float = DEFAULT_HALF_STROKE,
+    ) -> Demand:
+        """Sample the demand on the control grid and check it.
+
+        Args:
+            dt: control interval, s. ``N = round(duration_s / dt)`` samples at ``k dt``.
+            radius: platform radius for the kinematics, m (default ``Geometry().radius``).
+            margin_m: keep every leg demand within ``stroke_limit_m - margin_m``, m.
+            stroke_limit_m: leg limit ``|x_i|`` from mid-stroke, m (default half-stroke).
+
+        Returns:
+            A :class:`Demand` with ``t`` (N,), ``legs`` (N, 3) and ``pose`` (N, 3).
+
+        Raises:
+            ScenarioError: non-finite demand, or a leg demand beyond the limit (the message
+                names the first offending leg and time, the value and the excess, and the
+                worst sample).
+        """
+        dt = _number("dt", dt, positive=True, where=self.name)
+        n = round(self.duration_s / dt)
+        if n < 1:
+            raise ScenarioError(
+                f"scenario {self.name!r}: dt = {dt} s gives no sample in "
+                f"duration_s = {self.duration_s} s"
+            )
+        t = np.arange(n) * dt
+        values = self._values(t, radius)
+        _check_finite(self.name, t, values, CHANNELS[self.space])
+        if self.space == "pose":
+            pose = values
+            legs = inverse(values[:, 0], values[:, 1], values[:, 2], radius)
+        else:
+            legs = values
+            pose = np.stack(forward(values, radius), axis=-1)
+        _check_finite(self.name, t, legs, CHANNELS["legs"])
+        _check_limits(self.name, t, legs, stroke_limit_m, margin_m)
+        return Demand(
+            t=t, legs=legs, pose=pose, dt=dt, radius=float(radius), scenario=self.name,
+            space=self.space,
+        )
+
+
+# =========================================================================== validation
+
+
+def _number(
+    name: str, value: Any, *, positive: bool = False, nonneg: bool = False, where: str = ""
+) -> float:
+    prefix = f"scenario {where!r}: " if where else ""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ScenarioError(f"{prefix}{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ScenarioError(f"{prefix}{name} must be finite, got {value!r}")
+    if positive and v <= 0.0:
+        raise ScenarioError(f"{prefix}{name} must be > 0, got {value!r}")
+    if nonneg and v < 0.0:
+        raise ScenarioError(f"{prefix}{name} must be >= 0, got {value!r}")
+    return v
+
+
+def _check_finite(name: str, t: np.ndarray, values: np.ndarray, channels: Sequence[str]) -> None:
+    bad = ~np.isfinite(values)
+    if bad.any():
+        k, i = np.argwhere(bad)[0]
+        raise ScenarioError(
+            f"scenario {name!r}: demand is not finite: {channels[i]} = {values[k, i]} at "
+            f"t = {t[k]:.6g} s ({int(bad.sum())} non-finite values)"
+        )
+
+
+def _check_limits(
+    name: str, t: np.ndarray, legs: np.ndarray, stroke_limit_m: float, margin_m: float
+) -> None:
+    stroke = _number("stroke_limit_m", stroke_limit_m, positive=True, where=name)
+    margin = _number("margin_m", margin_m, nonneg=True, where=name)
+    limit = stroke - margin
+    if limit <= 0.0:
+        raise ScenarioError(
+            f"scenario {name!r}: margin_m = {margin} m leaves no stroke "
+            f"(stroke_limit_m = {stroke} m)"
+        )
+    excess = np.abs(legs) - limit
+    over = excess > _LIMIT_TOL
+    if not over.any():
+        return
+    k, i = np.argwhere(over)[0]
+    kw, iw = np.unravel_index(int(np.argmax(excess)), excess.shape)
+    raise ScenarioError(
+        f"scenario {name!r} leaves the stroke: leg {i + 1} demand {legs[k, i] * 1e3:+.2f} mm "
+        f"at t = {t[k]:.4g} s exceeds the limit +-{limit * 1e3:.2f} mm "
+        f"(stroke limit {stroke * 1e3:.2f} mm - margin {margin * 1e3:.2f} mm) by "
+        f"{excess[k, i] * 1e3:.2f} mm; {int(over.sum())} leg samples exceed it, the worst "
+        f"is leg {iw + 1} at t = {t[kw]:.4g} s by {excess[kw, iw] * 1e3:.2f} mm. "
+        "Reduce the amplitude or the margin."
+    )
+
+
+def _channel_list(space: str, channels: str | Iterable[str] | None) -> tuple[str, ...]:
+    if space not in SPACES:
+        raise ScenarioError(unknown_choice("scenario space", str(space), SPACES))
+    valid = CHANNELS[space]
+    if channels is None:
+        return ("h",) if space == "pose" else valid
+    names = (channels,) if isinstance(channels, str) else tuple(channels)
+    if not names:
+        raise ScenarioError(f"channels must name at least one of {', '.join(valid)}")
+    for ch in names:
+        if ch not in valid:
+            raise ScenarioError(unknown_choice(f"{space} channel", str(ch), valid))
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"channels must not repeat, got {names!r}")
+    return names
+
+
+def _columns(space: str, channels: Iterable[str]) -> list[int]:
+    return [CHANNELS[space].index(ch) for ch in channels]
+
+
+def _fmt(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, (int, float)) else repr(value)
