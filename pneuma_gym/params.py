@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from pneuma_gym.errors import ParameterError, unknown_choice
+from pneuma_gym.toml_files import read_toml
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
@@ -381,13 +381,7 @@ def preset(name: str) -> PlantParams:
 def load(path: str | Path) -> PlantParams:
     """Load parameters from TOML. An optional top-level ``preset = "name"`` is the base
     that the file's tables override; without it the base is ``ideal``."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ParameterError(f"parameter file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"parameter file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "parameter file", ParameterError)
     base_name = data.pop("preset", "ideal")
     if not isinstance(base_name, str):
         raise ParameterError(f"'preset' in {str(path)!r} must be a string, got {base_name!r}")

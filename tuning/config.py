@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ from typing import Any
 from pneuma_gym.controllers.gains import CONTROLLERS, LAYOUTS
 from pneuma_gym.errors import unknown_choice
 from pneuma_gym.plant import Solver
+from pneuma_gym.toml_files import read_toml
 
 OPTIMIZERS = ("cmaes", "de", "nelder-mead", "tpe", "random", "nsga2")
 
@@ -136,12 +136,7 @@ def resolve_config(args: argparse.Namespace) -> TuneConfig:
 
 
 def load_toml(path: Path) -> dict[str, Any]:
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"config file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "config file", ConfigError)
     valid = [f.name for f in fields(TuneConfig)]
     types = {f.name: f.type for f in fields(TuneConfig)}
     for key, value in data.items():

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import inspect
 import math
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ from pneuma_gym.scenarios.core import Scenario, _channel_list
 from pneuma_gym.scenarios.files import from_csv
 from pneuma_gym.scenarios.generators import multisine, random_smooth, sine, square_wave, steps
 from pneuma_gym.scenarios.registry import get_scenario
+from pneuma_gym.toml_files import read_toml
 
 _ANGLES = {"alpha", "beta"}
 _UNIT_ALIASED = ("amplitude", "offset", "levels")
@@ -93,12 +93,7 @@ def from_toml(path: str | Path) -> Scenario:
             choices), missing keys or invalid values.
     """
     path = Path(path)
-    try:
-        table = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"scenario file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+    table = read_toml(path, "scenario file", ScenarioError)
     types = (*_TOML_TYPES, "named")
     kind = table.pop("type", None)
     if kind is None:
