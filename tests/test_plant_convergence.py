@@ -61,7 +61,7 @@ def test_splitting_at_fast_local_dynamics_is_what_makes_1ms_accurate() -> None:
     p = PLANTS["paper-rig"]
     ref = simulate_open_loop(u, p, solver=Solver().halved(16)).x
     split = simulate_open_loop(u, p, solver=Solver()).x
-    unsplit = simulate_open_loop(u, p, solver=Solver(max_rate_dt=1e3)).x
+    unsplit = simulate_open_loop(u, p, solver=Solver.fast()).x
     assert np.abs(split - ref).max() < 0.5e-6
     assert np.abs(unsplit - ref).max() > 4 * np.abs(split - ref).max()
 

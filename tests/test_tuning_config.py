@@ -13,6 +13,7 @@ import pytest
 import tomli_w
 
 import tuning.run
+from pneuma_gym.plant import Solver
 from tuning.cli import main
 from tuning.config import ConfigError, TuneConfig, add_arguments, load_toml, resolve_config
 
@@ -290,3 +291,13 @@ def test_cli_help_lists_the_commands_and_every_flag(tmp_path: Path) -> None:
     for name in FIELDS:
         assert _flag(name) in run.stdout, name
     assert "--config" in run.stdout and "--no-progress" in run.stdout
+
+
+def test_fast_flag_selects_the_unsplit_solver() -> None:
+    """``--fast`` means :meth:`Solver.fast` (one 1 ms step per tick, never split), and only
+    that: everything else of the default solver stays."""
+    assert TuneConfig().solver == Solver()
+    fast = TuneConfig(fast=True).solver
+    assert fast == Solver.fast() == Solver(max_rate_dt=1e3)
+    assert Solver.fast(0.002) == Solver(control_period=0.002, physics_dt=0.002,
+                                        max_rate_dt=1e3)

@@ -14,11 +14,11 @@ from pneuma_gym import evaluate, simulate
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainSet
 from pneuma_gym.randomization import DomainRandomization
-from tuning.config import OPTIMIZERS, ConfigError, TuneConfig, solver_for
+from tuning.config import OPTIMIZERS, ConfigError, TuneConfig
 from tuning.run import make_objective, tune, warm_start
 from tuning.search import Search, open_study
 
-FAST = solver_for(True)  # the solver of the runs below, made with fast = True
+FAST = TuneConfig(fast=True).solver  # the solver of the runs below (fast = True)
 
 
 @pytest.fixture(scope="module")
@@ -90,6 +90,11 @@ def test_optimizer_completes_the_budget_and_writes_the_outputs(
     ro = simulate(gains, scenario=scenario, plant="paper-rig", seed=0, solver=FAST)
     assert ro.cost.total == pytest.approx(res.best_cost, rel=1e-9)
     assert ro.cost.total < 1e3  # not a failed rollout
+    # the rollouts the run returns are those of the best and the hand-tuned gains
+    assert res.best_rollout.cost == ro.cost
+    hand = simulate(hand_tuned("cooperative"), scenario=scenario, plant="paper-rig", seed=0,
+                    solver=FAST)
+    assert res.hand_tuned_rollout.cost == hand.cost
 
 
 @pytest.mark.slow
@@ -268,15 +273,21 @@ def test_robust_tuning_over_randomised_plants(tmp_path: Path, scenario: str) -> 
 
 def test_cli_run_writes_the_best_rollout_and_a_summary(tmp_path: Path, scenario: str,
                                                        capsys: pytest.CaptureFixture) -> None:
-    """``best_rollout/`` is written by ``pneuma-tune run`` (its summary), not by tune()."""
+    """``pneuma-tune run`` writes ``best_rollout/`` and prints a summary whose figures say
+    what they are: nominal-plant rollouts, and the study's own objective (here over two
+    randomised plants, so the two differ)."""
     from tuning.cli import main
 
     out = tmp_path / "run"
     argv = ["run", "--budget", "4", "--batch", "4", "--fast", "--no-progress",
-            "--scenarios", scenario, "--out", str(out)]
+            "--scenarios", scenario, "--n-plants", "2", "--out", str(out)]
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "4 evaluations in the study" in text and "hand-tuned" in text
+    assert f"on the nominal plant paper-rig, scenario {scenario}, seed 0:" in text
+    study_best = min(float(r["cost"]) for r in _history(out / "history.csv"))
+    assert (f"study best J (the tuning objective, over 1 scenario(s) x 2 randomised "
+            f"plants): {study_best:.4f}") in text
     pngs = sorted(p.name for p in (out / "best_rollout").glob("*.png"))
     assert "tracking.png" in pngs, pngs
     for name in ("best_gains.json", "history.csv", "convergence.png", "config.toml"):

@@ -14,31 +14,30 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pneuma_gym.errors import ParameterError, ScenarioError, did_you_mean
-from tuning.config import ConfigError, add_arguments, resolve_config, solver_for
+from tuning.config import ConfigError, add_arguments, resolve_config
+
+if TYPE_CHECKING:
+    from tuning.run import RunResult
 
 
-def _summary(res) -> str:
-    from pneuma_gym.controllers.defaults import hand_tuned
-    from pneuma_gym.rollout import simulate
-
-    cfg_scen = res.run_dir / "config.toml"
-    import tomllib
-
-    cfg = tomllib.loads(cfg_scen.read_text())
-    rows = []
-    solver = solver_for(cfg["fast"])
-    for name, gains in (("hand-tuned", hand_tuned(res.best.controller)
-                         .with_layout(res.best.layout)), ("best", res.best)):
-        ro = simulate(gains, scenario=cfg["scenarios"][0], plant=cfg["plant"],
-                      seed=cfg["seed"], solver=solver)
-        rows.append((name, ro))
-    lines = [f"{'gains':12} {'J':>8} {'tracking_mm':>12} {'sync_mm':>9} {'chatter':>8}"]
-    for name, ro in rows:
+def _summary(res: RunResult) -> str:
+    """The printed summary of a run: the hand-tuned and best gains on the nominal plant
+    and first scenario (what :func:`tuning.run.tune` already simulated), and the study's
+    own best cost, labelled with what each figure is."""
+    cfg = res.config
+    where = f"nominal plant {cfg.plant}, scenario {cfg.scenarios[0]}, seed {cfg.seed}"
+    lines = [f"on the {where}:",
+             f"{'gains':12} {'J':>8} {'tracking_mm':>12} {'sync_mm':>9} {'chatter':>8}"]
+    for name, ro in (("hand-tuned", res.hand_tuned_rollout), ("best", res.best_rollout)):
         c = ro.cost
         lines.append(f"{name:12} {c.total:8.4f} {c.tracking_mm:12.4f} {c.sync_mm:9.4f} "
                      f"{c.chatter:8.4f}")
+    over = (f"{len(cfg.scenarios)} scenario(s)"
+            + (f" x {cfg.n_plants} randomised plants" if cfg.n_plants else ", nominal plant"))
+    lines.append(f"study best J (the tuning objective, over {over}): {res.best_cost:.4f}")
     lines.append(f"best gains: {res.best.as_dict()}")
     lines.append(f"{res.n_evaluations} evaluations in the study; this session "
                  f"{res.wall_s:.1f} s; outputs in {res.run_dir}")

@@ -15,7 +15,7 @@ from pneuma_gym.paper import PAPER_REPORTED, QUANTITIES, markdown_table, paper_q
 from pneuma_gym.params import resolve
 from pneuma_gym.randomization import randomized_plants
 from pneuma_gym.rollout import simulate
-from tuning.config import TuneConfig, solver_for
+from tuning.config import TuneConfig
 from tuning.run import RunResult, tune
 
 
@@ -36,7 +36,7 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
         runs[controller] = tune(c)
     base = resolve(cfg.plant)
     plants = randomized_plants(base, n_eval_plants, seed=10_000 + cfg.seed)
-    solver = solver_for(cfg.fast)
+    solver = cfg.solver
     entries: dict[str, GainSet] = {
         "pid (hand-tuned)": hand_tuned("pid"),
         "pid (tuned)": runs["pid"].best,

@@ -60,7 +60,8 @@ class TuneConfig:
     w_chatter: float = _opt(0.1, "cost weight of the command chatter", minimum=0)
     w_end_stop: float = _opt(10.0, "cost weight of the time on end stops", minimum=0)
     fast: bool = _opt(False, "1 ms steps without splitting at fast local mechanics "
-                      "(about 15 percent faster; up to ~9 um off instead of 0.3 um)")
+                      "(about 10 percent faster per evaluation; up to ~9 um off instead "
+                      "of 0.3 um)")
     storage: str = _opt("", "optuna storage URL; default: a journal file in the run folder")
     study_name: str = _opt("", "study name (default: derived from the settings)")
     dask_scheduler: str = _opt("", "evaluate batches on this Dask scheduler (host:port)")
@@ -90,6 +91,12 @@ class TuneConfig:
         return self.study_name or (
             f"{self.controller}-{self.layout}-{'+'.join(Path(s).stem for s in self.scenarios)}"
             f"-{Path(self.plant).stem}-k{self.n_plants}-{self.optimizer}-s{self.seed}")
+
+    @property
+    def solver(self) -> Solver:
+        """The plant solver of the run: :meth:`Solver.fast` with ``fast``, else the
+        default :class:`Solver`."""
+        return Solver.fast() if self.fast else Solver()
 
     def to_toml(self) -> str:
         import tomli_w
@@ -161,11 +168,3 @@ def _has_type(value: Any, type_name: str) -> bool:
     if type_name == "str":
         return isinstance(value, str)
     return isinstance(value, list) and all(isinstance(v, str) for v in value)
-
-
-def solver_for(fast: bool) -> Solver:
-    """The plant solver of a run: the default, or with ``fast`` the same 1 ms step never
-    split (``max_rate_dt`` so large that no step is), which skips the extra segments near
-    stops and through the Stribeck zone; the 2 s test trajectories are then off a fine
-    solver by 3-9 um instead of 0.3 um (tests/test_plant_convergence)."""
-    return Solver(max_rate_dt=1e3) if fast else Solver()

@@ -16,24 +16,34 @@ from pathlib import Path
 import numpy as np
 
 from pneuma_gym.controllers.defaults import hand_tuned
-from pneuma_gym.controllers.gains import GainSet
+from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.cost import CostWeights
 from pneuma_gym.randomization import DomainRandomization
-from tuning.config import ConfigError, TuneConfig, solver_for
+from pneuma_gym.rollout import Rollout, simulate
+from tuning.config import ConfigError, TuneConfig
 from tuning.objective import Objective
 from tuning.search import Record, Search, open_study, records
 
 
 @dataclass(frozen=True)
 class RunResult:
-    """What a run found."""
+    """What a run found.
+
+    ``best_cost`` is the study's objective (averaged over the scenarios and, with
+    ``n_plants`` > 0, over the randomised plants); ``best_rollout`` and
+    ``hand_tuned_rollout`` run the best and the hand-tuned gains on the nominal plant and
+    the first scenario, with the run's seed and solver.
+    """
 
     run_dir: Path
+    config: TuneConfig
     best: GainSet
     best_cost: float
     n_evaluations: int
     wall_s: float
     history: list[Record]
+    best_rollout: Rollout
+    hand_tuned_rollout: Rollout
 
 
 def make_objective(cfg: TuneConfig) -> Objective:
@@ -42,14 +52,14 @@ def make_objective(cfg: TuneConfig) -> Objective:
         plant=cfg.plant, n_plants=cfg.n_plants, seed=cfg.seed,
         weights=CostWeights(tracking=cfg.w_tracking, sync=cfg.w_sync, effort=cfg.w_effort,
                             chatter=cfg.w_chatter, end_stop=cfg.w_end_stop),
-        solver=solver_for(cfg.fast),
+        solver=cfg.solver,
         randomization=DomainRandomization() if cfg.n_plants else None,
         threads=cfg.workers or None, dask_scheduler=cfg.dask_scheduler or None)
 
 
 def warm_start(cfg: TuneConfig) -> np.ndarray | None:
     """Normalised warm-start vector, or None."""
-    layout = make_objective(cfg).gain_layout
+    layout = layout_for(cfg.controller, cfg.layout)
     if cfg.warm_start == "none":
         return None
     if cfg.warm_start == "hand-tuned":
@@ -109,11 +119,13 @@ def tune(cfg: TuneConfig) -> RunResult:
     plot_convergence(run_dir / "convergence.png", hist, cfg)
     if cfg.optimizer == "nsga2":
         write_pareto(run_dir, hist)
-    from pneuma_gym.rollout import simulate
-
-    simulate(best_gains, scenario=cfg.scenarios[0], plant=cfg.plant, seed=cfg.seed,
-             solver=objective.solver).plot(run_dir / "best_rollout")
-    return RunResult(run_dir, best_gains, best.cost, len(hist), wall, hist)
+    best_ro, hand_ro = (simulate(gains, scenario=cfg.scenarios[0], plant=cfg.plant,
+                                 seed=cfg.seed, solver=objective.solver)
+                        for gains in (best_gains, hand_tuned(cfg.controller)
+                                      .with_layout(cfg.layout)))
+    best_ro.plot(run_dir / "best_rollout")
+    return RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist, best_ro,
+                     hand_ro)
 
 
 def write_history(path: Path, hist: list[Record], layout) -> None:

@@ -94,6 +94,27 @@ class Solver:
         return replace(self, physics_dt=self.physics_dt / factor,
                        max_rate_dt=self.max_rate_dt / factor)
 
+    @classmethod
+    def fast(cls, control_period: float = 1e-3) -> Solver:
+        """The quick solver of ``pneuma-tune --fast``: one RK4 step per control tick,
+        never split (``max_rate_dt`` so large that no segment is).
+
+        It skips the extra segments near the stops and through the Stribeck zone, at the
+        price of accuracy: the 2 s test trajectories are then off a fine solver by 3-9 um
+        instead of 0.3 um (``tests/test_plant_convergence.py``).
+
+        Parameters
+        ----------
+        control_period
+            Control period and physics step, s.
+
+        Returns
+        -------
+        Solver
+        """
+        return cls(control_period=control_period, physics_dt=control_period,
+                   max_rate_dt=1e3)
+
 
 @njit(cache=True, error_model="numpy")
 def make_workspace():
