@@ -1,0 +1,192 @@
+"""Aggregate statistics over seeds and cases, as Agarwal et al. (2021) recommend.
+
+"Deep Reinforcement Learning at the Edge of the Statistical Precipice" (NeurIPS 2021)
+argues that a handful of seeds per method calls for interval estimates, not point
+estimates, and for aggregates that are robust to outlier runs. This module implements its
+four tools for score matrices ``scores[run, task]`` — here a run is a seed of a method
+and a task is a benchmark case:
+
+* :func:`iqm`, the interquartile mean (the mean of the middle 50 % of all run x task
+  scores);
+* :func:`stratified_bootstrap_ci`, a percentile confidence interval from the stratified
+  bootstrap (runs resampled with replacement within each task);
+* :func:`probability_of_improvement`, P(X < Y) per task, averaged over tasks (lower
+  scores are better here: scores are costs);
+* :func:`performance_profile`, the fraction of scores at or below each threshold, with
+  bootstrap bands.
+
+The reference implementation is ``rliable``. It is not used because its dependencies get
+in the way: rliable 1.2.0 requires ``arch < 8``, and arch 7.2 fails to import beside
+pandas 3 (``TypeError: deprecate_kwarg() missing 1 required positional argument``);
+pinning pandas below 3 for a 90-line computation is not worth it. The formulas here follow
+rliable's definitions (IQM = ``scipy.stats.trim_mean(scores, 0.25)`` over the flattened
+matrix; percentile intervals; Mann-Whitney U statistic with ties counted half), and
+``tests/test_stats.py`` checks them against independent computations.
+
+Costs are "lower is better" throughout: a probability of improvement of X over Y is
+P(X < Y), and a performance profile counts scores <= tau.
+
+>>> import numpy as np
+>>> from pneuma_gym.stats import iqm, stratified_bootstrap_ci
+>>> scores = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 100.0]])   # 3 seeds x 2 cases
+>>> float(iqm(scores))          # the middle half of the six scores: 2, 3, 4, 5
+3.5
+>>> lo, hi = stratified_bootstrap_ci(scores, iqm, reps=2000, seed=0)
+>>> bool(lo <= 3.5 <= hi)
+True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import trim_mean
+
+Statistic = Callable[[np.ndarray], float]
+
+
+def _matrix(scores: np.ndarray, name: str = "scores") -> np.ndarray:
+    """``scores`` as a finite float64 matrix (runs, tasks); a 1-D array is one task."""
+    a = np.asarray(scores, dtype=float)
+    if a.ndim == 1:
+        a = a[:, None]
+    if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] < 1:
+        raise ValueError(f"{name} must be a (runs, tasks) matrix with at least one run and "
+                         f"one task, got shape {np.shape(scores)}")
+    if not np.isfinite(a).all():
+        r, t = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"{name}[{r}, {t}] = {a[r, t]} is not finite; a failed run needs "
+                         "a finite score (e.g. its failure cost)")
+    return a
+
+
+def iqm(scores: np.ndarray) -> float:
+    """Interquartile mean of all scores.
+
+    Parameters
+    ----------
+    scores
+        (runs, tasks) or (runs,) scores.
+
+    Returns
+    -------
+    float
+        The mean of the scores between the 25th and 75th percentile of the flattened
+        matrix (``scipy.stats.trim_mean(scores, 0.25)``): robust to a few outlier runs
+        (unlike the mean) and less noisy than the median.
+    """
+    return float(trim_mean(_matrix(scores).ravel(), proportiontocut=0.25))
+
+
+def stratified_bootstrap_ci(scores: np.ndarray, statistic: Statistic = iqm, *,
+                            reps: int = 5000, confidence: float = 0.95,
+                            seed: int = 0) -> tuple[float, float]:
+    """Percentile confidence interval of ``statistic`` by the stratified bootstrap.
+
+    Each replicate resamples, for every task independently, as many runs as there are,
+    with replacement (the runs of a task are the stratum), and evaluates ``statistic`` on
+    the resampled (runs, tasks) matrix.
+
+    Parameters
+    ----------
+    scores
+        (runs, tasks) or (runs,) scores.
+    statistic
+        Function of a (runs, tasks) matrix, e.g. :func:`iqm` or ``np.mean``.
+    reps
+        Bootstrap replicates (>= 100).
+    confidence
+        Interval size, in (0, 1).
+    seed
+        Seed of the resampling (the same seed gives the same interval).
+
+    Returns
+    -------
+    tuple of float
+        (lower, upper) bounds.
+    """
+    a = _matrix(scores)
+    if not isinstance(reps, int) or reps < 100:
+        raise ValueError(f"reps = {reps!r} must be a whole number >= 100")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence = {confidence} must be in (0, 1)")
+    rng = np.random.default_rng(seed)
+    n_runs, n_tasks = a.shape
+    cols = np.arange(n_tasks)
+    values = np.empty(reps)
+    for b in range(reps):
+        rows = rng.integers(0, n_runs, size=(n_runs, n_tasks))
+        values[b] = statistic(a[rows, cols])
+    tail = 100.0 * (1.0 - confidence) / 2.0
+    lo, hi = np.percentile(values, [tail, 100.0 - tail])
+    return float(lo), float(hi)
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """P(X < Y): how likely a run of X scores lower (better) than a run of Y.
+
+    Parameters
+    ----------
+    x, y
+        (runs_x, tasks) and (runs_y, tasks) scores of two methods on the same tasks.
+
+    Returns
+    -------
+    float
+        Per task, the Mann-Whitney U statistic of "x below y" divided by
+        runs_x * runs_y (ties count one half), averaged over the tasks. 0.5 means no
+        difference; 1.0 means every run of X beats every run of Y on every task.
+    """
+    a, b = _matrix(x, "x"), _matrix(y, "y")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"x and y must cover the same tasks: x has {a.shape[1]}, "
+                         f"y has {b.shape[1]}")
+    less = (a[:, None, :] < b[None, :, :]).mean(axis=(0, 1))
+    ties = (a[:, None, :] == b[None, :, :]).mean(axis=(0, 1))
+    return float(np.mean(less + 0.5 * ties))
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A performance profile: ``fraction[i]`` of the scores are <= ``thresholds[i]``,
+    with a bootstrap band ``lower[i]``..``upper[i]``; arrays (T,)."""
+
+    thresholds: np.ndarray
+    fraction: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def performance_profile(scores: np.ndarray, thresholds: np.ndarray, *, reps: int = 2000,
+                        confidence: float = 0.95, seed: int = 0) -> Profile:
+    """Fraction of run x task scores at or below each threshold, with a stratified
+    bootstrap band.
+
+    Parameters
+    ----------
+    scores
+        (runs, tasks) or (runs,) scores (e.g. J normalised by the hand-tuned J per task).
+    thresholds
+        (T,) thresholds tau.
+    reps, confidence, seed
+        As :func:`stratified_bootstrap_ci`.
+
+    Returns
+    -------
+    Profile
+    """
+    a = _matrix(scores)
+    taus = np.asarray(thresholds, dtype=float).ravel()
+    if taus.size == 0 or not np.isfinite(taus).all():
+        raise ValueError("thresholds must be a non-empty array of finite numbers")
+    frac = (a.ravel()[:, None] <= taus[None, :]).mean(axis=0)
+    bands = [stratified_bootstrap_ci(a, lambda m, t=t: float((m <= t).mean()), reps=reps,
+                                     confidence=confidence, seed=seed) for t in taus]
+    lo, hi = (np.array(v) for v in zip(*bands, strict=True))
+    return Profile(thresholds=taus, fraction=frac, lower=lo, upper=hi)
+
+
+__all__ = ["Profile", "iqm", "performance_profile", "probability_of_improvement",
+           "stratified_bootstrap_ci"]

@@ -1,0 +1,95 @@
+"""The aggregate statistics of the benchmark tables (pneuma_gym.stats)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import mannwhitneyu
+
+from pneuma_gym.stats import (
+    iqm,
+    performance_profile,
+    probability_of_improvement,
+    stratified_bootstrap_ci,
+)
+
+
+def test_iqm_is_the_mean_of_the_middle_half() -> None:
+    scores = np.array([[8.0, 1.0], [3.0, 6.0], [5.0, 2.0], [7.0, 4.0]])  # 1..8
+    assert iqm(scores) == pytest.approx((3 + 4 + 5 + 6) / 4)
+    outlier = scores.copy()
+    outlier[0, 0] = 1e6  # the largest score, trimmed away
+    assert iqm(outlier) == iqm(scores)
+    assert iqm(np.array([2.0, 2.0, 2.0, 2.0])) == 2.0
+
+
+def test_bootstrap_interval_is_reproducible_and_contains_the_estimate() -> None:
+    rng = np.random.default_rng(3)
+    scores = rng.normal(1.0, 0.2, (5, 8))
+    a = stratified_bootstrap_ci(scores, iqm, reps=1000, seed=7)
+    assert a == stratified_bootstrap_ci(scores, iqm, reps=1000, seed=7)
+    assert a != stratified_bootstrap_ci(scores, iqm, reps=1000, seed=8)
+    assert a[0] < iqm(scores) < a[1]
+
+
+def test_bootstrap_resamples_runs_within_each_task() -> None:
+    """Stratified: a task's runs are resampled among themselves. With every task constant
+    over its runs, every replicate is the original matrix, so the interval is a point; a
+    bootstrap that pooled the tasks would spread."""
+    scores = np.tile(np.array([1.0, 5.0, 9.0]), (4, 1))  # 4 runs x 3 tasks
+    lo, hi = stratified_bootstrap_ci(scores, np.mean, reps=500, seed=0)
+    assert lo == hi == pytest.approx(5.0)
+
+
+def test_bootstrap_interval_covers_the_true_mean_at_about_its_level() -> None:
+    """Coverage of the 95 % interval of the mean over 300 synthetic benchmarks of
+    10 runs x 3 tasks (percentile intervals undercover slightly at small samples)."""
+    rng = np.random.default_rng(0)
+    hits = 0
+    n = 300
+    for i in range(n):
+        scores = rng.normal([1.0, 2.0, 3.0], 0.5, (10, 3))
+        lo, hi = stratified_bootstrap_ci(scores, np.mean, reps=400, seed=i)
+        hits += lo <= 2.0 <= hi
+    assert 0.88 <= hits / n <= 0.99
+
+
+def test_probability_of_improvement_is_the_mann_whitney_statistic() -> None:
+    rng = np.random.default_rng(1)
+    x = np.round(rng.normal(1.0, 0.3, (5, 4)), 1)  # rounded: ties occur
+    y = np.round(rng.normal(1.3, 0.3, (6, 4)), 1)
+    per_task = [mannwhitneyu(y[:, t], x[:, t]).statistic / (5 * 6) for t in range(4)]
+    assert probability_of_improvement(x, y) == pytest.approx(np.mean(per_task), abs=1e-12)
+    assert probability_of_improvement(x, x) == 0.5
+    assert probability_of_improvement(x - 10, x) == 1.0
+    assert probability_of_improvement(x, y) + probability_of_improvement(y, x) == \
+        pytest.approx(1.0)
+
+
+def test_performance_profile_counts_scores_at_or_below_each_threshold() -> None:
+    scores = np.array([[0.5, 1.0], [1.5, 2.0]])
+    prof = performance_profile(scores, [0.5, 1.2, 3.0], reps=300, seed=0)
+    assert prof.fraction.tolist() == [0.25, 0.5, 1.0]
+    assert np.all(prof.lower <= prof.fraction) and np.all(prof.fraction <= prof.upper)
+    assert prof.lower[-1] == prof.upper[-1] == 1.0
+
+
+@pytest.mark.parametrize(("bad", "match"), [
+    (np.array([[1.0, np.nan]]), r"scores\[0, 1\] = nan is not finite"),
+    (np.zeros((0, 3)), "at least one run"),
+    (np.zeros((2, 2, 2)), "matrix"),
+])
+def test_bad_scores_raise_naming_the_problem(bad: np.ndarray, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        iqm(bad)
+
+
+def test_bad_arguments_raise() -> None:
+    with pytest.raises(ValueError, match="reps = 10 must be"):
+        stratified_bootstrap_ci(np.ones((3, 2)), reps=10)
+    with pytest.raises(ValueError, match=r"confidence = 1\.5"):
+        stratified_bootstrap_ci(np.ones((3, 2)), confidence=1.5)
+    with pytest.raises(ValueError, match="same tasks"):
+        probability_of_improvement(np.ones((3, 2)), np.ones((3, 3)))
+    with pytest.raises(ValueError, match="thresholds"):
+        performance_profile(np.ones((3, 2)), [])
