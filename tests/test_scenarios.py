@@ -493,3 +493,71 @@ def test_resolve(tmp_path: Path) -> None:
     assert sc.resolve(str(path)).space == "legs"
     with pytest.raises(ScenarioError, match="must be a name"):
         sc.resolve(3)  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------- differential motion
+
+
+def test_roll_and_pitch_values() -> None:
+    r = kin.DEFAULT_RADIUS
+    d = sc.get_scenario("roll").sample(DT)
+    k = _at(d, 1.25)  # quarter period of 0.2 Hz: alpha at its peak
+    assert d.pose[k, 0] == pytest.approx(math.radians(12), rel=1e-12)
+    np.testing.assert_array_equal(d.pose[:, 1:], 0.0)
+    np.testing.assert_array_equal(d.legs[:, 0], 0.0)  # leg 1 sits on the roll axis
+    np.testing.assert_allclose(d.legs[:, 1], -d.legs[:, 2], atol=1e-17)
+    assert d.legs[k, 1] == pytest.approx(0.5 * math.sqrt(3) * r * math.tan(math.radians(12)))
+    d = sc.get_scenario("pitch").sample(DT)
+    k = _at(d, 1.25)
+    assert d.pose[k, 1] == pytest.approx(math.radians(10), rel=1e-12)
+    np.testing.assert_array_equal(d.pose[:, [0, 2]], 0.0)
+    assert d.legs[k, 0] == pytest.approx(-r * math.tan(math.radians(10)))
+    np.testing.assert_allclose(d.legs[:, 1], d.legs[:, 2], atol=1e-17)
+    np.testing.assert_allclose(d.legs.sum(axis=1), 0.0, atol=1e-15)  # pure tilt: h = 0
+
+
+def test_pitch_square_values() -> None:
+    d = sc.get_scenario("pitch-square").sample(DT)
+    beta = math.radians(8)
+    assert d.pose[0, 1] == beta and d.pose[_at(d, 2.499), 1] == beta
+    assert d.pose[_at(d, 2.5), 1] == -beta and d.pose[_at(d, 5.0), 1] == beta
+    np.testing.assert_array_equal(np.unique(d.pose[:, 1]), [-beta, beta])
+    np.testing.assert_array_equal(d.pose[:, [0, 2]], 0.0)
+    assert d.legs[0, 0] == pytest.approx(-kin.DEFAULT_RADIUS * math.tan(beta), rel=1e-12)
+
+
+def test_roll_heave_values_and_overrides() -> None:
+    d = sc.get_scenario("roll-heave").sample(DT)
+    k = _at(d, 1.0)  # quarter period of the 0.25 Hz roll
+    assert d.pose[k, 0] == pytest.approx(math.radians(8), rel=1e-12)
+    assert d.pose[_at(d, 2.5), 2] == pytest.approx(0.015, rel=1e-12)  # quarter of 0.1 Hz
+    np.testing.assert_array_equal(d.pose[:, 1], 0.0)
+    np.testing.assert_array_equal(d.pose[0], 0.0)
+    # heave moves all legs together, roll moves legs 2 and 3 against each other
+    np.testing.assert_allclose(d.legs[:, 0], d.pose[:, 2], atol=1e-17)
+    np.testing.assert_allclose(d.legs[:, 1] + d.legs[:, 2], 2 * d.pose[:, 2], atol=1e-15)
+    p = sc.get_scenario("roll-heave", tilt_channel="beta", h_amplitude_m=0.0).sample(DT)
+    np.testing.assert_array_equal(p.pose[:, [0, 2]], 0.0)
+    assert np.abs(p.pose[:, 1]).max() == pytest.approx(math.radians(8), rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"tilt_channel": "gamma"}, r"unknown tilt_channel 'gamma'.*valid choices: alpha, beta"),
+        ({"tilt_frequency_hz": 0.0}, "tilt_frequency_hz must be > 0"),
+        ({"h_frequency_hz": -1.0}, "h_frequency_hz must be > 0"),
+        ({"h_amplitude_m": float("nan")}, "h_amplitude_m must be finite"),
+        ({"tilt_amplitude_rad": "big"}, "tilt_amplitude_rad must be a number"),
+    ],
+)
+def test_roll_heave_bad_parameters(overrides: dict, match: str) -> None:
+    with pytest.raises(ScenarioError, match=match):
+        sc.get_scenario("roll-heave", **overrides)
+
+
+def test_tilt_heave_needs_pose_space() -> None:
+    base = sc.get_scenario("roll-heave")
+    with pytest.raises(ScenarioError, match="tilt-heave generator works in pose space"):
+        sc.Scenario(name="x", description="x", source="x", duration_s=1.0, space="legs",
+                    generator=base.generator, params=dict(base.params))

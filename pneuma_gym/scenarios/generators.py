@@ -3,9 +3,9 @@
 The constructors :func:`square_wave`, :func:`sine`, :func:`steps`, :func:`multisine` and
 :func:`random_smooth` build a :class:`~pneuma_gym.scenarios.core.Scenario` around one of the
 private generator functions here (``_*_gen``: ``generator(t, *, space, radius, **params) ->
-(N, 3)``), which also include the roll-pitch tilt and the linear interpolation of sampled
-data used by :mod:`pneuma_gym.scenarios.files`. :func:`seed_split` tells the training seeds
-of ``random-smooth`` from the held-out ones.
+(N, 3)``), which also include the roll-pitch tilt, the tilt-plus-heave sines and the
+linear interpolation of sampled data used by :mod:`pneuma_gym.scenarios.files`.
+:func:`seed_split` tells the training seeds of ``random-smooth`` from the held-out ones.
 """
 
 from __future__ import annotations
@@ -150,6 +150,52 @@ def _tilt_gen(
     out[:, 0] = a * np.sin(2.0 * np.pi * fa * t)
     out[:, 1] = a * np.sin(2.0 * np.pi * fb * t)
     out[:, 2] = h
+    return out
+
+
+def _tilt_heave_gen(
+    t: np.ndarray, *, space: str, radius: float, tilt_channel: str, tilt_amplitude_rad: float,
+    tilt_frequency_hz: float, h_amplitude_m: float, h_frequency_hz: float,
+) -> np.ndarray:
+    """Tilt about one axis plus heave, two zero-phase sines.
+
+    Parameters
+    ----------
+    t
+        Sample times, s, shape ``(N,)``.
+    space
+        Must be ``"pose"``.
+    radius
+        Platform radius, m (unused: the demand is a pose).
+    tilt_channel
+        ``"alpha"`` (roll) or ``"beta"`` (pitch).
+    tilt_amplitude_rad, tilt_frequency_hz
+        ``tilt = tilt_amplitude_rad sin(2 pi tilt_frequency_hz t)``, rad and Hz (> 0).
+    h_amplitude_m, h_frequency_hz
+        ``h = h_amplitude_m sin(2 pi h_frequency_hz t)``, m and Hz (> 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, 3)`` pose ``(alpha rad, beta rad, h m)``; the other tilt channel is 0.
+
+    Raises
+    ------
+    ScenarioError
+        Leg space, an unknown tilt channel, or a non-finite or non-positive parameter.
+    """
+    del radius
+    if space != "pose":
+        raise ScenarioError("the tilt-heave generator works in pose space")
+    if tilt_channel not in ("alpha", "beta"):
+        raise ScenarioError(unknown_choice("tilt_channel", str(tilt_channel), ("alpha", "beta")))
+    a = _number("tilt_amplitude_rad", tilt_amplitude_rad)
+    fa = _number("tilt_frequency_hz", tilt_frequency_hz, positive=True)
+    ah = _number("h_amplitude_m", h_amplitude_m)
+    fh = _number("h_frequency_hz", h_frequency_hz, positive=True)
+    out = np.zeros((t.shape[0], 3))
+    out[:, 0 if tilt_channel == "alpha" else 1] = a * np.sin(2.0 * np.pi * fa * t)
+    out[:, 2] = ah * np.sin(2.0 * np.pi * fh * t)
     return out
 
 

@@ -17,6 +17,7 @@ from pneuma_gym.errors import ScenarioError, unknown_choice
 from pneuma_gym.scenarios.core import Scenario
 from pneuma_gym.scenarios.generators import (
     _tilt_gen,
+    _tilt_heave_gen,
     multisine,
     random_smooth,
     sine,
@@ -38,6 +39,61 @@ def _paper_single(freq: float, duration: float) -> Scenario:
         ),
         source=_PAPER_51,
     )
+
+
+_DIFFERENTIAL = (
+    "pneuma-gym; differential motion (tilt) of the 2R1T platform, which the paper's "
+    "experiments (Sec. 5.2, heave only) do not exercise"
+)
+
+
+def _differential() -> list[Scenario]:
+    """Single-axis tilts and tilt plus heave; every leg stays within +-30 mm.
+
+    Returns
+    -------
+    list of Scenario
+        ``roll``, ``pitch``, ``pitch-square`` and ``roll-heave``, in that order.
+    """
+    return [
+        sine(
+            12.0 * _DEG, 0.2, 10.0, space="pose", channels="alpha", name="roll",
+            description=(
+                "roll: alpha = 12 deg sin(2 pi 0.2 t), beta = h = 0; legs 2 and 3 move "
+                "opposite (+-15.3 mm), leg 1 stays at mid-stroke; 10 s = 2 periods"
+            ),
+            source=_DIFFERENTIAL,
+        ),
+        sine(
+            10.0 * _DEG, 0.2, 10.0, space="pose", channels="beta", name="pitch",
+            description=(
+                "pitch: beta = 10 deg sin(2 pi 0.2 t), alpha = h = 0; leg 1 -+14.7 mm against "
+                "legs 2 and 3 +-7.3 mm; 10 s = 2 periods"
+            ),
+            source=_DIFFERENTIAL,
+        ),
+        square_wave(
+            8.0 * _DEG, 0.2, 10.0, space="pose", channels="beta", name="pitch-square",
+            description=(
+                "pitch squares: beta square +-8 deg at 0.2 Hz starting at +8 deg, alpha = h = "
+                "0; leg 1 steps -+11.7 mm, legs 2 and 3 +-5.8 mm; 10 s = 2 periods"
+            ),
+            source=_DIFFERENTIAL,
+        ),
+        Scenario(
+            name="roll-heave",
+            description=(
+                "roll plus heave: alpha = 8 deg sin(2 pi 0.25 t), h = 15 mm sin(2 pi 0.1 t), "
+                "beta = 0; legs within +-24.6 mm; 10 s (1 heave period, 2.5 roll periods)"
+            ),
+            source=_DIFFERENTIAL,
+            duration_s=10.0,
+            space="pose",
+            generator=_tilt_heave_gen,
+            params={"tilt_channel": "alpha", "tilt_amplitude_rad": 8.0 * _DEG,
+                    "tilt_frequency_hz": 0.25, "h_amplitude_m": 0.015, "h_frequency_hz": 0.1},
+        ),
+    ]
 
 
 def _registry() -> dict[str, Scenario]:
@@ -95,6 +151,7 @@ def _registry() -> dict[str, Scenario]:
             source="pneuma-gym",
         ),
         random_smooth(seed=0, duration_s=20.0),
+        *_differential(),
     ]
     return {s.name: s for s in items}
 
