@@ -1,0 +1,74 @@
+"""The frozen benchmark protocol: named, versioned train / validation / test suites.
+
+A suite (:class:`Suite`) is a list of cases (:class:`Case`: a registered scenario with
+overrides, a plant seed or the nominal preset, a sensor seed). Registered suites
+(:func:`list_suites`, :func:`get_suite`): ``train-v0`` (tuning, RL training), ``val-v0``
+(model selection), ``test-v0`` (reporting), and their quick variants ``train-v0-quick``,
+``val-v0-quick``, ``test-v0-quick`` (a few shortened cases of the parent, same seeds).
+The splits draw scenario, plant and sensor seeds from the disjoint ranges of
+:data:`SEED_RANGES`, so training and evaluation seeds never meet. Every suite has a
+committed fingerprint (:mod:`pneuma_gym.protocol.fingerprints`); changing a suite means
+a new version name.
+
+>>> from pneuma_gym import protocol
+>>> case = protocol.get_suite("train-v0").realize(0)   # scenario, plant, sensor seed
+>>> ev = protocol.evaluate_suite("cooperative", [40, 20, 40, 10], "train-v0-quick")
+>>> ev.cost, ev.per_case.shape                          # (1,), (1, 3)
+
+Modules
+    :mod:`~pneuma_gym.protocol.cases` (records, seed table, realisation),
+    :mod:`~pneuma_gym.protocol.suites` (the v0 definitions),
+    :mod:`~pneuma_gym.protocol.fingerprints` (hashing and the committed values),
+    :mod:`~pneuma_gym.protocol.suite_evaluation` (:func:`evaluate_suite`).
+    See ``docs/benchmark-protocol.md``.
+"""
+
+from pneuma_gym.protocol.cases import (
+    FAMILIES,
+    FAMILY_GROUPS,
+    RANDOMIZATION_V0,
+    SEED_KINDS,
+    SEED_RANGES,
+    SPLITS,
+    Case,
+    RealizedCase,
+    Suite,
+    quick_variant,
+    realize,
+    suite_name,
+)
+from pneuma_gym.protocol.fingerprints import (
+    FROZEN_FINGERPRINTS,
+    FrozenSuiteError,
+    check_frozen,
+    fingerprint,
+    suite_record,
+)
+from pneuma_gym.protocol.suite_evaluation import SuiteEvaluation, evaluate_suite
+from pneuma_gym.protocol.suites import SUITES, VERSION, get_suite, list_suites
+
+__all__ = [
+    "FAMILIES",
+    "FAMILY_GROUPS",
+    "FROZEN_FINGERPRINTS",
+    "RANDOMIZATION_V0",
+    "SEED_KINDS",
+    "SEED_RANGES",
+    "SPLITS",
+    "SUITES",
+    "VERSION",
+    "Case",
+    "FrozenSuiteError",
+    "RealizedCase",
+    "Suite",
+    "SuiteEvaluation",
+    "check_frozen",
+    "evaluate_suite",
+    "fingerprint",
+    "get_suite",
+    "list_suites",
+    "quick_variant",
+    "realize",
+    "suite_name",
+    "suite_record",
+]
