@@ -73,8 +73,8 @@ def test_suite_sizes_and_families() -> None:
     for suite in (val, test):
         assert 12 <= len(suite) <= 20
         assert suite.families == tuple(protocol.FAMILIES)
-    assert set(protocol.FAMILY_GROUPS[f] for f in train.families) == {
-        "heave", "single-cylinder", "differential"}
+    assert train.families == tuple(protocol.FAMILIES)  # one case per family
+    assert set(protocol.FAMILY_GROUPS.values()) == {"heave", "single-cylinder", "differential"}
     for name in QUICK:
         quick = protocol.get_suite(name)
         assert 2 <= len(quick) <= 3 and quick.duration_s <= 15.0
