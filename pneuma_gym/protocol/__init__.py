@@ -16,27 +16,16 @@ a new version name.
 >>> ev.cost, ev.per_case.shape                          # (1,), (1, 3)
 
 Modules
-    :mod:`~pneuma_gym.protocol.cases` (records, seed table, realisation),
-    :mod:`~pneuma_gym.protocol.suites` (the v0 definitions),
+    :mod:`~pneuma_gym.protocol.tables` (splits, seed ranges, families, randomisation),
+    :mod:`~pneuma_gym.protocol.cases` (the case record and its realisation),
+    :mod:`~pneuma_gym.protocol.suite` (the suite record, quick variants),
+    :mod:`~pneuma_gym.protocol.registry` (the v0 definitions, :func:`get_suite`),
     :mod:`~pneuma_gym.protocol.fingerprints` (hashing and the committed values),
     :mod:`~pneuma_gym.protocol.suite_evaluation` (:func:`evaluate_suite`).
     See ``docs/benchmark-protocol.md``.
 """
 
-from pneuma_gym.protocol.cases import (
-    FAMILIES,
-    FAMILY_GROUPS,
-    RANDOMIZATION_V0,
-    SEED_KINDS,
-    SEED_RANGES,
-    SPLITS,
-    Case,
-    RealizedCase,
-    Suite,
-    quick_variant,
-    realize,
-    suite_name,
-)
+from pneuma_gym.protocol.cases import Case, RealizedCase, realize
 from pneuma_gym.protocol.fingerprints import (
     FROZEN_FINGERPRINTS,
     FrozenSuiteError,
@@ -44,8 +33,17 @@ from pneuma_gym.protocol.fingerprints import (
     fingerprint,
     suite_record,
 )
+from pneuma_gym.protocol.registry import SUITES, VERSION, get_suite, list_suites
+from pneuma_gym.protocol.suite import Suite, quick_variant, suite_name
 from pneuma_gym.protocol.suite_evaluation import SuiteEvaluation, evaluate_suite
-from pneuma_gym.protocol.suites import SUITES, VERSION, get_suite, list_suites
+from pneuma_gym.protocol.tables import (
+    FAMILIES,
+    FAMILY_GROUPS,
+    RANDOMIZATION_V0,
+    SEED_KINDS,
+    SEED_RANGES,
+    SPLITS,
+)
 
 __all__ = [
     "FAMILIES",

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 
 from pneuma_gym.params import to_dict
-from pneuma_gym.protocol.cases import Suite
-from pneuma_gym.protocol.suites import get_suite
+from pneuma_gym.protocol.registry import get_suite
+from pneuma_gym.protocol.suite import Suite
 
 DEMAND_QUANTUM = 1e-9
 """Grid of the sampled demands before hashing, m (legs, h) or rad (alpha, beta)."""
@@ -87,7 +87,7 @@ def suite_record(suite: str | Suite) -> dict[str, Any]:
     Parameters
     ----------
     suite
-        A registered name or a :class:`~pneuma_gym.protocol.cases.Suite`.
+        A registered name or a :class:`~pneuma_gym.protocol.suite.Suite`.
 
     Returns
     -------
@@ -126,7 +126,7 @@ def fingerprint(suite: str | Suite) -> str:
     Parameters
     ----------
     suite
-        A registered name or a :class:`~pneuma_gym.protocol.cases.Suite`.
+        A registered name or a :class:`~pneuma_gym.protocol.suite.Suite`.
 
     Returns
     -------
@@ -143,7 +143,7 @@ def check_frozen(suite: str | Suite) -> str:
     Parameters
     ----------
     suite
-        A registered name or a :class:`~pneuma_gym.protocol.cases.Suite`.
+        A registered name or a :class:`~pneuma_gym.protocol.suite.Suite`.
 
     Returns
     -------

@@ -20,8 +20,8 @@ from pneuma_gym.cost import CostWeights
 from pneuma_gym.evaluation import PARTS, evaluate
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.plant.state import InitialState
-from pneuma_gym.protocol.cases import Suite
-from pneuma_gym.protocol.suites import get_suite
+from pneuma_gym.protocol.registry import get_suite
+from pneuma_gym.protocol.suite import Suite
 
 
 @dataclass(frozen=True)
@@ -84,8 +84,8 @@ def evaluate_suite(
         ``(M, G)`` or ``(G,)`` gains in ``layout`` order (physical, or in [-1, 1] with
         ``normalized``), or a :class:`~pneuma_gym.controllers.gains.GainSet`.
     suite
-        A registered suite name (:func:`~pneuma_gym.protocol.suites.list_suites`) or a
-        :class:`~pneuma_gym.protocol.cases.Suite`.
+        A registered suite name (:func:`~pneuma_gym.protocol.registry.list_suites`) or a
+        :class:`~pneuma_gym.protocol.suite.Suite`.
     layout, normalized, options, weights, solver, initial, threads
         As :func:`pneuma_gym.evaluation.evaluate`.
 

@@ -20,7 +20,9 @@ from types import MappingProxyType
 from typing import Any
 
 from pneuma_gym.errors import ParameterError, unknown_choice
-from pneuma_gym.protocol.cases import SEED_RANGES, Case, Suite, quick_variant, suite_name
+from pneuma_gym.protocol.cases import Case
+from pneuma_gym.protocol.suite import Suite, quick_variant, suite_name
+from pneuma_gym.protocol.tables import SEED_RANGES
 
 VERSION = "v0"
 """The version of the suites defined here."""
