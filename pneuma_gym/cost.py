@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba import njit
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.errors import ParameterError
 
 # --- running sums, array shape (N_ACC,) ---------------------------------------------------

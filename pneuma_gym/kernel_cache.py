@@ -5,10 +5,16 @@ numba stamps a cached function with the modification time and size of the file t
 right-hand side, the valve flows and the event logic end up inside the rollout kernels), so
 after an edit to, say, ``plant/valve.py`` the cached closed-loop kernel in
 ``rollout_kernel.py`` would still load, with the old physics, silently. To rule that
-out, ``import pneuma_gym`` (which imports this module first) hashes every module of the
-package that defines numba kernels and, when the digest differs from the one stored with
-the caches, deletes the package's numba cache files (``__pycache__/*.nbi``, ``*.nbc``)
-first; numba then recompiles on demand.
+out, importing this module hashes every module of the package that defines numba kernels
+and, when the digest differs from the one stored with the caches, deletes the package's
+numba cache files (``__pycache__/*.nbi``, ``*.nbc``); numba then recompiles on demand.
+
+Every module that defines kernels imports this module at its top (``from pneuma_gym import
+kernel_cache  # noqa: F401``), so the check has run before any kernel of the package can
+be called and loaded from a cache (numba compiles or loads a kernel on its first call, not
+when it is decorated), whichever module is imported first; modules without kernels
+(``params.py``, ``plant/layout.py``) import nothing of this and hash nothing.
+``tests/test_imports.py`` checks that no kernel module forgets the import.
 
 Caches written elsewhere (``NUMBA_CACHE_DIR``) are outside the package and not checked:
 set that variable only for an installation whose sources do not change.
@@ -25,8 +31,19 @@ STAMP_NAME = "kernel-sources.sha256"
 
 
 def kernel_sources_digest(package: Path = PACKAGE_DIR) -> str:
-    """SHA-256 over the path and text of every ``.py`` file under ``package`` that uses
-    numba's ``njit`` (hex string)."""
+    """Hash the sources of the kernel modules of a package.
+
+    Parameters
+    ----------
+    package : pathlib.Path
+        Package directory; every ``.py`` file under it whose text contains ``njit`` counts.
+
+    Returns
+    -------
+    str
+        Hex SHA-256 over the relative path and the bytes of each such file, in sorted
+        path order.
+    """
     h = hashlib.sha256()
     for path in sorted(package.rglob("*.py")):
         text = path.read_bytes()
@@ -38,9 +55,25 @@ def kernel_sources_digest(package: Path = PACKAGE_DIR) -> str:
 
 
 def invalidate_stale_caches(package: Path = PACKAGE_DIR) -> bool:
-    """Delete ``package``'s numba cache files if the kernel sources changed since they
-    were written; returns True if it did. Errors (a read-only installation, a file that
-    another process removed first) are ignored: numba recompiles what it cannot load."""
+    """Delete a package's numba cache files if its kernel sources changed.
+
+    Parameters
+    ----------
+    package : pathlib.Path
+        Package directory. The digest of :func:`kernel_sources_digest` is compared with
+        the stamp ``package/__pycache__/kernel-sources.sha256`` and the stamp rewritten.
+
+    Returns
+    -------
+    bool
+        True if the stamp was missing or stale and the cache files (``*.nbi``, ``*.nbc``
+        under any ``__pycache__``) were deleted, False if they were kept.
+
+    Notes
+    -----
+    File-system errors (a read-only installation, a file that another process removed
+    first) are ignored: numba recompiles whatever it cannot load.
+    """
     digest = kernel_sources_digest(package)
     stamp = package / "__pycache__" / STAMP_NAME
     try:

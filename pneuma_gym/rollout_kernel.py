@@ -10,6 +10,7 @@ import numpy as np
 from numba import njit, prange
 
 from pneuma_gym import cost as C
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.controllers import kernel as K
 from pneuma_gym.plant import layout as L
 from pneuma_gym.plant.integrator import advance_tick, make_workspace

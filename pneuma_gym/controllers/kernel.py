@@ -33,6 +33,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
+
 # --- configuration vector ---------------------------------------------------------------
 K_KIND = 0             # 0: none (commands from the feed-forward table), 1: PID, 2: cooperative
 K_DT = 1               # control period, s

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.cost import A_ABS_DIFF, A_ABS_ERR, A_CHATTER, A_EFFORT, A_STOP_TIME, A_TIME
 from pneuma_gym.plant import layout as L
 

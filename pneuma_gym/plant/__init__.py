@@ -1,19 +1,55 @@
 """Plant physics of the pneumatic platform: valves, chambers, pistons, sensors, integrator.
 
-No gymnasium here: the plant is a pure function of parameters, state and commands.
+No gymnasium here: the plant is a pure function of parameters, state and commands. The
+names below are imported on first access (PEP 562), so ``from pneuma_gym.plant import
+layout`` loads neither the kernels nor the kernel-cache check. The model is described in
+``docs/model.md``.
 """
 
-from pneuma_gym.plant.integrator import Solver
-from pneuma_gym.plant.openloop import PlantTrajectory, simulate_open_loop
-from pneuma_gym.plant.pack import PackedPlant, pack
-from pneuma_gym.plant.state import InitialState, initial_state
+from __future__ import annotations
 
-__all__ = [
-    "InitialState",
-    "PackedPlant",
-    "PlantTrajectory",
-    "Solver",
-    "initial_state",
-    "pack",
-    "simulate_open_loop",
-]
+import importlib
+
+#: Public name -> module that defines it (imported on first access).
+_PUBLIC = {
+    "InitialState": "pneuma_gym.plant.state",
+    "PackedPlant": "pneuma_gym.plant.pack",
+    "PlantTrajectory": "pneuma_gym.plant.openloop",
+    "Solver": "pneuma_gym.plant.integrator",
+    "initial_state": "pneuma_gym.plant.state",
+    "pack": "pneuma_gym.plant.pack",
+    "simulate_open_loop": "pneuma_gym.plant.openloop",
+}
+
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name: str) -> object:
+    """Import a public name on first access (PEP 562).
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`__all__`.
+
+    Returns
+    -------
+    object
+        The object, cached in the module's namespace.
+
+    Raises
+    ------
+    AttributeError
+        For any other name (submodules are found by the import system as usual).
+    """
+    if name not in _PUBLIC:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}; public "
+                             f"names: {', '.join(__all__)}")
+    value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    """The module's names, the lazily imported public ones included."""
+    return sorted(set(globals()) | set(__all__))

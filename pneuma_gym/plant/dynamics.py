@@ -23,6 +23,7 @@ import math
 
 from numba import njit
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.plant import layout as L
 from pneuma_gym.plant.valve import edge_opening, signed_flow
 

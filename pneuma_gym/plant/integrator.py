@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numba import njit
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.errors import ParameterError, unknown_choice
 from pneuma_gym.plant import layout as L
 from pneuma_gym.plant import spool

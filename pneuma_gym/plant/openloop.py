@@ -20,6 +20,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.errors import CommandError, ParameterError, SimulationError
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant import layout as L

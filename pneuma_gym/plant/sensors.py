@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.plant import layout as L
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)

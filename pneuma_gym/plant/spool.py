@@ -15,6 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.plant import layout as L
 
 #: Cache layout: 2 slots, each [h, then per cylinder and per stage j (0..3) Phi11, Phi12,

@@ -27,6 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
+from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
 from pneuma_gym.plant import layout as L
 
 #: Density of air at ISO 8778 reference conditions (20 degC, 100 kPa), kg/m^3.
