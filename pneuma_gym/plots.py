@@ -1,8 +1,12 @@
-"""Paper-style figures of a :class:`~pneuma_gym.rollout.Rollout` (Huang et al. 2024, Figs. 6-9).
+"""Paper-style figures of a closed-loop rollout (Huang et al. 2024, Figs. 6-9).
 
+>>> import tempfile
+>>> from pneuma_gym import scenarios
 >>> from pneuma_gym.rollout import simulate
->>> coop, pid = simulate("cooperative"), simulate("pid")
->>> paper_figures(coop, "runs/heave", compare=pid)    # five PNGs, cooperative vs pid
+>>> heave = scenarios.get_scenario("paper-heave", duration_s=2.0)
+>>> coop, pid = simulate("cooperative", scenario=heave), simulate("pid", scenario=heave)
+>>> [path.name for path in paper_figures(coop, tempfile.mkdtemp(), compare=pid)]
+['tracking.png', 'pose.png', 'pair_average.png', 'pair_difference.png', 'valves.png']
 
 Every function returns a :class:`matplotlib.figure.Figure` and, given ``path``, also
 writes it (PNG at :data:`DPI` unless the suffix says otherwise). Figures are built on
@@ -10,10 +14,14 @@ writes it (PNG at :data:`DPI` unless the suffix says otherwise). Figures are bui
 never touched (works headless, does not disturb an interactive session) and nothing is
 registered with pyplot (no figure leak in loops). matplotlib is imported lazily.
 
+The figures read a rollout through :class:`RolloutLike`, the attributes they use, which
+:class:`pneuma_gym.rollout.Rollout` provides; this module does not import the rollout
+module (which imports this one to draw ``Rollout.plot``).
+
 Units: time s, leg positions and height mm, angles rad (as in the paper), pressures
 bar absolute, valve commands and spool positions as fractions of full travel (-1..1).
-Errors are ``demand - actual`` (:attr:`Rollout.error`); pair errors are those of
-:meth:`Rollout.pair_errors` (pairs A = (1, 2), B = (2, 3), C = (3, 1)).
+Errors are ``demand - actual`` (``RolloutLike.error``); pair errors are those of
+``RolloutLike.pair_errors`` (pairs A = (1, 2), B = (2, 3), C = (3, 1)).
 
 With ``compare`` the second rollout is overlaid in a different colour and line style;
 both must share the time grid (same number of samples and sample times), else
@@ -23,10 +31,11 @@ both must share the time grid (same number of samples and sample times), else
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -34,11 +43,120 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from pneuma_gym.rollout import Rollout
+    from pneuma_gym.params import PlantParams
+
+
+class CostLike(Protocol):
+    """What the figures read of a rollout's cost: whether the rollout failed."""
+
+    @property
+    def failed(self) -> bool:
+        """True if the rollout left the physical bounds and stopped early."""
+        ...
+
+
+class RolloutLike(Protocol):
+    """What the figures read of a rollout (:class:`pneuma_gym.rollout.Rollout` has it).
+
+    Arrays have ``n`` recorded samples; ``(n, 3)`` arrays have one column per cylinder
+    (or per pose channel alpha, beta, h, or per pair A, B, C).
+    """
+
+    @property
+    def t(self) -> np.ndarray:
+        """(n,) sample times, s."""
+        ...
+
+    @property
+    def demand(self) -> np.ndarray:
+        """(n, 3) leg demands from mid-stroke, m."""
+        ...
+
+    @property
+    def pose_demand(self) -> np.ndarray:
+        """(n, 3) pose demand (alpha rad, beta rad, h m)."""
+        ...
+
+    @property
+    def x(self) -> np.ndarray:
+        """(n, 3) leg positions from mid-stroke, m."""
+        ...
+
+    @property
+    def command(self) -> np.ndarray:
+        """(n, 3) applied valve commands, -1..1."""
+        ...
+
+    @property
+    def spool(self) -> np.ndarray:
+        """(n, 3) spool positions, -1..1."""
+        ...
+
+    @property
+    def p_cap(self) -> np.ndarray:
+        """(n, 3) cap-chamber pressures, Pa absolute."""
+        ...
+
+    @property
+    def p_rod(self) -> np.ndarray:
+        """(n, 3) rod-chamber pressures, Pa absolute."""
+        ...
+
+    @property
+    def p_line(self) -> np.ndarray:
+        """(n,) supply pressure, Pa absolute."""
+        ...
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(n, 3) pose (alpha rad, beta rad, h m) of the measured legs."""
+        ...
+
+    @property
+    def error(self) -> np.ndarray:
+        """(n, 3) tracking errors demand - position, m."""
+        ...
+
+    @property
+    def controller(self) -> str:
+        """Controller name, used as the legend label."""
+        ...
+
+    @property
+    def scenario(self) -> str:
+        """Scenario name, shown in the title."""
+        ...
+
+    @property
+    def seed(self) -> int:
+        """Seed of the rollout (labels two rollouts of the same controller)."""
+        ...
+
+    @property
+    def plant(self) -> PlantParams:
+        """Plant parameters (the preset's name is shown in the title)."""
+        ...
+
+    @property
+    def cost(self) -> CostLike:
+        """Cost record; only ``failed`` is read."""
+        ...
+
+    @property
+    def info(self) -> Mapping[str, Any]:
+        """Extra information; ``failed_at_s`` (s) is shown for a failed rollout."""
+        ...
+
+    def pair_errors(self) -> dict[str, np.ndarray]:
+        """``{"average": (n, 3), "difference": (n, 3)}`` pair errors, m."""
+        ...
+
 
 __all__ = [
     "DPI",
     "FILES",
+    "CostLike",
+    "RolloutLike",
     "pair_average_figure",
     "pair_difference_figure",
     "paper_figures",
@@ -70,12 +188,12 @@ _STEP_M = 1e-3           # a demand jump above this in one sample counts as a st
 
 @dataclass(frozen=True)
 class _Run:
-    ro: Rollout
+    ro: RolloutLike
     label: str
     style: dict
 
 
-def _runs(ro: Rollout, compare: Rollout | None) -> list[_Run]:
+def _runs(ro: RolloutLike, compare: RolloutLike | None) -> list[_Run]:
     """The rollouts to draw, with labels and styles; checks the shared time grid."""
     if compare is None:
         return [_Run(ro, ro.controller, _STYLES[0])]
@@ -101,7 +219,7 @@ def _grid(t: np.ndarray) -> str:
     return f"{t.size} samples over {t[0]:g}..{t[-1]:g} s (dt {dt:g} s)"
 
 
-def _plant_name(ro: Rollout) -> str:
+def _plant_name(ro: RolloutLike) -> str:
     from pneuma_gym.params import PRESETS
 
     for name, make in PRESETS.items():
@@ -126,7 +244,7 @@ def _title(what: str, runs: list[_Run]) -> str:
     return title
 
 
-def _failed_at(ro: Rollout) -> str:
+def _failed_at(ro: RolloutLike) -> str:
     at = ro.info.get("failed_at_s")
     return f"{at:.3f} s" if isinstance(at, (int, float)) else "an unknown time"
 
@@ -174,7 +292,7 @@ def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(e)))) if e.size else float("nan")
 
 
-def _steady_mask(ro: Rollout) -> np.ndarray | None:
+def _steady_mask(ro: RolloutLike) -> np.ndarray | None:
     """Samples in the second half of each constant-demand segment (None: no steps)."""
     d = np.asarray(ro.demand)
     if d.shape[0] < 3:
@@ -204,7 +322,7 @@ def _zoom_limit(runs: list[_Run], series: list[np.ndarray]) -> float:
 # --------------------------------------------------------------------------- figures
 
 
-def tracking_figure(ro: Rollout, compare: Rollout | None = None, *,
+def tracking_figure(ro: RolloutLike, compare: RolloutLike | None = None, *,
                     path: str | Path | None = None) -> Figure:
     """Fig. 6 / 7a style: demand and actual position of each cylinder (mm vs s).
 
@@ -212,6 +330,26 @@ def tracking_figure(ro: Rollout, compare: Rollout | None = None, *,
     ``compare``'s too if it differs) and the actual position of each rollout, labelled by
     controller and labelled ``ro.controller`` (its data is exactly ``ro.x[:, c] * 1e3``);
     the panel title gives each rollout's RMS tracking error.
+
+    Parameters
+    ----------
+    ro : RolloutLike
+        The rollout (a :class:`pneuma_gym.rollout.Rollout`).
+    compare : RolloutLike, optional
+        A second rollout on the same time grid, overlaid dashed.
+    path : str or pathlib.Path, optional
+        Where to write the figure (PNG at :data:`DPI` unless the suffix says otherwise;
+        folders are created).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (Agg canvas, not registered with pyplot).
+
+    Raises
+    ------
+    ValueError
+        If ``compare`` is not on the time grid of ``ro``.
     """
     runs = _runs(ro, compare)
     fig, axes = _figure(3, 1, _SIZE_3)
@@ -230,12 +368,32 @@ def tracking_figure(ro: Rollout, compare: Rollout | None = None, *,
     return _finish(fig, axes, _title("Leg tracking", runs), path)
 
 
-def pose_figure(ro: Rollout, compare: Rollout | None = None, *,
+def pose_figure(ro: RolloutLike, compare: RolloutLike | None = None, *,
                 path: str | Path | None = None) -> Figure:
     """Fig. 7 style: height h (mm), Euler angles alpha, beta (rad), demand and actual.
 
     Left column: demand and actual pose by forward kinematics; right column: pose error
     demand - actual in the same units, with its RMS in the legend.
+
+    Parameters
+    ----------
+    ro : RolloutLike
+        The rollout (a :class:`pneuma_gym.rollout.Rollout`).
+    compare : RolloutLike, optional
+        A second rollout on the same time grid, overlaid dashed.
+    path : str or pathlib.Path, optional
+        Where to write the figure (PNG at :data:`DPI` unless the suffix says otherwise;
+        folders are created).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (Agg canvas, not registered with pyplot).
+
+    Raises
+    ------
+    ValueError
+        If ``compare`` is not on the time grid of ``ro``.
     """
     runs = _runs(ro, compare)
     fig, axes = _figure(3, 2, _SIZE_3X2)
@@ -260,7 +418,7 @@ def pose_figure(ro: Rollout, compare: Rollout | None = None, *,
     return _finish(fig, axes, _title("Platform pose", runs), path)
 
 
-def _pair_figure(ro: Rollout, compare: Rollout | None, kind: str, zoom: bool,
+def _pair_figure(ro: RolloutLike, compare: RolloutLike | None, kind: str, zoom: bool,
                  path: str | Path | None) -> Figure:
     runs = _runs(ro, compare)
     errs = [r.ro.pair_errors()[kind] * 1e3 for r in runs]
@@ -287,28 +445,81 @@ def _pair_figure(ro: Rollout, compare: Rollout | None, kind: str, zoom: bool,
     return _finish(fig, axes, _title(what, runs), path)
 
 
-def pair_average_figure(ro: Rollout, compare: Rollout | None = None, *,
+def pair_average_figure(ro: RolloutLike, compare: RolloutLike | None = None, *,
                         path: str | Path | None = None) -> Figure:
     """Fig. 8 style: average error (e_i + e_j)/2 of pairs A, B, C (mm).
 
     Left column full range; right column a y-zoom ("local zoom-in to show the finer
     details"): +-1.3 x the largest error in the second half of each constant-demand
     segment (90th percentile of |error| for scenarios without steps).
+
+    Parameters
+    ----------
+    ro : RolloutLike
+        The rollout (a :class:`pneuma_gym.rollout.Rollout`).
+    compare : RolloutLike, optional
+        A second rollout on the same time grid, overlaid dashed.
+    path : str or pathlib.Path, optional
+        Where to write the figure (PNG at :data:`DPI` unless the suffix says otherwise;
+        folders are created).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (Agg canvas, not registered with pyplot).
+
+    Raises
+    ------
+    ValueError
+        If ``compare`` is not on the time grid of ``ro``.
     """
     return _pair_figure(ro, compare, "average", True, path)
 
 
-def pair_difference_figure(ro: Rollout, compare: Rollout | None = None, *,
+def pair_difference_figure(ro: RolloutLike, compare: RolloutLike | None = None, *,
                            path: str | Path | None = None) -> Figure:
-    """Fig. 9 style: difference error e_i - e_j of pairs A, B, C (mm)."""
+    """Fig. 9 style: difference error e_i - e_j of pairs A, B, C (mm).
+
+    Parameters
+    ----------
+    ro : RolloutLike
+        The rollout (a :class:`pneuma_gym.rollout.Rollout`).
+    compare : RolloutLike, optional
+        A second rollout on the same time grid, overlaid dashed.
+    path : str or pathlib.Path, optional
+        Where to write the figure (PNG at :data:`DPI` unless the suffix says otherwise;
+        folders are created).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (Agg canvas, not registered with pyplot).
+
+    Raises
+    ------
+    ValueError
+        If ``compare`` is not on the time grid of ``ro``.
+    """
     return _pair_figure(ro, compare, "difference", False, path)
 
 
-def valve_figure(ro: Rollout, *, path: str | Path | None = None) -> Figure:
+def valve_figure(ro: RolloutLike, *, path: str | Path | None = None) -> Figure:
     """Valve commands and chamber pressures of each cylinder.
 
     Left column: applied command u and spool position (-1..1); right column: cap- and
     rod-chamber pressures and the supply pressure, bar absolute, with atmosphere dashed.
+
+    Parameters
+    ----------
+    ro : RolloutLike
+        The rollout (a :class:`pneuma_gym.rollout.Rollout`).
+    path : str or pathlib.Path, optional
+        Where to write the figure (folders are created).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (Agg canvas, not registered with pyplot).
     """
     runs = _runs(ro, None)
     fig, axes = _figure(3, 2, _SIZE_3X2)
@@ -336,9 +547,30 @@ def valve_figure(ro: Rollout, *, path: str | Path | None = None) -> Figure:
     return _finish(fig, axes, _title("Valves and pressures", runs), path)
 
 
-def paper_figures(ro: Rollout, folder: str | Path, compare: Rollout | None = None) -> list[Path]:
-    """Write :data:`FILES` (Figs. 6-9 style plus valves) into ``folder`` (created) at
-    :data:`DPI`; returns the paths. ``valves.png`` shows ``ro`` only."""
+def paper_figures(ro: RolloutLike, folder: str | Path,
+                  compare: RolloutLike | None = None) -> list[Path]:
+    """Write the five figures :data:`FILES` (Figs. 6-9 style plus valves) into a folder.
+
+    Parameters
+    ----------
+    ro : RolloutLike
+        The rollout (a :class:`pneuma_gym.rollout.Rollout`).
+    folder : str or pathlib.Path
+        Output folder, created if missing; PNGs at :data:`DPI`.
+    compare : RolloutLike, optional
+        A second rollout on the same time grid, overlaid in all but ``valves.png``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The five files written, in the order of :data:`FILES`.
+
+    Raises
+    ------
+    ValueError
+        If ``compare`` is not on the time grid of ``ro`` (checked before anything is
+        written).
+    """
     _runs(ro, compare)  # validate before writing anything
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -121,7 +121,7 @@ def test_every_public_name_resolves_and_dir_lists_it() -> None:
 
 
 def test_an_unknown_attribute_raises_attribute_error_naming_it() -> None:
-    with pytest.raises(AttributeError, match="no attribute 'simulat'.*simulate"):
+    with pytest.raises(AttributeError, match=r"no attribute 'simulat'.*simulate"):
         _ = pneuma_gym.simulat
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         _ = pneuma_gym.plant.nope
