@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 
 from pneuma_gym import kernel_cache as kc
@@ -45,3 +46,49 @@ def test_caches_survive_unchanged_sources_and_go_when_a_kernel_source_changes(
 def test_the_installed_package_is_stamped_with_its_current_sources() -> None:
     stamp = kc.PACKAGE_DIR / "__pycache__" / kc.STAMP_NAME
     assert stamp.read_text() == kc.kernel_sources_digest()
+
+
+def _uses_njit(tree: ast.Module) -> bool:
+    """True if a module imports numba's ``njit`` or calls ``numba.njit``."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module == "numba" and any(
+                alias.name == "njit" for alias in node.names):
+            return True
+        if (isinstance(node, ast.Attribute) and node.attr == "njit"
+                and isinstance(node.value, ast.Name) and node.value.id == "numba"):
+            return True
+    return False
+
+
+def _imports_kernel_cache_at_top(tree: ast.Module) -> bool:
+    """True if the module body (not a function) imports ``pneuma_gym.kernel_cache``."""
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.module == "pneuma_gym" and any(
+                alias.name == "kernel_cache" for alias in node.names):
+            return True
+        if isinstance(node, ast.Import) and any(
+                alias.name == "pneuma_gym.kernel_cache" for alias in node.names):
+            return True
+    return False
+
+
+def test_every_kernel_module_imports_the_cache_check_itself() -> None:
+    kernel_modules = []
+    for path in sorted(kc.PACKAGE_DIR.rglob("*.py")):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        if _uses_njit(tree):
+            kernel_modules.append(path.relative_to(kc.PACKAGE_DIR).as_posix())
+            assert _imports_kernel_cache_at_top(tree), (
+                f"{path} defines numba kernels but does not import pneuma_gym.kernel_cache "
+                "at its top: add `from pneuma_gym import kernel_cache  # noqa: F401`, so "
+                "stale caches are dropped before its kernels load")
+    assert "plant/valve.py" in kernel_modules and "rollout_kernel.py" in kernel_modules
+
+
+def test_the_kernel_module_detector_sees_both_spellings() -> None:
+    assert _uses_njit(ast.parse("from numba import njit, prange\n"))
+    assert _uses_njit(ast.parse("import numba\nf = numba.njit(lambda x: x)\n"))
+    assert not _uses_njit(ast.parse("import numba\nnumba.get_num_threads()\n"))
+    assert _imports_kernel_cache_at_top(ast.parse("from pneuma_gym import cost, kernel_cache\n"))
+    assert not _imports_kernel_cache_at_top(
+        ast.parse("def f():\n    from pneuma_gym import kernel_cache\n"))
