@@ -8,6 +8,8 @@ the final observation in ``infos[i]["terminal_observation"]`` and
 
 >>> from agents.sb3_vec import make_sb3_vec_env
 >>> venv = make_sb3_vec_env("PneumaGym/GainScheduling-v0", n_envs=8, seed=0)
+>>> venv.num_envs, venv.reset().shape, venv.action_space.shape
+(8, (8, 31), (4,))
 """
 
 from __future__ import annotations

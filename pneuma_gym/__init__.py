@@ -16,7 +16,7 @@ pneuma_gym.plant`` load no Gymnasium. The physics is documented in ``docs/model.
 >>> import pneuma_gym
 >>> pneuma_gym.__version__
 '0.1.0'
->>> pneuma_gym.preset("paper-rig").cylinder.stroke_m
+>>> pneuma_gym.preset("paper-rig").cylinder.stroke
 0.1
 """
 

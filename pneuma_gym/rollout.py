@@ -1,9 +1,14 @@
 """Closed-loop rollouts: ``pneuma_gym.simulate`` and the :class:`Rollout` record.
 
+>>> import tempfile
 >>> import pneuma_gym
 >>> ro = pneuma_gym.simulate("cooperative", scenario="paper-heave", plant="paper-rig")
->>> ro.cost.total, ro.metrics()["h"]["rms"]           # J and the RMS height error, m
->>> ro.plot("runs/heave")                             # Figs. 6-9 style figures
+>>> round(ro.cost.total, 3), round(ro.metrics()["h"]["rms"] * 1e3, 2)  # J, RMS h error mm
+(2.238, 7.94)
+>>> [path.name for path in ro.plot(tempfile.mkdtemp())]  # Figs. 6-9 style figures
+['tracking.png', 'pose.png', 'pair_average.png', 'pair_difference.png', 'valves.png']
+
+Conventions (sampling, metrics, cost): ``docs/model.md``.
 """
 
 from __future__ import annotations
@@ -107,7 +112,7 @@ class Rollout:
         return cooperative_errors(self.demand, self.x, form=form)
 
     def metrics(self) -> dict[str, dict[str, float]]:
-        """Metrics per signal: x1..x3, h, alpha, beta, avg_A..C, diff_A..C (DESIGN §7)."""
+        """Metrics per signal: x1..x3, h, alpha, beta, avg_A..C, diff_A..C (docs/model.md)."""
         out: dict[str, dict[str, float]] = {}
         for c in range(3):
             out[f"x{c + 1}"] = metrics.signal_metrics(self.t, self.demand[:, c], self.x[:, c])

@@ -1,0 +1,35 @@
+"""pytest configuration shared by the tests and the docstring examples.
+
+``--doctest-modules`` (pyproject.toml) would import every module of ``pneuma_gym``,
+``tuning`` and ``agents`` to look for examples, ``agents`` with torch and
+stable-baselines3 among them. Modules whose source has no ``>>>`` example are not
+collected, so only the modules with examples are imported; those share the compiled
+kernels (numba's on-disk cache) and the imports with the tests of the same run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+PACKAGES = tuple(ROOT / name for name in ("pneuma_gym", "tuning", "agents"))
+
+
+def pytest_ignore_collect(collection_path: Path) -> bool | None:
+    """Skip a package module that has no docstring example (None: let pytest decide).
+
+    Parameters
+    ----------
+    collection_path : pathlib.Path
+        A file or folder pytest is about to collect.
+
+    Returns
+    -------
+    bool or None
+        True for a ``.py`` file under ``pneuma_gym``, ``tuning`` or ``agents`` without
+        ``>>>``; None for everything else (the tests are always collected).
+    """
+    if collection_path.suffix != ".py" or not any(
+            collection_path.is_relative_to(package) for package in PACKAGES):
+        return None
+    return True if ">>>" not in collection_path.read_text() else None
