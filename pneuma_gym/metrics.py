@@ -1,4 +1,4 @@
-"""Tracking, step-response and synchronisation metrics (DESIGN §7).
+"""Tracking, step-response and synchronisation metrics (docs/model.md section 11).
 
 Conventions
 -----------

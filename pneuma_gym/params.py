@@ -7,7 +7,7 @@ metadata; the range is checked on construction and an out-of-range value raises 
 :class:`~pneuma_gym.errors.ParameterError` naming the field and the range.
 
 Where a default is an estimate (the paper does not state it), the field's ``note`` says so.
-Sources: DESIGN.md section 4 (datasheets of the SMC MDBB40-100Z cylinder, Festo
+Sources: docs/model.md section 8 (datasheets of the SMC MDBB40-100Z cylinder, Festo
 MPYE-5-M5-010-B valve, SMC D-MP100 sensor) and Huang et al. 2024, Table 1.
 
 Presets

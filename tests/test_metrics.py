@@ -1,4 +1,4 @@
-"""Tests of pneuma_gym.metrics (DESIGN §7)."""
+"""Tests of pneuma_gym.metrics (docs/model.md section 11)."""
 
 from __future__ import annotations
 

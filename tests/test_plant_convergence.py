@@ -1,6 +1,6 @@
 """Numerical accuracy of the plant integrator (pneuma_gym.plant.integrator).
 
-Two independent checks of DESIGN.md section 4: (1) halving the physics step changes a 2 s
+Two independent checks of docs/model.md (plant): (1) halving the physics step changes a 2 s
 open-loop trajectory by less than 1 um, and the error of a lower-order method falls as
 its step falls; (2) the fixed-step kernel agrees with scipy's implicit Radau IIA method at
 tight tolerances, integrating the very same right-hand side

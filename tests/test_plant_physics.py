@@ -1,4 +1,4 @@
-"""Open-loop invariants of the plant (pneuma_gym.plant): DESIGN.md section 4.
+"""Open-loop invariants of the plant (pneuma_gym.plant): docs/model.md sections 2-7.
 
 Each test states the physical law it checks. A piston is "held" by giving it static and
 Coulomb friction (1e5 N) far above any pneumatic force (< 1 kN), so that the chamber

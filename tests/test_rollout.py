@@ -136,7 +136,7 @@ def test_different_seed_different_noise() -> None:
     assert np.abs(a.x - b.x).max() < 1e-3
 
 
-# ----------------------------------------------------------------- paper sanity (DESIGN §8)
+# ----------------------------------------------------------------- paper sanity (docs/model.md §11)
 
 
 @pytest.mark.parametrize("controller", ["pid", "cooperative"])

@@ -1,4 +1,4 @@
-"""Valve flow physics (pneuma_gym.plant.valve): DESIGN.md section 4 sanity checks.
+"""Valve flow physics (pneuma_gym.plant.valve): docs/model.md section 4 sanity checks.
 
 The compiled flow functions are called directly with the packed global parameter vector
 ``glob`` of :func:`pneuma_gym.plant.pack`, so these tests check exactly what the kernels
@@ -37,7 +37,7 @@ def _glob(k: float = 1.4, **valve: object) -> np.ndarray:
 
 def _sanville_reference(p_up: float, p_dn: float, area: float, k: float = 1.4,
                         gas_constant: float = 287.0, temp: float = 293.15) -> float:
-    """The corrected Eq. 13 of DESIGN.md section 4, written out independently."""
+    """The corrected Eq. 13 of docs/model.md section 4, written out independently."""
     r = p_dn / p_up
     p_cr = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
     if r <= p_cr:
