@@ -97,10 +97,14 @@ def _legs(H: ArrayLike) -> np.ndarray:
 def A_matrix(radius: float = DEFAULT_RADIUS) -> np.ndarray:  # noqa: N802 (paper symbol)
     """The Eq. 9 matrix ``A`` with ``A @ H = (tan(beta)/cos(alpha), tan(alpha), h)``.
 
-    Args:
-        radius: platform radius r, m.
+    Parameters
+    ----------
+    radius : float
+        platform radius r, m.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         ``(3, 3)`` array; rows 1-2 in 1/m, row 3 dimensionless.
     """
     r = _check_radius(radius)
@@ -116,10 +120,14 @@ def A_matrix(radius: float = DEFAULT_RADIUS) -> np.ndarray:  # noqa: N802 (paper
 def A_inverse(radius: float = DEFAULT_RADIUS) -> np.ndarray:  # noqa: N802 (paper symbol)
     """Closed-form inverse of :func:`A_matrix` (Eq. 11): ``H = A^-1 @ q``.
 
-    Args:
-        radius: platform radius r, m.
+    Parameters
+    ----------
+    radius : float
+        platform radius r, m.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         ``(3, 3)`` array; columns 1-2 in m, column 3 dimensionless.
     """
     r = _check_radius(radius)
@@ -144,11 +152,16 @@ def forward(
     ``beta = arctan((-2 h1 + h2 + h3) / sqrt(3 (h2 - h3)^2 + 9 r^2))``,
     ``h = (h1 + h2 + h3) / 3``.
 
-    Args:
-        H: leg positions from mid-stroke, m, shape ``(..., 3)``.
-        radius: platform radius r, m.
+    Parameters
+    ----------
+    H : ArrayLike
+        leg positions from mid-stroke, m, shape ``(..., 3)``.
+    radius : float
+        platform radius r, m.
 
-    Returns:
+    Returns
+    -------
+    tuple[np.ndarray, np.ndarray, np.ndarray]
         ``(alpha, beta, h)``: alpha and beta in rad (within (-pi/2, pi/2)), h in m; each an
         array of shape ``(...)`` (0-d arrays for a single pose).
     """
@@ -171,14 +184,21 @@ def inverse(
     ``h1 = h - r q1``, ``h2 = h + r q1/2 + sqrt(3) r q2/2``, ``h3 = h + r q1/2 - sqrt(3) r q2/2``
     with ``q1 = tan(beta)/cos(alpha)``, ``q2 = tan(alpha)``.
 
-    Args:
-        alpha: rotation about x, rad; any shape broadcastable with ``beta`` and ``h``.
-            Must satisfy ``|alpha| < pi/2`` (no check here; see :func:`pose_in_workspace`).
-        beta: rotation about the rotated y axis, rad, ``|beta| < pi/2``.
-        h: centroid height from mid-stroke, m.
-        radius: platform radius r, m.
+    Parameters
+    ----------
+    alpha : ArrayLike
+        rotation about x, rad; any shape broadcastable with ``beta`` and ``h``.
+        Must satisfy ``|alpha| < pi/2`` (no check here; see :func:`pose_in_workspace`).
+    beta : ArrayLike
+        rotation about the rotated y axis, rad, ``|beta| < pi/2``.
+    h : ArrayLike
+        centroid height from mid-stroke, m.
+    radius : float
+        platform radius r, m.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         Leg positions from mid-stroke, m, shape ``broadcast(alpha, beta, h).shape + (3,)``.
     """
     r = _check_radius(radius)
@@ -203,11 +223,16 @@ def jacobian(H: ArrayLike, radius: float = DEFAULT_RADIUS) -> np.ndarray:
     ``d beta/dH = (D dN - N dD) / (D^2 + N^2)`` with ``dN = (-2, 1, 1)`` and
     ``dD = 3 d / D * (0, 1, -1)``, ``dh/dH = (1, 1, 1)/3``.
 
-    Args:
-        H: leg positions from mid-stroke, m, shape ``(..., 3)``.
-        radius: platform radius r, m.
+    Parameters
+    ----------
+    H : ArrayLike
+        leg positions from mid-stroke, m, shape ``(..., 3)``.
+    radius : float
+        platform radius r, m.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         ``(..., 3, 3)`` array; rows 1-2 in rad/m, row 3 dimensionless.
     """
     r = _check_radius(radius)
@@ -237,11 +262,18 @@ def inverse_jacobian(
     ``K = A^-1 @ dq/d(alpha, beta, h)`` with ``q = (tan(beta)/cos(alpha), tan(alpha), h)``.
     At matching points it is the matrix inverse of :func:`jacobian`.
 
-    Args:
-        alpha, beta: rad, ``|.| < pi/2``; h: m. Broadcast against each other.
-        radius: platform radius r, m.
+    Parameters
+    ----------
+    alpha, beta : ArrayLike
+        Euler angles, rad, ``|.| < pi/2``; broadcast against each other and ``h``.
+    h : ArrayLike
+        Centroid height from mid-stroke, m.
+    radius : float
+        platform radius r, m.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         ``broadcast(alpha, beta, h).shape + (3, 3)``; columns 1-2 in m/rad, column 3
         dimensionless.
     """
@@ -290,14 +322,23 @@ def pose_in_workspace(
     The pose workspace is not a box: the admissible tilt shrinks as ``h`` approaches a
     limit. This evaluates :func:`inverse` and checks the legs exactly.
 
-    Args:
-        alpha, beta: rad; h: m. Broadcast against each other. Poses with
-            ``|alpha|`` or ``|beta| >= pi/2`` are outside.
-        leg_min, leg_max: leg limits from mid-stroke, m (default ``-/+ stroke/2``).
-        radius: platform radius r, m.
-        tol: tolerance on the leg limits, m (absorbs round-off at the boundary).
+    Parameters
+    ----------
+    alpha, beta : ArrayLike
+        Euler angles, rad; broadcast against each other and ``h``. Poses with
+        ``|alpha|`` or ``|beta| >= pi/2`` are outside.
+    h : ArrayLike
+        Centroid height from mid-stroke, m.
+    leg_min, leg_max : float
+        leg limits from mid-stroke, m (default ``-/+ stroke/2``).
+    radius : float
+        platform radius r, m.
+    tol : float
+        tolerance on the leg limits, m (absorbs round-off at the boundary).
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         Boolean array of shape ``broadcast(alpha, beta, h).shape``.
     """
     lo, hi = _check_leg_range(leg_min, leg_max)
@@ -358,11 +399,16 @@ def workspace_extent(
     beta reaches further, 25.69 deg (h1 = -30 mm, h2 = h3 = +30 mm), which the paper does
     not mention.
 
-    Args:
-        leg_min, leg_max: leg limits from mid-stroke, m.
-        radius: platform radius r, m.
+    Parameters
+    ----------
+    leg_min, leg_max : float
+        leg limits from mid-stroke, m.
+    radius : float
+        platform radius r, m.
 
-    Returns:
+    Returns
+    -------
+    WorkspaceExtent
         A :class:`WorkspaceExtent`.
     """
     lo, hi = _check_leg_range(leg_min, leg_max)
@@ -404,7 +450,9 @@ _T.setflags(write=False)
 def selection_matrix() -> np.ndarray:
     """The Eq. 23 matrix ``T``: ``T @ x`` gives the nine signals of :data:`SIGNAL_NAMES`.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         ``(9, 3)`` array (a fresh, writable copy).
     """
     return _T.copy()
@@ -413,10 +461,14 @@ def selection_matrix() -> np.ndarray:
 def signals(x: ArrayLike) -> np.ndarray:
     """All nine Eq. 23 signals of leg positions ``x`` (any unit, e.g. m).
 
-    Args:
-        x: shape ``(..., 3)``.
+    Parameters
+    ----------
+    x : ArrayLike
+        shape ``(..., 3)``.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         Shape ``(..., 9)`` in the order of :data:`SIGNAL_NAMES`.
     """
     return _legs(x) @ _T.T
@@ -445,15 +497,21 @@ def selection_rows(names: Sequence[str]) -> np.ndarray:
 
     When the selection is independent, ``x = solve(T_s, c)`` recovers the positions.
 
-    Args:
-        names: three distinct names from :data:`SIGNAL_NAMES`.
+    Parameters
+    ----------
+    names : Sequence[str]
+        three distinct names from :data:`SIGNAL_NAMES`.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         ``(3, 3)`` array.
 
-    Raises:
-        ParameterError: (a ``ValueError``) for an unknown name (with a suggestion and the
-            valid names), a repeated name or not exactly three names.
+    Raises
+    ------
+    ParameterError
+        (a ``ValueError``) for an unknown name (with a suggestion and the
+        valid names), a repeated name or not exactly three names.
     """
     return _T[list(_indices(names))].copy()
 
@@ -466,14 +524,20 @@ def _independent(idx: tuple[int, int, int]) -> bool:
 def is_independent(names: Sequence[str]) -> bool:
     """Whether three signals are linearly independent (rank-3 rows of ``T``, Eq. 24).
 
-    Args:
-        names: three distinct names from :data:`SIGNAL_NAMES`, e.g. ``("a12", "a23", "a31")``.
+    Parameters
+    ----------
+    names : Sequence[str]
+        three distinct names from :data:`SIGNAL_NAMES`, e.g. ``("a12", "a23", "a31")``.
 
-    Returns:
+    Returns
+    -------
+    bool
         True if the three signals determine ``x``.
 
-    Raises:
-        ParameterError: (a ``ValueError``) as :func:`selection_rows`.
+    Raises
+    ------
+    ParameterError
+        (a ``ValueError``) as :func:`selection_rows`.
     """
     return _independent(_indices(names))
 
@@ -485,7 +549,9 @@ def signal_selections() -> list[tuple[str, str, str]]:
     (e.g. any three of ``x1, x2, a12, e12``), the three differences (they sum to zero) and
     the three ``{a_ij, a_jk, e_ki}`` (``a12 - a23 = -e31/2`` and cyclic). That leaves 68.
 
-    Returns:
+    Returns
+    -------
+    list[tuple[str, str, str]]
         List of 68 name triples.
     """
     return [

@@ -140,11 +140,16 @@ def _trapezoid(t: NDArray[np.float64], f: NDArray[np.float64]) -> FloatOrArray:
 def iae(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
     """Integral of absolute error, ``∫ |e| dt`` (trapezoid on the sample grid).
 
-    Args:
-        t: Times, shape ``(N,)`` (s), strictly increasing.
-        e: Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
+    Parameters
+    ----------
+    t : ArrayLike
+        Times, shape ``(N,)`` (s), strictly increasing.
+    e : ArrayLike
+        Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
 
-    Returns:
+    Returns
+    -------
+    FloatOrArray
         Shape ``()`` or ``(k,)``, in [signal]·s.
     """
     tt = _time(t)
@@ -155,11 +160,16 @@ def iae(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
 def ise(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
     """Integral of squared error, ``∫ e² dt`` (trapezoid on the sample grid).
 
-    Args:
-        t: Times, shape ``(N,)`` (s), strictly increasing.
-        e: Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
+    Parameters
+    ----------
+    t : ArrayLike
+        Times, shape ``(N,)`` (s), strictly increasing.
+    e : ArrayLike
+        Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
 
-    Returns:
+    Returns
+    -------
+    FloatOrArray
         Shape ``()`` or ``(k,)``, in [signal]²·s.
     """
     tt = _time(t)
@@ -170,13 +180,19 @@ def ise(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
 def itae(t: ArrayLike, e: ArrayLike, t0: float | None = None) -> FloatOrArray:
     """Integral of time-weighted absolute error, ``∫ (t - t0) |e| dt`` (trapezoid).
 
-    Args:
-        t: Times, shape ``(N,)`` (s), strictly increasing.
-        e: Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
-        t0: Time origin of the weight (s); defaults to ``t[0]``. Samples before ``t0``
-            get weight 0 (the weight is ``max(t - t0, 0)``).
+    Parameters
+    ----------
+    t : ArrayLike
+        Times, shape ``(N,)`` (s), strictly increasing.
+    e : ArrayLike
+        Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
+    t0 : float | None
+        Time origin of the weight (s); defaults to ``t[0]``. Samples before ``t0``
+        get weight 0 (the weight is ``max(t - t0, 0)``).
 
-    Returns:
+    Returns
+    -------
+    FloatOrArray
         Shape ``()`` or ``(k,)``, in [signal]·s².
     """
     tt = _time(t)
@@ -196,11 +212,16 @@ def rms(e: ArrayLike, t: ArrayLike | None = None) -> FloatOrArray:
     :func:`signal_metrics` reports; on a uniform grid the two differ only by the
     half-weight of the two end samples.
 
-    Args:
-        e: Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
-        t: Optional times, shape ``(N,)`` (s), strictly increasing.
+    Parameters
+    ----------
+    e : ArrayLike
+        Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
+    t : ArrayLike | None
+        Optional times, shape ``(N,)`` (s), strictly increasing.
 
-    Returns:
+    Returns
+    -------
+    FloatOrArray
         Shape ``()`` or ``(k,)``, in signal units.
     """
     if t is None:
@@ -214,10 +235,14 @@ def rms(e: ArrayLike, t: ArrayLike | None = None) -> FloatOrArray:
 def max_abs(e: ArrayLike) -> FloatOrArray:
     """Largest absolute error ``max |e|`` over the samples.
 
-    Args:
-        e: Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
+    Parameters
+    ----------
+    e : ArrayLike
+        Errors, shape ``(N,)`` or ``(N, k)`` (signal units).
 
-    Returns:
+    Returns
+    -------
+    FloatOrArray
         Shape ``()`` or ``(k,)``, in signal units.
     """
     ee = _signal(e, "e")
@@ -231,19 +256,31 @@ def max_abs(e: ArrayLike) -> FloatOrArray:
 class StepInfo:
     """Characteristics of one step response (see the module docstring for definitions).
 
-    Attributes:
-        rise_time_s: 10 % → 90 % rise time (s); ``math.inf`` if a crossing is missing.
-        settling_time_s: Time from ``step_time_s`` until the response stays inside the
-            settling band (s); ``math.inf`` when ``settled`` is False.
-        settled: Whether the response ends (and stays) inside the band.
-        overshoot_pct: ``100·max(0, max y_n - 1)`` (%).
-        undershoot_pct: ``100·max(0, -min y_n)``, wrong-way initial motion (%).
-        steady_state_error: ``|r - y|`` at the last sample of the window (signal units).
-        peak: Value of y at the extreme in the step direction (signal units).
-        peak_time_s: Time of that extreme after ``step_time_s`` (s).
-        step_time_s: Step time ``t0`` (s, absolute).
-        start_value: ``y0`` used for normalisation (signal units).
-        command: Command ``r`` (signal units).
+    Attributes
+    ----------
+    rise_time_s : float
+        10 % → 90 % rise time (s); ``math.inf`` if a crossing is missing.
+    settling_time_s : float
+        Time from ``step_time_s`` until the response stays inside the
+        settling band (s); ``math.inf`` when ``settled`` is False.
+    settled : bool
+        Whether the response ends (and stays) inside the band.
+    overshoot_pct : float
+        ``100·max(0, max y_n - 1)`` (%).
+    undershoot_pct : float
+        ``100·max(0, -min y_n)``, wrong-way initial motion (%).
+    steady_state_error : float
+        ``|r - y|`` at the last sample of the window (signal units).
+    peak : float
+        Value of y at the extreme in the step direction (signal units).
+    peak_time_s : float
+        Time of that extreme after ``step_time_s`` (s).
+    step_time_s : float
+        Step time ``t0`` (s, absolute).
+    start_value : float
+        ``y0`` used for normalisation (signal units).
+    command : float
+        Command ``r`` (signal units).
     """
 
     rise_time_s: float
@@ -286,25 +323,38 @@ def step_info(
 
     Only samples with ``t >= t0`` are analysed (the window is ``t0 .. t[-1]``).
 
-    Args:
-        t: Times, shape ``(N,)`` (s), strictly increasing.
-        y: Response, shape ``(N,)`` (signal units).
-        r: Command (target value) of the step.
-        y0: Start value for normalisation; defaults to ``y[0]``.
-        t0: Step time (s); defaults to ``t[0]``. Must leave >= 2 samples in the window.
-        settling_band: Half-width of the settling band as a fraction of ``|r - y0|``.
-        rise_limits: Normalised levels of the rise time, default 10 % and 90 %.
-        min_hold_s: Minimum time (s) the response must stay in the band before the end
-            of the window to count as settled (0 = the python-control convention; use a
-            positive value so that an oscillation that happens to be inside the band at
-            the last sample is not reported as settled).
+    Parameters
+    ----------
+    t : ArrayLike
+        Times, shape ``(N,)`` (s), strictly increasing.
+    y : ArrayLike
+        Response, shape ``(N,)`` (signal units).
+    r : float
+        Command (target value) of the step.
+    y0 : float | None
+        Start value for normalisation; defaults to ``y[0]``.
+    t0 : float | None
+        Step time (s); defaults to ``t[0]``. Must leave >= 2 samples in the window.
+    settling_band : float
+        Half-width of the settling band as a fraction of ``|r - y0|``.
+    rise_limits : tuple[float, float]
+        Normalised levels of the rise time, default 10 % and 90 %.
+    min_hold_s : float
+        Minimum time (s) the response must stay in the band before the end
+        of the window to count as settled (0 = the python-control convention; use a
+        positive value so that an oscillation that happens to be inside the band at
+        the last sample is not reported as settled).
 
-    Returns:
+    Returns
+    -------
+    StepInfo
         A :class:`StepInfo`.
 
-    Raises:
-        ValueError: malformed inputs (named), ``r == y0`` (no step to normalise), or
-            fewer than 2 samples at/after ``t0``.
+    Raises
+    ------
+    ValueError
+        malformed inputs (named), ``r == y0`` (no step to normalise), or
+        fewer than 2 samples at/after ``t0``.
     """
     tt = _time(t)
     yy = _signal(y, "y", tt.size, ndims=(1,))
@@ -369,12 +419,18 @@ def segment_steps(t: ArrayLike, demand: ArrayLike, atol: float = 1e-9) -> list[t
     A change happens at sample i (i >= 1) when ``|demand[i] - demand[i-1]| > atol`` in any
     channel; sample i is the first sample of the new window (the step time is ``t[i]``).
 
-    Args:
-        t: Times, shape ``(N,)`` (s), strictly increasing (validated only).
-        demand: Demand, shape ``(N,)`` or ``(N, k)`` (signal units).
-        atol: Change tolerance (signal units).
+    Parameters
+    ----------
+    t : ArrayLike
+        Times, shape ``(N,)`` (s), strictly increasing (validated only).
+    demand : ArrayLike
+        Demand, shape ``(N,)`` or ``(N, k)`` (signal units).
+    atol : float
+        Change tolerance (signal units).
 
-    Returns:
+    Returns
+    -------
+    list[tuple[int, int]]
         ``[(i_start, i_end), ...]`` as slice bounds (``t[i_start:i_end]``), covering
         ``0 .. N`` in order; the first window starts at 0 whether or not it begins with
         a change. Meant for square waves and step sequences: a ramp or sine makes every
@@ -409,18 +465,28 @@ def step_metrics(
     the first window counts only if ``|demand[0] - y[0]| > atol``; any window whose
     ``|r - y0| <= atol`` is skipped.
 
-    Args:
-        t: Times, shape ``(N,)`` (s).
-        y: Response, shape ``(N,)``.
-        demand: Demand, shape ``(N,)`` (same units as y).
-        settling_band: See :func:`step_info`.
-        atol: Change tolerance of :func:`segment_steps` and the minimum step size.
-        y0_from: ``"measured"``: normalise from ``y`` at the step time (the response
-            actually starts there); ``"demand"``: from the previous demand level (the
-            nominal step; the first window always uses ``y[0]``).
-        min_hold_s: See :func:`step_info`.
+    Parameters
+    ----------
+    t : ArrayLike
+        Times, shape ``(N,)`` (s).
+    y : ArrayLike
+        Response, shape ``(N,)``.
+    demand : ArrayLike
+        Demand, shape ``(N,)`` (same units as y).
+    settling_band : float
+        See :func:`step_info`.
+    atol : float
+        Change tolerance of :func:`segment_steps` and the minimum step size.
+    y0_from : Literal['measured', 'demand']
+        ``"measured"``: normalise from ``y`` at the step time (the response
+        actually starts there); ``"demand"``: from the previous demand level (the
+        nominal step; the first window always uses ``y[0]``).
+    min_hold_s : float
+        See :func:`step_info`.
 
-    Returns:
+    Returns
+    -------
+    list[StepInfo]
         One :class:`StepInfo` per analysed step, in time order (``step_time_s`` tells
         which window each describes).
     """
@@ -459,7 +525,9 @@ _SUMMARY_FIELDS: tuple[str, ...] = (
 def summarize_steps(steps: Sequence[StepInfo]) -> dict[str, float]:
     """Worst case (max) and mean of a list of steps.
 
-    Returns:
+    Returns
+    -------
+    dict[str, float]
         ``{"n_steps", "n_unsettled", "worst_<field>", "mean_<field>"}`` for the fields
         rise_time_s, settling_time_s, overshoot_pct, undershoot_pct,
         steady_state_error. An unsettled step makes the worst and mean settling times
@@ -495,12 +563,18 @@ def pair_errors(
     ``e = demand - position``. (Same as ``cooperative_errors(..., form="difference")``
     for the ring pairs.)
 
-    Args:
-        demand: Demands, shape ``(N, n)`` (m).
-        position: Positions, shape ``(N, n)`` (m).
-        pairs: Index pairs, default A=(0, 1), B=(1, 2), C=(2, 0).
+    Parameters
+    ----------
+    demand : ArrayLike
+        Demands, shape ``(N, n)`` (m).
+    position : ArrayLike
+        Positions, shape ``(N, n)`` (m).
+    pairs : Sequence[tuple[int, int]]
+        Index pairs, default A=(0, 1), B=(1, 2), C=(2, 0).
 
-    Returns:
+    Returns
+    -------
+    dict[str, NDArray[np.float64]]
         ``{"average": (N, P), "difference": (N, P)}`` in m, P = ``len(pairs)``.
     """
     d = _signal(demand, "demand", ndims=(2,))
@@ -534,16 +608,24 @@ def signal_metrics(
 
     Error units are those of the signal (e.g. m for a cylinder, rad for an angle).
 
-    Args:
-        t: Times, shape ``(N,)`` (s).
-        reference: Reference, shape ``(N,)``.
-        measured: Measured signal, shape ``(N,)``.
-        steps: Compute step metrics over the windows of :func:`segment_steps` (only
-            meaningful for piecewise-constant references; with False the step keys are
-            NaN).
-        settling_band, min_hold_s: See :func:`step_info`.
+    Parameters
+    ----------
+    t : ArrayLike
+        Times, shape ``(N,)`` (s).
+    reference : ArrayLike
+        Reference, shape ``(N,)``.
+    measured : ArrayLike
+        Measured signal, shape ``(N,)``.
+    steps : bool
+        Compute step metrics over the windows of :func:`segment_steps` (only
+        meaningful for piecewise-constant references; with False the step keys are
+        NaN).
+    settling_band, min_hold_s : float
+        See :func:`step_info`.
 
-    Returns:
+    Returns
+    -------
+    dict[str, float]
         ``iae``, ``ise``, ``itae`` (from ``t[0]``), ``rms`` (time-weighted), ``max_abs``,
         ``steady_state_error`` (``|e|`` at the last sample), ``n_steps``,
         ``n_unsettled`` and the worst case over steps of ``rise_time_s``,

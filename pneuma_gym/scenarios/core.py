@@ -43,15 +43,23 @@ _LIMIT_TOL = 1e-12  # m, absorbs round-off for demands exactly at the limit
 class Demand:
     """A sampled demand, ready for a rollout. Arrays are read-only.
 
-    Attributes:
-        t: sample times ``k dt``, s, shape ``(N,)``.
-        legs: leg demands from mid-stroke, m, shape ``(N, 3)``.
-        pose: pose demands ``(alpha rad, beta rad, h m)``, shape ``(N, 3)``; for leg-space
-            scenarios computed with forward kinematics.
-        dt: sample interval, s.
-        radius: platform radius used for the kinematics, m.
-        scenario: name of the scenario that produced it.
-        space: the scenario's own space (``"pose"`` or ``"legs"``).
+    Attributes
+    ----------
+    t : np.ndarray
+        sample times ``k dt``, s, shape ``(N,)``.
+    legs : np.ndarray
+        leg demands from mid-stroke, m, shape ``(N, 3)``.
+    pose : np.ndarray
+        pose demands ``(alpha rad, beta rad, h m)``, shape ``(N, 3)``; for leg-space
+        scenarios computed with forward kinematics.
+    dt : float
+        sample interval, s.
+    radius : float
+        platform radius used for the kinematics, m.
+    scenario : str
+        name of the scenario that produced it.
+    space : str
+        the scenario's own space (``"pose"`` or ``"legs"``).
     """
 
     t: np.ndarray
@@ -115,18 +123,26 @@ Generator = Callable[..., np.ndarray]
 class Scenario:
     """A demand trajectory: metadata plus a generator evaluated on the control grid.
 
-    Attributes:
-        name: registry or user name.
-        description: one line on what it is (units included).
-        source: where it comes from, e.g. ``"Huang et al. 2024, Sec. 5.2"``.
-        duration_s: length, s.
-        space: ``"pose"`` (alpha rad, beta rad, h m) or ``"legs"`` (x1, x2, x3 in m).
-        generator: ``generator(t, *, space, radius, **params) -> (N, 3)`` in ``space``.
-        params: the generator's keyword parameters (read-only); each key can be overridden
-            with :meth:`with_overrides`.
-
     The generator is evaluated once at ``t = 0`` on construction, so bad parameters fail
     early. Equality is identity (parameters may hold arrays).
+
+    Attributes
+    ----------
+    name : str
+        registry or user name.
+    description : str
+        one line on what it is (units included).
+    source : str
+        where it comes from, e.g. ``"Huang et al. 2024, Sec. 5.2"``.
+    duration_s : float
+        length, s.
+    space : Space
+        ``"pose"`` (alpha rad, beta rad, h m) or ``"legs"`` (x1, x2, x3 in m).
+    generator : Generator
+        ``generator(t, *, space, radius, **params) -> (N, 3)`` in ``space``.
+    params : Mapping[str, Any]
+        the generator's keyword parameters (read-only); each key can be overridden
+        with :meth:`with_overrides`.
     """
 
     name: str
@@ -161,8 +177,10 @@ class Scenario:
     def with_overrides(self, **overrides: Any) -> Scenario:
         """A copy with ``duration_s`` and/or generator parameters replaced.
 
-        Raises:
-            ScenarioError: for an unknown key (listing the valid ones) or an invalid value.
+        Raises
+        ------
+        ScenarioError
+            for an unknown key (listing the valid ones) or an invalid value.
         """
         valid = self.override_keys
         for key in overrides:
@@ -204,19 +222,28 @@ class Scenario:
     ) -> Demand:
         """Sample the demand on the control grid and check it.
 
-        Args:
-            dt: control interval, s. ``N = round(duration_s / dt)`` samples at ``k dt``.
-            radius: platform radius for the kinematics, m (default ``Geometry().radius``).
-            margin_m: keep every leg demand within ``stroke_limit_m - margin_m``, m.
-            stroke_limit_m: leg limit ``|x_i|`` from mid-stroke, m (default half-stroke).
+        Parameters
+        ----------
+        dt : float
+            control interval, s. ``N = round(duration_s / dt)`` samples at ``k dt``.
+        radius : float
+            platform radius for the kinematics, m (default ``Geometry().radius``).
+        margin_m : float
+            keep every leg demand within ``stroke_limit_m - margin_m``, m.
+        stroke_limit_m : float
+            leg limit ``|x_i|`` from mid-stroke, m (default half-stroke).
 
-        Returns:
+        Returns
+        -------
+        Demand
             A :class:`Demand` with ``t`` (N,), ``legs`` (N, 3) and ``pose`` (N, 3).
 
-        Raises:
-            ScenarioError: non-finite demand, or a leg demand beyond the limit (the message
-                names the first offending leg and time, the value and the excess, and the
-                worst sample).
+        Raises
+        ------
+        ScenarioError
+            non-finite demand, or a leg demand beyond the limit (the message
+            names the first offending leg and time, the value and the excess, and the
+            worst sample).
         """
         dt = _number("dt", dt, positive=True, where=self.name)
         n = round(self.duration_s / dt)

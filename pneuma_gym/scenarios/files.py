@@ -49,13 +49,19 @@ def from_arrays(
 ) -> Scenario:
     """A scenario from samples, linearly interpolated onto the control grid.
 
-    Args:
-        t: sample times, s, shape ``(M,)``, ``M >= 2``, starting at 0, strictly increasing.
-        values: shape ``(M, 3)``: ``(alpha rad, beta rad, h m)`` for ``space="pose"``,
-            ``(x1, x2, x3)`` in m for ``"legs"``.
-        space: ``"pose"`` or ``"legs"``.
-        duration_s: s; default ``t[-1]``. Beyond ``t[-1]`` the last value is held.
-        name, description, source: metadata.
+    Parameters
+    ----------
+    t : ArrayLike
+        sample times, s, shape ``(M,)``, ``M >= 2``, starting at 0, strictly increasing.
+    values : ArrayLike
+        shape ``(M, 3)``: ``(alpha rad, beta rad, h m)`` for ``space="pose"``,
+        ``(x1, x2, x3)`` in m for ``"legs"``.
+    space : Space
+        ``"pose"`` or ``"legs"``.
+    duration_s : float | None
+        s; default ``t[-1]``. Beyond ``t[-1]`` the last value is held.
+    name, description, source
+        metadata.
     """
     return _from_arrays(t, values, space, duration_s, name, description, source,
                         where=lambda i: f"index {i}")
@@ -116,18 +122,25 @@ def from_csv(
     increases; the scenario lasts until the last time (``duration_s`` overrides; beyond
     the data the last value is held). :meth:`Demand.to_csv` writes this format.
 
-    Args:
-        path: CSV file.
-        space: ``"pose"`` or ``"legs"``; default taken from the header; if given it must
-            match the header.
-        duration_s: s; default the last time in the file.
-        name: default the file stem. description, source: metadata (source defaults to
-            the path).
+    Parameters
+    ----------
+    path : str | Path
+        CSV file.
+    space : Space | None
+        ``"pose"`` or ``"legs"``; default taken from the header; if given it must
+        match the header.
+    duration_s : float | None
+        s; default the last time in the file.
+    name : str | None
+        default the file stem. description, source: metadata (source defaults to
+        the path).
 
-    Raises:
-        ScenarioError: missing file, wrong header, wrong column count, a non-number,
-            non-finite values, time not starting at 0 or not strictly increasing (the
-            message gives the line number).
+    Raises
+    ------
+    ScenarioError
+        missing file, wrong header, wrong column count, a non-number,
+        non-finite values, time not starting at 0 or not strictly increasing (the
+        message gives the line number).
     """
     path = Path(path)
     try:

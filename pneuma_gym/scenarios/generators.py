@@ -244,15 +244,23 @@ def square_wave(
     The value is ``offset + amplitude`` on ``[0, 1/(2f))``, ``offset - amplitude`` on
     ``[1/(2f), 1/f)``, and so on; a negative amplitude starts low.
 
-    Args:
-        amplitude: rad for alpha/beta, m for h and legs.
-        frequency_hz: Hz (> 0).
-        duration_s: s.
-        space: ``"pose"`` or ``"legs"``.
-        channels: driven channel(s); default ``"h"`` in pose space, all legs in leg space.
-            The other channels stay at 0.
-        offset: added to the driven channels, same unit as ``amplitude``.
-        name, description, source: metadata.
+    Parameters
+    ----------
+    amplitude : float
+        rad for alpha/beta, m for h and legs.
+    frequency_hz : float
+        Hz (> 0).
+    duration_s : float
+        s.
+    space : Space
+        ``"pose"`` or ``"legs"``.
+    channels : str | Sequence[str] | None
+        driven channel(s); default ``"h"`` in pose space, all legs in leg space.
+        The other channels stay at 0.
+    offset : float
+        added to the driven channels, same unit as ``amplitude``.
+    name, description, source
+        metadata.
     """
     ch = _channel_list(space, channels)
     return Scenario(
@@ -284,13 +292,20 @@ def sine(
 ) -> Scenario:
     """Sine ``offset + amplitude sin(2 pi f t + phase_rad)`` on the given channel(s).
 
-    Args:
-        amplitude: rad for alpha/beta, m for h and legs.
-        frequency_hz: Hz (> 0).
-        duration_s: s.
-        space, channels, offset: as :func:`square_wave`.
-        phase_rad: phase at ``t = 0``, rad.
-        name, description, source: metadata.
+    Parameters
+    ----------
+    amplitude : float
+        rad for alpha/beta, m for h and legs.
+    frequency_hz : float
+        Hz (> 0).
+    duration_s : float
+        s.
+    space, channels, offset
+        as :func:`square_wave`.
+    phase_rad : float
+        phase at ``t = 0``, rad.
+    name, description, source
+        metadata.
     """
     ch = _channel_list(space, channels)
     return Scenario(
@@ -319,14 +334,20 @@ def steps(
 ) -> Scenario:
     """Piecewise-constant demand: ``levels[j]`` on ``[j step_s, (j+1) step_s)``.
 
-    Args:
-        levels: values (rad for alpha/beta, m for h and legs); the last is held beyond
-            ``len(levels) * step_s``.
-        step_s: time per level, s.
-        duration_s: s; default ``len(levels) * step_s`` (overriding ``levels`` later does
-            not change the duration).
-        space, channels: as :func:`square_wave`.
-        name, description, source: metadata.
+    Parameters
+    ----------
+    levels : Sequence[float]
+        values (rad for alpha/beta, m for h and legs); the last is held beyond
+        ``len(levels) * step_s``.
+    step_s : float
+        time per level, s.
+    duration_s : float | None
+        s; default ``len(levels) * step_s`` (overriding ``levels`` later does
+        not change the duration).
+    space, channels
+        as :func:`square_wave`.
+    name, description, source
+        metadata.
     """
     ch = _channel_list(space, channels)
     lv = _levels(levels)
@@ -356,12 +377,17 @@ def multisine(
 ) -> Scenario:
     """Sum of sines: each component adds ``amplitude sin(2 pi f t + phase_rad)`` to a channel.
 
-    Args:
-        components: ``(channel, amplitude, frequency_hz[, phase_rad])`` tuples, or tables
-            with those keys (TOML). Amplitude in rad for alpha/beta, m for h and legs.
-        duration_s: s.
-        space: ``"pose"`` or ``"legs"``.
-        name, description, source: metadata.
+    Parameters
+    ----------
+    components : Sequence[Sequence[Any] | Mapping[str, Any]]
+        ``(channel, amplitude, frequency_hz[, phase_rad])`` tuples, or tables
+        with those keys (TOML). Amplitude in rad for alpha/beta, m for h and legs.
+    duration_s : float
+        s.
+    space : Space
+        ``"pose"`` or ``"legs"``.
+    name, description, source
+        metadata.
     """
     comps = tuple(_components(components))
     for ch, *_ in comps:
@@ -411,16 +437,26 @@ def random_smooth(
     Seeds ``0 .. 999`` are the training set, seeds ``>= 1000`` (:data:`EVAL_SEED_START`)
     are held out for evaluation.
 
-    Args:
-        seed: integer >= 0.
-        duration_s: s.
-        n_components: sines per channel.
-        min_frequency_hz, cutoff_hz: frequency band, Hz.
-        h_amplitude_m: bound on |h|, m.
-        tilt_amplitude_rad: bound on |alpha| and |beta|, rad.
-        ramp_s: fade-in time, s (0 = none).
-        leg_bound_m: legs stay within this, m.
-        name, description, source: metadata.
+    Parameters
+    ----------
+    seed : int
+        integer >= 0.
+    duration_s : float
+        s.
+    n_components : int
+        sines per channel.
+    min_frequency_hz, cutoff_hz : float
+        frequency band, Hz.
+    h_amplitude_m : float
+        bound on |h|, m.
+    tilt_amplitude_rad : float
+        bound on |alpha| and |beta|, rad.
+    ramp_s : float
+        fade-in time, s (0 = none).
+    leg_bound_m : float
+        legs stay within this, m.
+    name, description, source
+        metadata.
     """
     return Scenario(
         name=name,

@@ -113,9 +113,11 @@ def get_scenario(name: str, **overrides: Any) -> Scenario:
 
     Example: ``get_scenario("random-smooth", seed=1003, duration_s=30)``.
 
-    Raises:
-        ScenarioError: unknown name or override key (with a suggestion and the valid
-            choices), or an invalid override value.
+    Raises
+    ------
+    ScenarioError
+        unknown name or override key (with a suggestion and the valid
+        choices), or an invalid override value.
     """
     try:
         base = SCENARIOS[name]

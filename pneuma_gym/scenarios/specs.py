@@ -88,9 +88,11 @@ def from_toml(path: str | Path) -> Scenario:
     (relative to the TOML file) and the keys of :func:`from_csv`; ``type = "named"`` takes
     ``scenario = "<registry name>"`` plus overrides.
 
-    Raises:
-        ScenarioError: missing file, invalid TOML, unknown type or key (with the valid
-            choices), missing keys or invalid values.
+    Raises
+    ------
+    ScenarioError
+        missing file, invalid TOML, unknown type or key (with the valid
+        choices), missing keys or invalid values.
     """
     path = Path(path)
     table = read_toml(path, "scenario file", ScenarioError)
