@@ -20,7 +20,19 @@ import numpy as np
 
 
 def baseline_action(env) -> np.ndarray:
-    """The action that reproduces the hand-tuned baseline in ``env``."""
+    """The action that reproduces the hand-tuned baseline in ``env``.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A PneumaGym environment (wrappers allowed).
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 action: the normalised hand-tuned gains for GainTuning, zeros otherwise
+        (the base gains in scale mode, no residual for ValveControl residual).
+    """
     from pneuma_gym.controllers.defaults import hand_tuned
     from pneuma_gym.envs.gain_tuning import GainTuningEnv
 
@@ -32,6 +44,25 @@ def baseline_action(env) -> np.ndarray:
 
 
 def run(env, policy, episodes: int, seed: int) -> dict[str, float]:
+    """Run episodes with a policy and average what they scored.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A PneumaGym environment.
+    policy : callable
+        ``policy(obs) -> action``.
+    episodes : int
+        Number of episodes; episode e is reset with seed ``seed + e``.
+    seed : int
+        First reset seed.
+
+    Returns
+    -------
+    dict[str, float]
+        Mean episode ``return`` and the per-step means of ``tracking_mm`` and ``sync_mm``
+        over the episodes.
+    """
     returns, track, sync = [], [], []
     for e in range(episodes):
         obs, _ = env.reset(seed=seed + e)
@@ -51,6 +82,18 @@ def run(env, policy, episodes: int, seed: int) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Evaluate a trained agent against the hand-tuned baseline; print both.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name; ``sys.argv[1:]`` if None.
+
+    Returns
+    -------
+    int
+        Exit status: 0, or 2 when the run folder lacks ``config.json`` or ``model.zip``.
+    """
     p = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", type=Path, help="run folder written by agents.train")

@@ -21,6 +21,19 @@ ALGOS = ("ppo", "sac", "td3", "a2c")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """Parse the command line of ``python -m agents.train``.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        Arguments without the program name; ``sys.argv[1:]`` if None.
+
+    Returns
+    -------
+    argparse.Namespace
+        env, algo, timesteps, n_envs, seed, scenario, plant, controller, mode, fast_solver,
+        out.
+    """
     import pneuma_gym.envs
 
     p = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__,
@@ -47,6 +60,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """Keyword arguments of the environment from the command line.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed by :func:`parse_args`.
+
+    Returns
+    -------
+    dict[str, Any]
+        ``scenario``, ``plant`` and, where given, ``controller`` (``base_controller`` for
+        ValveControl), ``mode`` and ``solver``.
+    """
     from pneuma_gym.plant import Solver
 
     kw: dict[str, Any] = {"scenario": args.scenario, "plant": args.plant}
@@ -61,6 +87,24 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def make_model(algo: str, venv: Any, seed: int, n_steps: int | None = None) -> Any:
+    """A stable-baselines3 model with an MLP policy on the CPU.
+
+    Parameters
+    ----------
+    algo : str
+        One of :data:`ALGOS`: ``ppo``, ``sac``, ``td3``, ``a2c``.
+    venv : stable_baselines3.common.vec_env.VecEnv
+        The training environments.
+    seed : int
+        Seed of the model.
+    n_steps : int, optional
+        PPO rollout length per environment (default 256).
+
+    Returns
+    -------
+    stable_baselines3.common.base_class.BaseAlgorithm
+        The untrained model.
+    """
     import stable_baselines3 as sb3
 
     if algo == "ppo":
@@ -73,6 +117,18 @@ def make_model(algo: str, venv: Any, seed: int, n_steps: int | None = None) -> A
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Train an agent and save ``config.json``, ``model.zip`` and ``progress.csv``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name; ``sys.argv[1:]`` if None.
+
+    Returns
+    -------
+    int
+        Exit status: 0, or 2 for an invalid environment argument (message on stderr).
+    """
     args = parse_args(argv)
     from stable_baselines3.common.callbacks import BaseCallback
 

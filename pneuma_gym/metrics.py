@@ -525,6 +525,11 @@ _SUMMARY_FIELDS: tuple[str, ...] = (
 def summarize_steps(steps: Sequence[StepInfo]) -> dict[str, float]:
     """Worst case (max) and mean of a list of steps.
 
+    Parameters
+    ----------
+    steps : Sequence[StepInfo]
+        Step characteristics, e.g. from :func:`step_metrics`.
+
     Returns
     -------
     dict[str, float]

@@ -39,7 +39,20 @@ PAPER_REPORTED: dict[str, dict[str, float]] = {
 
 
 def paper_quantities(ro) -> dict[str, float]:
-    """The :data:`QUANTITIES` of a :class:`~pneuma_gym.rollout.Rollout`, SI units."""
+    """The :data:`QUANTITIES` of a :class:`~pneuma_gym.rollout.Rollout`, SI units.
+
+    Parameters
+    ----------
+    ro : pneuma_gym.rollout.Rollout
+        A closed-loop rollout (anything with ``t``, ``pose``, ``pose_demand`` and
+        ``pair_errors()``), normally on ``paper-heave``.
+
+    Returns
+    -------
+    dict[str, float]
+        One value per key of :data:`QUANTITIES`, in SI units (m, rad, s, m s); the settling
+        time is ``inf`` if a step of h did not settle, NaN without steps.
+    """
     pose, pdem = ro.pose, ro.pose_demand
     e_h = pdem[:, 2] - pose[:, 2]
     steps = metrics.step_metrics(ro.t, pose[:, 2], pdem[:, 2])
@@ -79,6 +92,21 @@ def markdown_table(columns: Mapping[str, Mapping[str, float | Sequence[float]]],
 
     A value may be a float or a sequence of per-plant values (shown as mean +- std).
     ``paper`` maps a column name to the paper's values, shown in an extra column.
+
+    Parameters
+    ----------
+    columns : Mapping[str, Mapping[str, float or Sequence[float]]]
+        Column name (e.g. ``"pid"``) -> quantity key -> value in SI units, or a sequence of
+        per-plant values (shown as mean +- std; non-finite entries counted as "did not
+        settle").
+    paper : Mapping[str, Mapping[str, float]], optional
+        Column name -> the paper's values (e.g. :data:`PAPER_REPORTED`), shown as ``~value``
+        in an extra column after that column.
+
+    Returns
+    -------
+    str
+        The table, one row per quantity of :data:`QUANTITIES`, values in the table's units.
     """
     heads = ["quantity", "unit"]
     for name in columns:
@@ -106,6 +134,20 @@ def markdown_table(columns: Mapping[str, Mapping[str, float | Sequence[float]]],
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command line: simulate both hand-tuned controllers and write the comparison.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (``--out`` folder, default ``results``; ``--seed`` sensor-noise seed);
+        ``sys.argv[1:]`` if None.
+
+    Returns
+    -------
+    int
+        Exit status 0. Writes ``<out>/paper_sanity.md`` and the figures under
+        ``<out>/paper_sanity/``, and prints the table.
+    """
     from pneuma_gym.rollout import simulate
 
     parser = argparse.ArgumentParser(prog="python -m pneuma_gym.paper", description=__doc__,

@@ -278,6 +278,23 @@ class PlantParams:
 
         ``branches`` takes a list of three tables, each merged into that branch (so
         ``branches=[{"payload": 1.0}] * 3`` keeps a preset's friction and offset scatter).
+
+        Parameters
+        ----------
+        **changes
+            Section name (``gas``, ``supply``, ``valve``, ``cylinder``, ``friction``,
+            ``sensors``, ``geometry``, ``plate``) -> table of field overrides, or
+            ``branches`` -> list of three tables.
+
+        Returns
+        -------
+        PlantParams
+            A new, range-checked parameter set; this one is unchanged.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown section or field (with the valid ones) or a value outside its range.
         """
         return from_dict(_merge_params(to_dict(self), changes))
 
@@ -317,7 +334,18 @@ def _merge_params(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 def to_dict(params: PlantParams) -> dict[str, Any]:
-    """Nested plain dict (TOML-ready); branches as a list of three tables."""
+    """Nested plain dict (TOML-ready); branches as a list of three tables.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The parameter set.
+
+    Returns
+    -------
+    dict[str, Any]
+        Section name -> {field: value} in SI units, ``branches`` -> list of three tables.
+    """
     d: dict[str, Any] = {name: dataclasses.asdict(getattr(params, name)) for name in _SECTIONS}
     d["branches"] = [dataclasses.asdict(b) for b in params.branches]
     return d
@@ -334,7 +362,24 @@ def _build(cls: type, values: Any, where: str) -> Any:
 
 
 def from_dict(data: dict[str, Any]) -> PlantParams:
-    """Inverse of :func:`to_dict`; missing keys take their defaults, unknown keys raise."""
+    """Inverse of :func:`to_dict`; missing keys take their defaults, unknown keys raise.
+
+    Parameters
+    ----------
+    data : dict[str, Any]
+        A tree as written by :func:`to_dict`, possibly partial.
+
+    Returns
+    -------
+    PlantParams
+        The range-checked parameter set.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown section or key (with the valid ones), a branch list that is not
+        three tables, or a value outside its range.
+    """
     valid = [*_SECTIONS, "branches"]
     for key in data:
         if key not in valid:
@@ -371,7 +416,24 @@ PRESETS = {"ideal": PlantParams, "paper-rig": _paper_rig}
 
 
 def preset(name: str) -> PlantParams:
-    """A named parameter set: one of :data:`PRESETS` (``ideal``, ``paper-rig``)."""
+    """A named parameter set: one of :data:`PRESETS` (``ideal``, ``paper-rig``).
+
+    Parameters
+    ----------
+    name : str
+        ``"ideal"`` (three identical branches) or ``"paper-rig"`` (branches that differ, see
+        the module docstring).
+
+    Returns
+    -------
+    PlantParams
+        A fresh parameter set.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name (with a suggestion and the valid choices).
+    """
     try:
         return PRESETS[name]()
     except KeyError:
@@ -380,7 +442,25 @@ def preset(name: str) -> PlantParams:
 
 def load(path: str | Path) -> PlantParams:
     """Load parameters from TOML. An optional top-level ``preset = "name"`` is the base
-    that the file's tables override; without it the base is ``ideal``."""
+    that the file's tables override; without it the base is ``ideal``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        TOML file with the tables of :func:`to_dict` (any subset) and optionally
+        ``preset = "name"``.
+
+    Returns
+    -------
+    PlantParams
+        The preset (``ideal`` without one) with the file's values merged in.
+
+    Raises
+    ------
+    ParameterError
+        If the file cannot be read or parsed, names an unknown preset, section or key, or
+        holds a value outside its range.
+    """
     data = read_toml(path, "parameter file", ParameterError)
     base_name = data.pop("preset", "ideal")
     if not isinstance(base_name, str):
@@ -389,14 +469,38 @@ def load(path: str | Path) -> PlantParams:
 
 
 def save(params: PlantParams, path: str | Path) -> None:
-    """Write every parameter (fully resolved, no preset reference) to TOML."""
+    """Write every parameter (fully resolved, no preset reference) to TOML.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The parameter set.
+    path : str or pathlib.Path
+        TOML file to write; :func:`load` reads it back to an equal parameter set.
+    """
     import tomli_w
 
     Path(path).write_text(tomli_w.dumps(to_dict(params)))
 
 
 def resolve(plant: str | Path | PlantParams) -> PlantParams:
-    """Accept a preset name, a TOML path or a :class:`PlantParams`."""
+    """Accept a preset name, a TOML path or a :class:`PlantParams`.
+
+    Parameters
+    ----------
+    plant : str, pathlib.Path or PlantParams
+        A preset name, a ``.toml`` path or a parameter set (returned as is).
+
+    Returns
+    -------
+    PlantParams
+        The parameter set.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown preset, an unreadable file, or any other type.
+    """
     if isinstance(plant, PlantParams):
         return plant
     if isinstance(plant, Path) or (isinstance(plant, str) and plant.endswith(".toml")):

@@ -148,7 +148,14 @@ class RolloutLike(Protocol):
         ...
 
     def pair_errors(self) -> dict[str, np.ndarray]:
-        """``{"average": (n, 3), "difference": (n, 3)}`` pair errors, m."""
+        """``{"average": (n, 3), "difference": (n, 3)}`` pair errors, m.
+
+        Returns
+        -------
+        dict[str, numpy.ndarray]
+            ``"average"`` (e_i + e_j)/2 and ``"difference"`` e_i - e_j, each (n, 3) for pairs
+            A, B, C, m.
+        """
         ...
 
 

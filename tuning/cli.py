@@ -46,6 +46,19 @@ def _summary(res) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``pneuma-tune`` command: ``run`` one study or ``compare`` both controllers.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments without the program name; ``sys.argv[1:]`` if None.
+
+    Returns
+    -------
+    int
+        Exit status: 0 on success, 2 for a configuration, parameter or scenario error (the
+        message, with the valid choices, goes to stderr).
+    """
     parser = argparse.ArgumentParser(prog="pneuma-tune", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)

@@ -26,6 +26,25 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
 
     Returns the Markdown report; writes ``compare.md`` and ``compare.csv`` to
     ``results_dir`` (default: ``cfg.out``).
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The run configuration; its ``controller`` is ignored (both are tuned).
+    n_eval_plants : int
+        Randomised plants for the comparison, drawn from seed ``10000 + cfg.seed`` (never
+        used in tuning).
+    results_dir : pathlib.Path, optional
+        Where ``compare.md`` and ``compare.csv`` go; ``cfg.out`` if None.
+    title : str
+        Heading of the report.
+    command : str
+        The command line that made it, quoted in the report.
+
+    Returns
+    -------
+    str
+        The Markdown report (also written to ``compare.md``).
     """
     out = Path(cfg.out)
     results_dir = results_dir or out

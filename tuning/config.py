@@ -92,6 +92,13 @@ class TuneConfig:
             f"-{Path(self.plant).stem}-k{self.n_plants}-{self.optimizer}-s{self.seed}")
 
     def to_toml(self) -> str:
+        """This configuration as TOML (every field; a valid ``--config`` file).
+
+        Returns
+        -------
+        str
+            The TOML text.
+        """
         import tomli_w
 
         return tomli_w.dumps(dataclasses.asdict(self))
@@ -102,7 +109,13 @@ def _flag(name: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """One flag per :class:`TuneConfig` field (default None: 'not given')."""
+    """One flag per :class:`TuneConfig` field (default None: 'not given').
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The (sub)parser that gets ``--config`` and one ``--<field>`` flag per field.
+    """
     parser.add_argument("--config", type=Path, help="TOML file with any of the keys below")
     for f in fields(TuneConfig):
         help_text = f"{f.metadata['help']} (default: {f.default if f.default is not dataclasses.MISSING else f.default_factory()})"  # noqa: E501
@@ -121,7 +134,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def resolve_config(args: argparse.Namespace) -> TuneConfig:
-    """Defaults <- TOML file <- command-line flags."""
+    """Defaults <- TOML file <- command-line flags.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed flags of :func:`add_arguments` (None: not given).
+
+    Returns
+    -------
+    TuneConfig
+        The validated configuration.
+
+    Raises
+    ------
+    ConfigError
+        For an unreadable or invalid TOML file, an unknown key or a bad value.
+    """
     values: dict[str, Any] = {}
     if getattr(args, "config", None):
         values.update(load_toml(args.config))
@@ -136,6 +165,24 @@ def resolve_config(args: argparse.Namespace) -> TuneConfig:
 
 
 def load_toml(path: Path) -> dict[str, Any]:
+    """Read a ``--config`` TOML file and check its keys and value types.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    dict[str, Any]
+        Field name -> value, only the keys the file sets.
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read or parsed, has an unknown key (with a suggestion) or a
+        value of the wrong type.
+    """
     data = read_toml(path, "config file", ConfigError)
     valid = [f.name for f in fields(TuneConfig)]
     types = {f.name: f.type for f in fields(TuneConfig)}
@@ -167,5 +214,16 @@ def solver_for(fast: bool) -> Solver:
     """The plant solver of a run: the default, or with ``fast`` the same 1 ms step never
     split (``max_rate_dt`` so large that no step is), which skips the extra segments near
     stops and through the Stribeck zone; the 2 s test trajectories are then off a fine
-    solver by 3-9 um instead of 0.3 um (tests/test_plant_convergence)."""
+    solver by 3-9 um instead of 0.3 um (tests/test_plant_convergence).
+
+    Parameters
+    ----------
+    fast : bool
+        The ``--fast`` flag.
+
+    Returns
+    -------
+    Solver
+        ``Solver()``, or ``Solver(max_rate_dt=1e3)`` with ``fast``.
+    """
     return Solver(max_rate_dt=1e3) if fast else Solver()

@@ -49,6 +49,7 @@ class Objective:
 
     @property
     def gain_layout(self) -> GainLayout:
+        """The :class:`GainLayout` of ``controller`` and ``layout`` (size and bounds of z)."""
         return layout_for(self.controller, self.layout)
 
     def _kwargs(self) -> dict[str, Any]:
@@ -81,6 +82,7 @@ class Objective:
         )
 
     def close(self) -> None:
+        """Close the Dask client, if one was opened (no-op otherwise)."""
         if self._client is not None:
             self._client.close()
             self._client = None

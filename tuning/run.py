@@ -37,6 +37,19 @@ class RunResult:
 
 
 def make_objective(cfg: TuneConfig) -> Objective:
+    """The :class:`Objective` a run's configuration describes.
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+
+    Returns
+    -------
+    Objective
+        Scenarios, plant, randomised plants, cost weights, solver, threads or Dask cluster
+        of ``cfg``.
+    """
     return Objective(
         controller=cfg.controller, layout=cfg.layout, scenarios=tuple(cfg.scenarios),
         plant=cfg.plant, n_plants=cfg.n_plants, seed=cfg.seed,
@@ -48,7 +61,24 @@ def make_objective(cfg: TuneConfig) -> Objective:
 
 
 def warm_start(cfg: TuneConfig) -> np.ndarray | None:
-    """Normalised warm-start vector, or None."""
+    """Normalised warm-start vector, or None.
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        (G,) normalised gains in [-1, 1] of the hand-tuned gains or of a gains JSON file
+        (converted to ``cfg.layout``); None for ``--warm-start none``.
+
+    Raises
+    ------
+    ConfigError
+        If the JSON file does not exist or holds gains of another controller.
+    """
     layout = make_objective(cfg).gain_layout
     if cfg.warm_start == "none":
         return None
@@ -68,7 +98,24 @@ def warm_start(cfg: TuneConfig) -> np.ndarray | None:
 
 
 def tune(cfg: TuneConfig) -> RunResult:
-    """Run (or resume) the study of ``cfg``; write the outputs; return the result."""
+    """Run (or resume) the study of ``cfg``; write the outputs; return the result.
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+
+    Returns
+    -------
+    RunResult
+        Run folder, best gains (physical units), their cost breakdown, the number of
+        evaluations in the study, this session's wall time and the history.
+
+    Raises
+    ------
+    ConfigError
+        For a bad warm start (before anything is written).
+    """
     z0 = warm_start(cfg)  # a bad --warm-start fails before anything is written
     run_dir = Path(cfg.out)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -117,6 +164,17 @@ def tune(cfg: TuneConfig) -> RunResult:
 
 
 def write_history(path: Path, hist: list[Record], layout) -> None:
+    """Write every evaluation as one CSV row: trial, cost, failed, cost parts, physical gains.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The CSV file (``history.csv``).
+    hist : list of Record
+        The evaluations, in trial order (not empty).
+    layout : GainLayout
+        Maps the normalised gains back to physical units (column names = gain names).
+    """
     parts = sorted(hist[0].parts)
     with path.open("w", newline="") as f:
         w = csv.writer(f)
@@ -128,6 +186,17 @@ def write_history(path: Path, hist: list[Record], layout) -> None:
 
 
 def plot_convergence(path: Path, hist: list[Record], cfg: TuneConfig) -> None:
+    """Plot every evaluation's J and the best so far against the number of evaluations.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        PNG to write (``convergence.png``).
+    hist : list of Record
+        The evaluations, in trial order.
+    cfg : TuneConfig
+        The resolved run configuration.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -152,6 +221,16 @@ def plot_convergence(path: Path, hist: list[Record], cfg: TuneConfig) -> None:
 
 
 def write_pareto(run_dir: Path, hist: list[Record]) -> None:
+    """Write the tracking/synchronisation Pareto front of a two-objective run.
+
+    Parameters
+    ----------
+    run_dir : pathlib.Path
+        Folder that gets ``pareto.csv`` (the non-dominated finished evaluations) and
+        ``pareto.png``.
+    hist : list of Record
+        The evaluations; failed ones are left out.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -47,7 +47,24 @@ class Record:
 
     @classmethod
     def from_batch(cls, number: int, z: np.ndarray, res: BatchResult, i: int) -> Record:
-        """Candidate ``i`` of a batch result."""
+        """Candidate ``i`` of a batch result.
+
+        Parameters
+        ----------
+        number : int
+            Trial number in the study.
+        z : numpy.ndarray
+            (G,) normalised gains of the candidate.
+        res : BatchResult
+            The batch's costs.
+        i : int
+            Index of the candidate in the batch.
+
+        Returns
+        -------
+        Record
+            The evaluation.
+        """
         return cls(number, np.array(z, dtype=float), float(res.cost[i]),
                    {k: float(v[i]) for k, v in res.parts.items()}, bool(res.failed[i]))
 
@@ -57,7 +74,22 @@ def _key(z: np.ndarray) -> tuple[float, ...]:
 
 
 def open_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study:
-    """Create or load the study of ``cfg`` (journal file in ``run_dir`` by default)."""
+    """Create or load the study of ``cfg`` (journal file in ``run_dir`` by default).
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+    run_dir : pathlib.Path
+        Run folder; the journal file ``study.journal`` goes here unless ``cfg.storage``
+        names another optuna storage.
+
+    Returns
+    -------
+    optuna.Study
+        The study named ``cfg.name`` (loaded if it exists), with the sampler of
+        ``cfg.optimizer``; two objectives for ``nsga2``.
+    """
     if cfg.storage:
         storage: str | optuna.storages.BaseStorage = cfg.storage
     else:
@@ -88,6 +120,24 @@ class TrialSeededRandomSampler(optuna.samplers.RandomSampler):
         self.warm_start: np.ndarray | None = None
 
     def sample_independent(self, study, trial, param_name, param_distribution):
+        """Draw one parameter of a trial from (seed, trial number, parameter name) alone.
+
+        Parameters
+        ----------
+        study : optuna.Study
+            The study (unused).
+        trial : optuna.trial.FrozenTrial
+            The trial; trial 0 takes the warm start if one is set.
+        param_name : str
+            ``"z<i>"``, the i-th normalised gain.
+        param_distribution : optuna.distributions.FloatDistribution
+            Its range.
+
+        Returns
+        -------
+        float
+            The value, uniform in the range.
+        """
         if trial.number == 0 and self.warm_start is not None:
             return float(self.warm_start[int(param_name[1:])])
         rng = np.random.default_rng([self.base_seed, trial.number,
@@ -118,6 +168,18 @@ def fail_stale_trials(study: optuna.Study, stale_after_s: float = 3600.0) -> int
     or when it has been running for longer than ``stale_after_s`` (a worker elsewhere that
     died). The journal storage has no heartbeat, so this is done by the workers themselves;
     it only tidies the study (RUNNING trials never count against the budget).
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study to tidy.
+    stale_after_s : float
+        Age in s after which a RUNNING trial of another host counts as dead.
+
+    Returns
+    -------
+    int
+        How many trials were marked FAIL.
     """
     host = socket.gethostname()
     now = datetime.datetime.now()
@@ -148,7 +210,20 @@ def _count_trials(cfg: TuneConfig, storage) -> int:
 
 
 def records(study: optuna.Study, size: int) -> list[Record]:
-    """The study's finished trials, in trial order."""
+    """The study's finished trials, in trial order.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study.
+    size : int
+        Number of gains G (parameters ``z0 .. z<G-1>``).
+
+    Returns
+    -------
+    list of Record
+        The complete trials, in trial order.
+    """
     out = []
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
         z = np.array([t.params[f"z{i}"] for i in range(size)])
@@ -188,10 +263,24 @@ class Search:
 
     # --- bookkeeping -----------------------------------------------------------------
     def n_complete(self) -> int:
+        """Number of finished evaluations in the study (all workers).
+
+        Returns
+        -------
+        int
+            Complete trials.
+        """
         return len(self.study.get_trials(deepcopy=False,
                                          states=(optuna.trial.TrialState.COMPLETE,)))
 
     def best(self) -> float:
+        """Lowest J in the study so far (inf before the first evaluation).
+
+        Returns
+        -------
+        float
+            The best cost J seen by this process (its cache of the study).
+        """
         costs = [r.cost for r in self._cache.values()]
         return min(costs) if costs else float("inf")
 
@@ -209,7 +298,23 @@ class Search:
 
     def evaluate_cached(self, z: np.ndarray) -> np.ndarray:
         """Costs (B,) of candidates (B, G): from the study where known, else evaluated
-        (only as many as the budget allows; then BudgetExhausted)."""
+        (only as many as the budget allows; then BudgetExhausted).
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            (B, G) normalised candidates.
+
+        Returns
+        -------
+        numpy.ndarray
+            (B,) costs J.
+
+        Raises
+        ------
+        BudgetExhausted
+            When the study holds ``cfg.budget`` trials (caught by :meth:`run`).
+        """
         z = np.clip(np.atleast_2d(np.asarray(z, dtype=float)), -1.0, 1.0)
         new = [i for i in range(len(z)) if _key(z[i]) not in self._cache]
         room = self.cfg.budget - self.n_complete()
@@ -226,6 +331,7 @@ class Search:
 
     # --- optimisers -----------------------------------------------------------------
     def run(self) -> None:
+        """Run ``cfg.optimizer`` until the study holds ``cfg.budget`` finished evaluations."""
         opt = self.cfg.optimizer
         try:
             if opt in ("tpe", "random", "nsga2"):

@@ -99,6 +99,13 @@ class Demand:
         units, full float precision. A closing row at ``t = N dt`` repeats the last value, so
         the file covers ``[0, N dt]`` and ``from_csv(path).sample(dt)`` reproduces the
         samples.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            File to write.
+        space : Space
+            ``"legs"`` (x1, x2, x3 in m) or ``"pose"`` (alpha rad, beta rad, h m).
         """
         if space not in SPACES:
             raise ScenarioError(unknown_choice("space", str(space), SPACES))
@@ -176,6 +183,16 @@ class Scenario:
 
     def with_overrides(self, **overrides: Any) -> Scenario:
         """A copy with ``duration_s`` and/or generator parameters replaced.
+
+        Parameters
+        ----------
+        **overrides
+            ``duration_s`` (s) and/or keys of :attr:`params`.
+
+        Returns
+        -------
+        Scenario
+            A new scenario; this one is unchanged.
 
         Raises
         ------

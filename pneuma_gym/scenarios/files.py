@@ -62,6 +62,11 @@ def from_arrays(
         s; default ``t[-1]``. Beyond ``t[-1]`` the last value is held.
     name, description, source
         metadata.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
     """
     return _from_arrays(t, values, space, duration_s, name, description, source,
                         where=lambda i: f"index {i}")
@@ -134,6 +139,11 @@ def from_csv(
     name : str | None
         default the file stem. description, source: metadata (source defaults to
         the path).
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
 
     Raises
     ------

@@ -261,6 +261,11 @@ def square_wave(
         added to the driven channels, same unit as ``amplitude``.
     name, description, source
         metadata.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
     """
     ch = _channel_list(space, channels)
     return Scenario(
@@ -306,6 +311,11 @@ def sine(
         phase at ``t = 0``, rad.
     name, description, source
         metadata.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
     """
     ch = _channel_list(space, channels)
     return Scenario(
@@ -348,6 +358,11 @@ def steps(
         as :func:`square_wave`.
     name, description, source
         metadata.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
     """
     ch = _channel_list(space, channels)
     lv = _levels(levels)
@@ -388,6 +403,11 @@ def multisine(
         ``"pose"`` or ``"legs"``.
     name, description, source
         metadata.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
     """
     comps = tuple(_components(components))
     for ch, *_ in comps:
@@ -457,6 +477,11 @@ def random_smooth(
         legs stay within this, m.
     name, description, source
         metadata.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
     """
     return Scenario(
         name=name,
@@ -482,7 +507,23 @@ def random_smooth(
 
 
 def seed_split(seed: int) -> Literal["train", "eval"]:
-    """``"train"`` for ``random-smooth`` seeds below :data:`EVAL_SEED_START`, else ``"eval"``."""
+    """``"train"`` for ``random-smooth`` seeds below :data:`EVAL_SEED_START`, else ``"eval"``.
+
+    Parameters
+    ----------
+    seed : int
+        A ``random-smooth`` seed, >= 0.
+
+    Returns
+    -------
+    {"train", "eval"}
+        ``"train"`` below :data:`EVAL_SEED_START` (1000), ``"eval"`` from there on.
+
+    Raises
+    ------
+    ScenarioError
+        If ``seed`` is not an integer >= 0.
+    """
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ScenarioError(f"seed must be an integer >= 0, got {seed!r}")
     return "train" if seed < EVAL_SEED_START else "eval"

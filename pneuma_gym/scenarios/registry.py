@@ -104,7 +104,13 @@ SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_registry())
 
 
 def list_scenarios() -> list[str]:
-    """Names of the registered scenarios, in registry order."""
+    """Names of the registered scenarios, in registry order.
+
+    Returns
+    -------
+    list of str
+        The names, e.g. ``"paper-heave"``.
+    """
     return list(SCENARIOS)
 
 
@@ -112,6 +118,18 @@ def get_scenario(name: str, **overrides: Any) -> Scenario:
     """A named scenario, optionally with overrides of ``duration_s`` or its parameters.
 
     Example: ``get_scenario("random-smooth", seed=1003, duration_s=30)``.
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`SCENARIOS` (:func:`list_scenarios`).
+    **overrides
+        ``duration_s`` (s) and/or the scenario's generator parameters.
+
+    Returns
+    -------
+    Scenario
+        The registered scenario, or a copy with the overrides.
 
     Raises
     ------

@@ -88,6 +88,16 @@ def from_toml(path: str | Path) -> Scenario:
     (relative to the TOML file) and the keys of :func:`from_csv`; ``type = "named"`` takes
     ``scenario = "<registry name>"`` plus overrides.
 
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The TOML file.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
+
     Raises
     ------
     ScenarioError
@@ -132,7 +142,25 @@ def from_toml(path: str | Path) -> Scenario:
 
 
 def resolve(spec: str | Path | Scenario, **overrides: Any) -> Scenario:
-    """Accept a :class:`Scenario`, a registry name, or a ``.toml`` / ``.csv`` path."""
+    """Accept a :class:`Scenario`, a registry name, or a ``.toml`` / ``.csv`` path.
+
+    Parameters
+    ----------
+    spec : str, pathlib.Path or Scenario
+        A scenario, a name of :data:`SCENARIOS`, or a ``.toml`` / ``.csv`` file.
+    **overrides
+        ``duration_s`` (s) and/or generator parameters, applied to the result.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
+
+    Raises
+    ------
+    ScenarioError
+        For anything else, an unknown name or an invalid override.
+    """
     if isinstance(spec, Scenario):
         scenario = spec
     elif isinstance(spec, Path) or (isinstance(spec, str) and spec.endswith((".toml", ".csv"))):
