@@ -30,6 +30,17 @@ Signal selection (Eq. 23-24): the nine signals a controller may use are the pair
 ``a_ij = (x_i + x_j)/2``, the pairwise differences ``e_ij = x_i - x_j`` and the positions
 ``x_i``, i.e. ``T @ x`` with the 9x3 matrix ``T`` of :func:`selection_matrix`. Any three of
 them whose rows of ``T`` are linearly independent determine ``x`` (and hence all nine).
+
+Example
+-------
+>>> from pneuma_gym import kinematics
+>>> legs = kinematics.inverse(0.0, 0.1, 0.01)      # beta = 0.1 rad, h = 10 mm
+>>> legs.round(6)
+array([0.001662, 0.014169, 0.014169])
+>>> [round(float(value), 9) for value in kinematics.forward(legs)]
+[0.0, 0.1, 0.01]
+>>> len(kinematics.signal_selections())             # independent triples of Eq. 24
+68
 """
 
 from __future__ import annotations

@@ -36,6 +36,17 @@ is NaN when the response does not settle; its ``Peak`` is ``max |y|``. For a ste
 0 at t = 0 with ``final_output=r`` the two agree to within one sample period.
 
 Everything is vectorised numpy; no compiled code.
+
+Example
+-------
+A first-order step response with time constant 0.1 s (rise time 0.1 ln 9 s):
+
+>>> import numpy as np
+>>> from pneuma_gym import metrics
+>>> t = np.linspace(0.0, 1.0, 1001)
+>>> info = metrics.step_info(t, 1.0 - np.exp(-t / 0.1), 1.0)
+>>> round(info.rise_time_s, 4), round(info.settling_time_s, 4), info.settled
+(0.2197, 0.3912, True)
 """
 
 from __future__ import annotations

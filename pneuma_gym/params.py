@@ -20,6 +20,15 @@ Presets
     x(1.00, 1.15, 0.90), valve null offsets (+0.010, -0.015, +0.005) of full spool travel,
     dead volumes x(1.00, 1.30, 0.85) (tubing lengths differ). These spreads are estimates of
     typical unit-to-unit scatter, not measurements of the paper's rig.
+
+Example
+-------
+>>> from pneuma_gym.params import preset
+>>> plant = preset("paper-rig").replace(friction={"coulomb": 20.0})
+>>> plant.friction.coulomb, plant.friction.static, round(plant.cylinder.area_cap, 7)
+(20.0, 42.0, 0.0012566)
+>>> round(plant.gas.critical_ratio, 4)             # P_cr of the Sanville flow law
+0.5283
 """
 
 from __future__ import annotations

@@ -43,6 +43,15 @@ Modules
     :mod:`~pneuma_gym.scenarios.registry` (the named scenarios) and
     :mod:`~pneuma_gym.scenarios.specs` (TOML and :func:`resolve`). Everything public is
     re-exported here: import from :mod:`pneuma_gym.scenarios`.
+
+Example
+-------
+>>> from pneuma_gym import scenarios
+>>> demand = scenarios.get_scenario("paper-heave").sample(1e-3)   # 20 s at 1 kHz
+>>> demand.legs.shape, demand.legs[0].tolist()                    # +30 mm at t = 0
+((20000, 3), [0.03, 0.03, 0.03])
+>>> demand.pose[5000].round(6).tolist()                          # (alpha, beta, h) at 5 s
+[0.0, 0.0, -0.03]
 """
 
 from pneuma_gym.scenarios.core import (
