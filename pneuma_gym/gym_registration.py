@@ -15,7 +15,7 @@ physics does not need it). :func:`register_when_gymnasium_loads` therefore
 
 ``gym.make("pneuma_gym:PneumaGym/...")`` imports ``pneuma_gym`` after Gymnasium and takes
 the first branch. The choice and the alternatives are recorded in ``docs/decisions.md``
-("Lazy Gymnasium registration").
+("Lazy package and Gymnasium registration").
 """
 
 from __future__ import annotations
