@@ -126,3 +126,18 @@ def test_an_unknown_attribute_raises_attribute_error_naming_it() -> None:
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         _ = pneuma_gym.plant.nope
     assert not hasattr(pneuma_gym, "nope")
+
+
+def test_a_public_name_that_is_also_a_submodule_stays_the_name() -> None:
+    # `pack` is a function and the module pneuma_gym.plant.pack; loading the module (here
+    # through openloop) must not turn `from pneuma_gym.plant import pack` into the module
+    code = ("import importlib, pkgutil, types, pneuma_gym, pneuma_gym.plant as plant\n"
+            "import pneuma_gym.plant.openloop\n"
+            "for info in pkgutil.iter_modules(plant.__path__):\n"
+            "    importlib.import_module(f'pneuma_gym.plant.{info.name}')\n"
+            "from pneuma_gym.plant import pack\n"
+            "from pneuma_gym.plant.pack import pack as packer\n"
+            "modules = [n for p in (pneuma_gym, plant) for n in p.__all__\n"
+            "           if isinstance(getattr(p, n), types.ModuleType)]\n"
+            "print(pack is packer, modules)")
+    assert run(code) == "True []"

@@ -9,6 +9,8 @@ layout`` loads neither the kernels nor the kernel-cache check. The model is desc
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 
 #: Public name -> module that defines it (imported on first access).
 _PUBLIC = {
@@ -53,3 +55,24 @@ def __getattr__(name: str) -> object:
 def __dir__() -> list[str]:
     """The module's names, the lazily imported public ones included."""
     return sorted(set(globals()) | set(__all__))
+
+
+class _Package(types.ModuleType):
+    """The package's module type: a public name that is also a submodule stays the name.
+
+    ``pack`` is both the function :func:`pneuma_gym.plant.pack.pack` and the submodule
+    ``pneuma_gym.plant.pack``. When the import system loads that submodule it binds it as
+    an attribute of the package; this keeps the attribute the function instead (what the
+    former eager ``from pneuma_gym.plant.pack import pack`` here did), so
+    ``from pneuma_gym.plant import pack`` gives the function whatever was imported first.
+    """
+
+    def __setattr__(self, name: str, value: object) -> None:
+        """Bind ``value``, or, for the submodule of a public name, that name's object."""
+        if (name in _PUBLIC and isinstance(value, types.ModuleType)
+                and value.__name__ == _PUBLIC[name]):
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
