@@ -81,7 +81,20 @@ class _Checked:
 
 @dataclass(frozen=True)
 class Gas(_Checked):
-    """Air and the polytropic exponents of the Richer-Hurmuzlu chamber model."""
+    """Air and the polytropic exponents of the Richer-Hurmuzlu chamber model.
+
+    Attributes
+    ----------
+    gas_constant : float
+        Specific gas constant R, J/(kg K).
+    heat_capacity_ratio : float
+        k = c_p/c_v, dimensionless.
+    temperature : float
+        Gas temperature T (supply and chambers), K.
+    alpha_in, alpha_out, alpha_volume : float
+        Exponents of the charging, discharging and volume-change terms of the chamber
+        equation (docs/model.md section 3), dimensionless.
+    """
 
     gas_constant: float = _f(287.0, "J/(kg K)", 1.0, 1e4)
     heat_capacity_ratio: float = _f(1.4, "-", 1.01, 2.0)
@@ -104,6 +117,17 @@ class Supply(_Checked):
     ``line_volume`` > 0 enables a shared supply line: one volume feeding the three valves
     through the regulator orifice ``feed_area``, so its pressure sags when the valves draw
     together. ``line_volume`` = 0 is an ideal, stiff supply at ``pressure``.
+
+    Attributes
+    ----------
+    atmospheric_pressure : float
+        Exhaust and ambient pressure, Pa absolute.
+    pressure : float
+        Supply (regulator) pressure p_s, Pa absolute; must exceed the atmospheric one.
+    line_volume : float
+        Volume of the shared supply line, m^3 (0: no line model).
+    feed_area : float
+        Effective area of the regulator orifice feeding the line, m^2.
     """
 
     atmospheric_pressure: float = _f(101_325.0, "Pa", 5e4, 1.2e5)
@@ -128,6 +152,26 @@ class Valve(_Checked):
     metering edges opens as ``clip((s + underlap)/(1 + underlap), 0, 1)`` of its maximum
     area, with s the spool position (+s for P->A and B->R, -s for P->B and A->R), so the
     centred spool leaks through all four edges (symmetric underlap).
+
+    Attributes
+    ----------
+    flow_model : str
+        ``"sanville"`` (corrected Eq. 13) or ``"iso6358"``.
+    effective_area : float
+        C_f A_v of one fully open metering edge, m^2.
+    underlap : float
+        Edge underlap w, fraction of spool travel.
+    laminar_ratio : float
+        Pressure ratio above which the flow is continued linearly to zero at r = 1.
+    sonic_conductance : float
+        ISO 6358 sonic conductance C of a fully open edge, m^3/(s Pa) (0: derived from
+        ``effective_area`` so that both laws agree when choked).
+    iso_critical_ratio : float
+        ISO 6358 critical ratio b, dimensionless.
+    natural_frequency : float
+        Spool natural frequency, Hz.
+    damping_ratio : float
+        Spool damping ratio, dimensionless.
     """
 
     flow_model: str = field(default="sanville", metadata={"choices": ("sanville", "iso6358")})
@@ -151,7 +195,20 @@ class Valve(_Checked):
 
 @dataclass(frozen=True)
 class Cylinder(_Checked):
-    """Double-acting cylinder SMC MDBB40-100Z, mounted vertically, rod up."""
+    """Double-acting cylinder SMC MDBB40-100Z, mounted vertically, rod up.
+
+    Attributes
+    ----------
+    bore, rod_diameter, stroke : float
+        Piston diameter, rod diameter (smaller than the bore) and full stroke L, m.
+    dead_volume_cap, dead_volume_rod : float
+        Volume of each chamber at its end of the stroke (cylinder end, fittings,
+        tubing), m^3.
+    piston_mass : float
+        Piston and rod mass M_P, kg.
+    gravity : float
+        Gravitational acceleration along the rod, m/s^2.
+    """
 
     bore: float = _f(0.040, "m", 1e-3, 0.5)
     rod_diameter: float = _f(0.016, "m", 0.0, 0.5)
@@ -196,6 +253,15 @@ class Friction(_Checked):
     F(v) = sign(v) (F_c + (F_s - F_c) exp(-(v/v_s)^2)) + c v while sliding. A piston
     whose velocity reaches zero sticks while the other forces stay within F_s, and slides
     again once they exceed it (Karnopp-type stick, exact v = 0 while stuck).
+
+    Attributes
+    ----------
+    coulomb, static : float
+        Coulomb friction F_c and static friction F_s >= F_c, N.
+    stribeck_velocity : float
+        Stribeck velocity v_s, m/s.
+    viscous : float
+        Viscous coefficient c, N s/m.
     """
 
     coulomb: float = _f(30.0, "N", 0.0, 1e5, "estimate for a 40 mm bore")
@@ -213,7 +279,17 @@ class Friction(_Checked):
 
 @dataclass(frozen=True)
 class Sensors(_Checked):
-    """Position sensor (SMC D-MP100) and piston-side (cap) pressure sensor."""
+    """Position sensor (SMC D-MP100) and piston-side (cap) pressure sensor.
+
+    Attributes
+    ----------
+    position_noise, position_resolution : float
+        Standard deviation of the position noise and quantisation step, m.
+    position_rate : float
+        Position sample rate, Hz: at least the control rate, or dividing it.
+    pressure_noise, pressure_resolution : float
+        Standard deviation of the pressure noise and quantisation step, Pa.
+    """
 
     position_noise: float = _f(2e-5, "m", 0.0, 1e-2, "standard deviation, estimate")
     position_resolution: float = _f(1e-5, "m", 0.0, 1e-2, "quantisation step, 0 = none")
@@ -228,6 +304,11 @@ class Geometry(_Checked):
 
     The default 83.10 mm (triangle side 143.9 mm) reproduces the paper's stated
     +-22.63 deg tilt for +-30 mm strokes: alpha = arctan(sqrt(3)*60 mm / (3 r)).
+
+    Attributes
+    ----------
+    radius : float
+        Radius r of the circle the cylinders stand on, m.
     """
 
     radius: float = _f(0.08310, "m", 1e-3, 10.0)
@@ -240,6 +321,15 @@ class Plate(_Checked):
     Its mass and inertia are mapped to leg space through the kinematics: the leg mass
     matrix gains A^T diag(I_yy, I_xx, m) A, with A the Eq. 9 matrix (small-angle map;
     velocity-product terms are neglected, tilt stays below ~25 deg).
+
+    Attributes
+    ----------
+    enabled : bool
+        Whether the plate is modelled.
+    mass : float
+        Plate mass m, kg (a third of its weight rests on each rod).
+    inertia_xx, inertia_yy : float
+        Moments of inertia about the x and y axes through the centroid, kg m^2.
     """
 
     enabled: bool = False
@@ -250,7 +340,19 @@ class Plate(_Checked):
 
 @dataclass(frozen=True)
 class Branch(_Checked):
-    """How one branch (valve + cylinder + tubing) differs from the nominal one."""
+    """How one branch (valve + cylinder + tubing) differs from the nominal one.
+
+    Attributes
+    ----------
+    friction_scale, viscous_scale : float
+        Factors on the Coulomb and static friction, and on the viscous coefficient.
+    null_offset : float
+        Valve null offset, fraction of spool travel (added to the spool position).
+    dead_volume_scale, valve_area_scale : float
+        Factors on both dead volumes and on the valve's effective area.
+    payload : float
+        External mass M_L carried by this rod, kg.
+    """
 
     friction_scale: float = _f(1.0, "-", 0.0, 100.0, "scales Coulomb and static friction")
     viscous_scale: float = _f(1.0, "-", 0.0, 100.0)
@@ -262,7 +364,15 @@ class Branch(_Checked):
 
 @dataclass(frozen=True)
 class PlantParams:
-    """All physical parameters of one platform."""
+    """All physical parameters of one platform.
+
+    Attributes
+    ----------
+    gas, supply, valve, cylinder, friction, sensors, geometry, plate
+        The sections (:class:`Gas`, :class:`Supply`, ...), shared by the three branches.
+    branches : tuple of Branch
+        How each of the three branches differs from the nominal one.
+    """
 
     gas: Gas = field(default_factory=Gas)
     supply: Supply = field(default_factory=Supply)
