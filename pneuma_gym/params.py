@@ -7,7 +7,7 @@ metadata; the range is checked on construction and an out-of-range value raises 
 :class:`~pneuma_gym.errors.ParameterError` naming the field and the range.
 
 Where a default is an estimate (the paper does not state it), the field's ``note`` says so.
-Sources: DESIGN.md section 4 (datasheets of the SMC MDBB40-100Z cylinder, Festo
+Sources: docs/model.md section 8 (datasheets of the SMC MDBB40-100Z cylinder, Festo
 MPYE-5-M5-010-B valve, SMC D-MP100 sensor) and Huang et al. 2024, Table 1.
 
 Presets
@@ -20,6 +20,15 @@ Presets
     x(1.00, 1.15, 0.90), valve null offsets (+0.010, -0.015, +0.005) of full spool travel,
     dead volumes x(1.00, 1.30, 0.85) (tubing lengths differ). These spreads are estimates of
     typical unit-to-unit scatter, not measurements of the paper's rig.
+
+Example
+-------
+>>> from pneuma_gym.params import preset
+>>> plant = preset("paper-rig").replace(friction={"coulomb": 20.0})
+>>> plant.friction.coulomb, plant.friction.static, round(plant.cylinder.area_cap, 7)
+(20.0, 42.0, 0.0012566)
+>>> round(plant.gas.critical_ratio, 4)             # P_cr of the Sanville flow law
+0.5283
 """
 
 from __future__ import annotations
@@ -72,7 +81,20 @@ class _Checked:
 
 @dataclass(frozen=True)
 class Gas(_Checked):
-    """Air and the polytropic exponents of the Richer-Hurmuzlu chamber model."""
+    """Air and the polytropic exponents of the Richer-Hurmuzlu chamber model.
+
+    Attributes
+    ----------
+    gas_constant : float
+        Specific gas constant R, J/(kg K).
+    heat_capacity_ratio : float
+        k = c_p/c_v, dimensionless.
+    temperature : float
+        Gas temperature T (supply and chambers), K.
+    alpha_in, alpha_out, alpha_volume : float
+        Exponents of the charging, discharging and volume-change terms of the chamber
+        equation (docs/model.md section 3), dimensionless.
+    """
 
     gas_constant: float = _f(287.0, "J/(kg K)", 1.0, 1e4)
     heat_capacity_ratio: float = _f(1.4, "-", 1.01, 2.0)
@@ -95,6 +117,17 @@ class Supply(_Checked):
     ``line_volume`` > 0 enables a shared supply line: one volume feeding the three valves
     through the regulator orifice ``feed_area``, so its pressure sags when the valves draw
     together. ``line_volume`` = 0 is an ideal, stiff supply at ``pressure``.
+
+    Attributes
+    ----------
+    atmospheric_pressure : float
+        Exhaust and ambient pressure, Pa absolute.
+    pressure : float
+        Supply (regulator) pressure p_s, Pa absolute; must exceed the atmospheric one.
+    line_volume : float
+        Volume of the shared supply line, m^3 (0: no line model).
+    feed_area : float
+        Effective area of the regulator orifice feeding the line, m^2.
     """
 
     atmospheric_pressure: float = _f(101_325.0, "Pa", 5e4, 1.2e5)
@@ -119,6 +152,26 @@ class Valve(_Checked):
     metering edges opens as ``clip((s + underlap)/(1 + underlap), 0, 1)`` of its maximum
     area, with s the spool position (+s for P->A and B->R, -s for P->B and A->R), so the
     centred spool leaks through all four edges (symmetric underlap).
+
+    Attributes
+    ----------
+    flow_model : str
+        ``"sanville"`` (corrected Eq. 13) or ``"iso6358"``.
+    effective_area : float
+        C_f A_v of one fully open metering edge, m^2.
+    underlap : float
+        Edge underlap w, fraction of spool travel.
+    laminar_ratio : float
+        Pressure ratio above which the flow is continued linearly to zero at r = 1.
+    sonic_conductance : float
+        ISO 6358 sonic conductance C of a fully open edge, m^3/(s Pa) (0: derived from
+        ``effective_area`` so that both laws agree when choked).
+    iso_critical_ratio : float
+        ISO 6358 critical ratio b, dimensionless.
+    natural_frequency : float
+        Spool natural frequency, Hz.
+    damping_ratio : float
+        Spool damping ratio, dimensionless.
     """
 
     flow_model: str = field(default="sanville", metadata={"choices": ("sanville", "iso6358")})
@@ -142,7 +195,20 @@ class Valve(_Checked):
 
 @dataclass(frozen=True)
 class Cylinder(_Checked):
-    """Double-acting cylinder SMC MDBB40-100Z, mounted vertically, rod up."""
+    """Double-acting cylinder SMC MDBB40-100Z, mounted vertically, rod up.
+
+    Attributes
+    ----------
+    bore, rod_diameter, stroke : float
+        Piston diameter, rod diameter (smaller than the bore) and full stroke L, m.
+    dead_volume_cap, dead_volume_rod : float
+        Volume of each chamber at its end of the stroke (cylinder end, fittings,
+        tubing), m^3.
+    piston_mass : float
+        Piston and rod mass M_P, kg.
+    gravity : float
+        Gravitational acceleration along the rod, m/s^2.
+    """
 
     bore: float = _f(0.040, "m", 1e-3, 0.5)
     rod_diameter: float = _f(0.016, "m", 0.0, 0.5)
@@ -187,6 +253,15 @@ class Friction(_Checked):
     F(v) = sign(v) (F_c + (F_s - F_c) exp(-(v/v_s)^2)) + c v while sliding. A piston
     whose velocity reaches zero sticks while the other forces stay within F_s, and slides
     again once they exceed it (Karnopp-type stick, exact v = 0 while stuck).
+
+    Attributes
+    ----------
+    coulomb, static : float
+        Coulomb friction F_c and static friction F_s >= F_c, N.
+    stribeck_velocity : float
+        Stribeck velocity v_s, m/s.
+    viscous : float
+        Viscous coefficient c, N s/m.
     """
 
     coulomb: float = _f(30.0, "N", 0.0, 1e5, "estimate for a 40 mm bore")
@@ -204,7 +279,17 @@ class Friction(_Checked):
 
 @dataclass(frozen=True)
 class Sensors(_Checked):
-    """Position sensor (SMC D-MP100) and piston-side (cap) pressure sensor."""
+    """Position sensor (SMC D-MP100) and piston-side (cap) pressure sensor.
+
+    Attributes
+    ----------
+    position_noise, position_resolution : float
+        Standard deviation of the position noise and quantisation step, m.
+    position_rate : float
+        Position sample rate, Hz: at least the control rate, or dividing it.
+    pressure_noise, pressure_resolution : float
+        Standard deviation of the pressure noise and quantisation step, Pa.
+    """
 
     position_noise: float = _f(2e-5, "m", 0.0, 1e-2, "standard deviation, estimate")
     position_resolution: float = _f(1e-5, "m", 0.0, 1e-2, "quantisation step, 0 = none")
@@ -219,6 +304,11 @@ class Geometry(_Checked):
 
     The default 83.10 mm (triangle side 143.9 mm) reproduces the paper's stated
     +-22.63 deg tilt for +-30 mm strokes: alpha = arctan(sqrt(3)*60 mm / (3 r)).
+
+    Attributes
+    ----------
+    radius : float
+        Radius r of the circle the cylinders stand on, m.
     """
 
     radius: float = _f(0.08310, "m", 1e-3, 10.0)
@@ -231,6 +321,15 @@ class Plate(_Checked):
     Its mass and inertia are mapped to leg space through the kinematics: the leg mass
     matrix gains A^T diag(I_yy, I_xx, m) A, with A the Eq. 9 matrix (small-angle map;
     velocity-product terms are neglected, tilt stays below ~25 deg).
+
+    Attributes
+    ----------
+    enabled : bool
+        Whether the plate is modelled.
+    mass : float
+        Plate mass m, kg (a third of its weight rests on each rod).
+    inertia_xx, inertia_yy : float
+        Moments of inertia about the x and y axes through the centroid, kg m^2.
     """
 
     enabled: bool = False
@@ -241,7 +340,19 @@ class Plate(_Checked):
 
 @dataclass(frozen=True)
 class Branch(_Checked):
-    """How one branch (valve + cylinder + tubing) differs from the nominal one."""
+    """How one branch (valve + cylinder + tubing) differs from the nominal one.
+
+    Attributes
+    ----------
+    friction_scale, viscous_scale : float
+        Factors on the Coulomb and static friction, and on the viscous coefficient.
+    null_offset : float
+        Valve null offset, fraction of spool travel (added to the spool position).
+    dead_volume_scale, valve_area_scale : float
+        Factors on both dead volumes and on the valve's effective area.
+    payload : float
+        External mass M_L carried by this rod, kg.
+    """
 
     friction_scale: float = _f(1.0, "-", 0.0, 100.0, "scales Coulomb and static friction")
     viscous_scale: float = _f(1.0, "-", 0.0, 100.0)
@@ -253,7 +364,15 @@ class Branch(_Checked):
 
 @dataclass(frozen=True)
 class PlantParams:
-    """All physical parameters of one platform."""
+    """All physical parameters of one platform.
+
+    Attributes
+    ----------
+    gas, supply, valve, cylinder, friction, sensors, geometry, plate
+        The sections (:class:`Gas`, :class:`Supply`, ...), shared by the three branches.
+    branches : tuple of Branch
+        How each of the three branches differs from the nominal one.
+    """
 
     gas: Gas = field(default_factory=Gas)
     supply: Supply = field(default_factory=Supply)
@@ -278,6 +397,23 @@ class PlantParams:
 
         ``branches`` takes a list of three tables, each merged into that branch (so
         ``branches=[{"payload": 1.0}] * 3`` keeps a preset's friction and offset scatter).
+
+        Parameters
+        ----------
+        **changes
+            Section name (``gas``, ``supply``, ``valve``, ``cylinder``, ``friction``,
+            ``sensors``, ``geometry``, ``plate``) -> table of field overrides, or
+            ``branches`` -> list of three tables.
+
+        Returns
+        -------
+        PlantParams
+            A new, range-checked parameter set; this one is unchanged.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown section or field (with the valid ones) or a value outside its range.
         """
         return from_dict(_merge_params(to_dict(self), changes))
 
@@ -317,7 +453,18 @@ def _merge_params(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 def to_dict(params: PlantParams) -> dict[str, Any]:
-    """Nested plain dict (TOML-ready); branches as a list of three tables."""
+    """Nested plain dict (TOML-ready); branches as a list of three tables.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The parameter set.
+
+    Returns
+    -------
+    dict[str, Any]
+        Section name -> {field: value} in SI units, ``branches`` -> list of three tables.
+    """
     d: dict[str, Any] = {name: dataclasses.asdict(getattr(params, name)) for name in _SECTIONS}
     d["branches"] = [dataclasses.asdict(b) for b in params.branches]
     return d
@@ -334,7 +481,24 @@ def _build(cls: type, values: Any, where: str) -> Any:
 
 
 def from_dict(data: dict[str, Any]) -> PlantParams:
-    """Inverse of :func:`to_dict`; missing keys take their defaults, unknown keys raise."""
+    """Inverse of :func:`to_dict`; missing keys take their defaults, unknown keys raise.
+
+    Parameters
+    ----------
+    data : dict[str, Any]
+        A tree as written by :func:`to_dict`, possibly partial.
+
+    Returns
+    -------
+    PlantParams
+        The range-checked parameter set.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown section or key (with the valid ones), a branch list that is not
+        three tables, or a value outside its range.
+    """
     valid = [*_SECTIONS, "branches"]
     for key in data:
         if key not in valid:
@@ -371,7 +535,24 @@ PRESETS = {"ideal": PlantParams, "paper-rig": _paper_rig}
 
 
 def preset(name: str) -> PlantParams:
-    """A named parameter set: one of :data:`PRESETS` (``ideal``, ``paper-rig``)."""
+    """A named parameter set: one of :data:`PRESETS` (``ideal``, ``paper-rig``).
+
+    Parameters
+    ----------
+    name : str
+        ``"ideal"`` (three identical branches) or ``"paper-rig"`` (branches that differ, see
+        the module docstring).
+
+    Returns
+    -------
+    PlantParams
+        A fresh parameter set.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name (with a suggestion and the valid choices).
+    """
     try:
         return PRESETS[name]()
     except KeyError:
@@ -380,7 +561,25 @@ def preset(name: str) -> PlantParams:
 
 def load(path: str | Path) -> PlantParams:
     """Load parameters from TOML. An optional top-level ``preset = "name"`` is the base
-    that the file's tables override; without it the base is ``ideal``."""
+    that the file's tables override; without it the base is ``ideal``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        TOML file with the tables of :func:`to_dict` (any subset) and optionally
+        ``preset = "name"``.
+
+    Returns
+    -------
+    PlantParams
+        The preset (``ideal`` without one) with the file's values merged in.
+
+    Raises
+    ------
+    ParameterError
+        If the file cannot be read or parsed, names an unknown preset, section or key, or
+        holds a value outside its range.
+    """
     data = read_toml(path, "parameter file", ParameterError)
     base_name = data.pop("preset", "ideal")
     if not isinstance(base_name, str):
@@ -389,14 +588,38 @@ def load(path: str | Path) -> PlantParams:
 
 
 def save(params: PlantParams, path: str | Path) -> None:
-    """Write every parameter (fully resolved, no preset reference) to TOML."""
+    """Write every parameter (fully resolved, no preset reference) to TOML.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The parameter set.
+    path : str or pathlib.Path
+        TOML file to write; :func:`load` reads it back to an equal parameter set.
+    """
     import tomli_w
 
     Path(path).write_text(tomli_w.dumps(to_dict(params)))
 
 
 def resolve(plant: str | Path | PlantParams) -> PlantParams:
-    """Accept a preset name, a TOML path or a :class:`PlantParams`."""
+    """Accept a preset name, a TOML path or a :class:`PlantParams`.
+
+    Parameters
+    ----------
+    plant : str, pathlib.Path or PlantParams
+        A preset name, a ``.toml`` path or a parameter set (returned as is).
+
+    Returns
+    -------
+    PlantParams
+        The parameter set.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown preset, an unreadable file, or any other type.
+    """
     if isinstance(plant, PlantParams):
         return plant
     if isinstance(plant, Path) or (isinstance(plant, str) and plant.endswith(".toml")):

@@ -99,6 +99,13 @@ class TuneConfig:
         return Solver.fast() if self.fast else Solver()
 
     def to_toml(self) -> str:
+        """This configuration as TOML (every field; a valid ``--config`` file).
+
+        Returns
+        -------
+        str
+            The TOML text.
+        """
         import tomli_w
 
         return tomli_w.dumps(dataclasses.asdict(self))
@@ -109,7 +116,13 @@ def _flag(name: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """One flag per :class:`TuneConfig` field (default None: 'not given')."""
+    """One flag per :class:`TuneConfig` field (default None: 'not given').
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The (sub)parser that gets ``--config`` and one ``--<field>`` flag per field.
+    """
     parser.add_argument("--config", type=Path, help="TOML file with any of the keys below")
     for f in fields(TuneConfig):
         help_text = f"{f.metadata['help']} (default: {f.default if f.default is not dataclasses.MISSING else f.default_factory()})"  # noqa: E501
@@ -128,7 +141,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def resolve_config(args: argparse.Namespace) -> TuneConfig:
-    """Defaults <- TOML file <- command-line flags."""
+    """Defaults <- TOML file <- command-line flags.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed flags of :func:`add_arguments` (None: not given).
+
+    Returns
+    -------
+    TuneConfig
+        The validated configuration.
+
+    Raises
+    ------
+    ConfigError
+        For an unreadable or invalid TOML file, an unknown key or a bad value.
+    """
     values: dict[str, Any] = {}
     if getattr(args, "config", None):
         values.update(load_toml(args.config))
@@ -143,6 +172,24 @@ def resolve_config(args: argparse.Namespace) -> TuneConfig:
 
 
 def load_toml(path: Path) -> dict[str, Any]:
+    """Read a ``--config`` TOML file and check its keys and value types.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    dict[str, Any]
+        Field name -> value, only the keys the file sets.
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read or parsed, has an unknown key (with a suggestion) or a
+        value of the wrong type.
+    """
     data = read_toml(path, "config file", ConfigError)
     valid = [f.name for f in fields(TuneConfig)]
     types = {f.name: f.type for f in fields(TuneConfig)}

@@ -161,7 +161,13 @@ SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_registry())
 
 
 def list_scenarios() -> list[str]:
-    """Names of the registered scenarios, in registry order."""
+    """Names of the registered scenarios, in registry order.
+
+    Returns
+    -------
+    list of str
+        The names, e.g. ``"paper-heave"``.
+    """
     return list(SCENARIOS)
 
 
@@ -170,9 +176,23 @@ def get_scenario(name: str, **overrides: Any) -> Scenario:
 
     Example: ``get_scenario("random-smooth", seed=1003, duration_s=30)``.
 
-    Raises:
-        ScenarioError: unknown name or override key (with a suggestion and the valid
-            choices), or an invalid override value.
+    Parameters
+    ----------
+    name : str
+        A name of :data:`SCENARIOS` (:func:`list_scenarios`).
+    **overrides
+        ``duration_s`` (s) and/or the scenario's generator parameters.
+
+    Returns
+    -------
+    Scenario
+        The registered scenario, or a copy with the overrides.
+
+    Raises
+    ------
+    ScenarioError
+        unknown name or override key (with a suggestion and the valid
+        choices), or an invalid override value.
     """
     try:
         base = SCENARIOS[name]
