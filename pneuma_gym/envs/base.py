@@ -1,120 +1,142 @@
-"""The base of every PneumaGym environment: common arguments, the kernel call, rendering.
+"""The single PneumaGym environment: a one-row wrapper around a task.
 
-A step is split in two halves around the compiled closed loop -- prepare (validate the
-actions, write the kernel's inputs) and finish (observations, rewards, flags, infos) --
-and both work on rows of a :class:`~pneuma_gym.envs.common.KernelRows`, many at once. A
-single env owns a one-row instance; the native vector env shares one among its
-sub-environments and runs the kernels of all of them in one parallel call, with the same
-code and so bit for bit the same results.
+:class:`PneumaEnv` keeps one episode in a one-row
+:class:`~pneuma_gym.envs.rows.KernelRows` and runs its
+:class:`~pneuma_gym.envs.task.Task`'s batched functions on that row; the native vector
+env (:mod:`pneuma_gym.envs.vector`) runs the same functions on all its rows.
 """
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-from collections.abc import Sequence
-from pathlib import Path
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
-from pneuma_gym.controllers.config import Options
 from pneuma_gym.cost import CostWeights
-from pneuma_gym.envs import common
+from pneuma_gym.envs.config import RENDER_MODES
+from pneuma_gym.envs.episodes import Episode
 from pneuma_gym.envs.render import PlatformRenderer
+from pneuma_gym.envs.rows import KernelState, info_row, run_closed_loop
+from pneuma_gym.envs.task import Task
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
-from pneuma_gym.randomization import DomainRandomization
-from pneuma_gym.rollout_kernel import N_REC_CL, closed_loop
+
+_ROW = slice(0, 1)
+_ROW_INDEX = np.zeros(1, dtype=np.int64)
 
 
-class PneumaEnv(gym.Env, ABC):
-    """Shared arguments and machinery; subclasses define spaces, observations, rewards."""
+class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
+    """One platform, one episode at a time, run by a :class:`~pneuma_gym.envs.task.Task`.
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"],
+    Parameters
+    ----------
+    task : Task
+
+    Attributes
+    ----------
+    task : Task
+    observation_names : tuple of str
+        One readable name per observation channel.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES),
                                           "render_fps": 20}
 
-    def _setup(self, scenario: common.ScenarioLike | Sequence[common.ScenarioLike],
-               plant: str | Path | PlantParams, randomization: DomainRandomization | None,
-               weights: CostWeights | None, solver: Solver | None,
-               options: Options | None, render_mode: str | None) -> None:
-        self.solver = solver or Solver()
-        self.weights = weights or CostWeights()
-        self.source = common.EpisodeSource(scenario, plant, randomization, self.solver,
-                                           options)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not one of "
-                             f"{self.metadata['render_modes']}")
-        self.render_mode = render_mode
-        self._episode: common.Episode | None = None
+    def __init__(self, task: Task) -> None:
+        self.task = task
+        self.observation_space = task.observation_space
+        self.action_space = task.action_space
+        self.observation_names = task.observation_names
+        self.render_mode = task.config.render_mode
+        self._rows = task.make_rows(1)
+        self._state = self._rows.state(0)
         self._renderer: PlatformRenderer | None = None
-        self._no_rec = np.zeros((0, N_REC_CL))
 
-    # --- the two halves of a step, on rows ------------------------------------------
-    @abstractmethod
-    def _make_rows(self, b: int) -> common.KernelRows:
-        """Empty storage for ``b`` episodes of this env."""
-
-    def _bind(self, rows: common.KernelRows, i: int) -> None:
-        """Keep this env's episode in row ``i`` of ``rows`` (the native vector env binds
-        its sub-environments to the rows of one shared instance)."""
-        self._rows, self._row = rows, i
-        self._row_idx = slice(i, i + 1)
-        self._state = rows.state(i)
-
-    @abstractmethod
-    def _prepare_rows(self, rows: common.KernelRows, idx: common.Rows,
-                      actions: np.ndarray) -> None:
-        """Validate ``actions`` (m, *action shape) of the episodes in rows ``idx``;
-        write the inputs of the next kernel call (``rows.lengths`` 0 for the others)."""
-
-    @abstractmethod
-    def _finish_rows(self, rows: common.KernelRows, idx: common.Rows) -> common.StepBatch:
-        """Observations, rewards, flags and infos of rows ``idx`` after the kernel ran."""
-
-    # --- the two halves of a step, for this env --------------------------------------
-    def prepare_step(self, action: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Validate the action; return the demand (n, 3), feed-forward (n, 3) and the
-        controller configuration of what the kernel runs next."""
-        if self._episode is None:
-            raise RuntimeError("call reset() before step()")
-        self._prepare_rows(self._rows, self._row_idx,
-                           np.asarray(action, dtype=np.float64)[None])
-        return self._rows.inputs(self._row)
-
-    def finish_step(self, fail: int) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """Observation, reward, terminated, truncated and info after the kernel ran."""
-        self._rows.fail[self._row] = fail
-        return self._finish_rows(self._rows, self._row_idx).row(0)
+    # --- what the task holds --------------------------------------------------------
+    @property
+    def solver(self) -> Solver:
+        """The integrator settings."""
+        return self.task.solver
 
     @property
-    def kernel_state(self) -> common.KernelState:
+    def weights(self) -> CostWeights:
+        """The cost weights of the reward."""
+        return self.task.weights
+
+    @property
+    def base_plant(self) -> PlantParams:
+        """The nominal plant (randomised plants are drawn around it)."""
+        return self.task.source.base
+
+    @property
+    def episode(self) -> Episode | None:
+        """The running episode (None before the first reset)."""
+        return self._rows.episodes[0]
+
+    @property
+    def kernel_state(self) -> KernelState:
         """The state the kernel continues from (views, updated in place by the kernel)."""
         return self._state
 
-    @abstractmethod
-    def _view(self) -> tuple[np.ndarray, np.ndarray, str]:
-        """Leg positions (3,), leg demands (3,) m and a title for rendering."""
+    # --- gymnasium API --------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start a new episode.
 
-    def step(self, action):
-        dem, ff, cfg = self.prepare_step(action)
-        st, ep, s = self._state, self._episode, self.solver
-        pk = ep.packed
-        fail = closed_loop(dem, ff, cfg, pk.cyl, pk.glob, pk.mass, pk.coupled, st.y, st.mode,
-                           ep.noise_seed, s.physics_dt, s.substeps, s.method_id,
-                           s.max_rate_dt, 0, self._no_rec, st.acc, st.impact, st.cs)
-        out = self.finish_step(int(fail))
+        Parameters
+        ----------
+        seed : int or None
+            Seeds ``np_random`` (Gymnasium's convention).
+        options : dict or None
+            ``{"case": EpisodeCase(...)}`` plays that episode instead of a draw from
+            ``np_random``; None or ``{}`` draws.
+
+        Returns
+        -------
+        obs : ndarray, float32
+        info : dict
+            ``"scenario"``: the scenario name.
+
+        Raises
+        ------
+        ValueError
+            An unknown option key (naming the valid ones).
+        """
+        super().reset(seed=seed)
+        obs, info = self.task.reset_rows(self._rows, _ROW_INDEX, [self.np_random], [options])
+        return obs[0], info_row(info, 0)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Run the closed loop for one decision with ``action``.
+
+        Raises
+        ------
+        ValueError
+            NaN/inf in ``action`` or a wrong shape (out-of-range values are clipped).
+        RuntimeError
+            Before the first reset, or after the episode ended.
+        """
+        rows = self._rows
+        if rows.episodes[0] is None:
+            raise RuntimeError("call reset() before step()")
+        self.task.prepare(rows, _ROW, np.asarray(action, dtype=np.float64)[None])
+        run_closed_loop(rows, self.task.solver)
+        out = self.task.finish(rows, _ROW).row(0)
         if self.render_mode == "human":
             self.render()
         return out
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
+        """The platform as an RGB array (H, W, 3) uint8 (``"rgb_array"``), or None after
+        drawing it in a window (``"human"``; without a display, a warning once)."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode")
             return None
         if self._renderer is None:
-            self._renderer = PlatformRenderer(self.source.base, self.render_mode)
-        return self._renderer.draw(*self._view())
+            self._renderer = PlatformRenderer(self.task.source.base, self.render_mode)
+        return self._renderer.draw(*self.task.view(self._rows, 0))
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -28,6 +28,9 @@ shape raise ValueError.
 | 24-26 | demand change over the next tick | /30 mm |
 | 27- | current normalised gains | [-1, 1] |
 
+``observation_names`` gives each channel a readable name (``"err_leg1_mm/30"``, ...,
+``"gain_Kp_a_norm"``; scheme in :mod:`pneuma_gym.envs.features`).
+
 ## Rewards
 ``-J`` of the interval (same terms as the episode cost of :mod:`pneuma_gym.cost`); when the
 state diverges, ``-failure_penalty`` and the episode terminates.
@@ -44,6 +47,16 @@ on failure (a state leaving its physical bounds).
 As GainTuning-v0, plus ``decision_interval_s``, ``action_mode`` (``"scale"`` |
 ``"absolute"``), ``base_gains`` (physical gains, default hand-tuned) and ``max_scale``.
 
+## Reset options
+As GainTuning-v0: ``{"case": EpisodeCase(...)}`` plays that episode; None and ``{}`` draw.
+
+## Vectorized environment
+``gym.make_vec("PneumaGym/GainScheduling-v0", num_envs=N,
+vectorization_mode="vector_entry_point")`` returns
+:class:`~pneuma_gym.envs.vector.GainSchedulingVectorEnv`: one compiled, parallel call
+runs the interval of all N sub-environments, with bit for bit the results of N
+independent envs.
+
 ## Version History
 * v0: initial release.
 """
@@ -51,54 +64,60 @@ As GainTuning-v0, plus ``decision_interval_s``, ``action_mode`` (``"scale"`` |
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
+from typing import Unpack
 
 import numpy as np
 from gymnasium import spaces
 
-from pneuma_gym.controllers.config import Options
 from pneuma_gym.controllers.defaults import hand_tuned
-from pneuma_gym.cost import CostWeights
-from pneuma_gym.envs import common
-from pneuma_gym.envs.interval import IntervalEnv, IntervalRows
+from pneuma_gym.controllers.gains import GainLayout, layout_for
+from pneuma_gym.envs.config import EnvConfig, SharedArgs
+from pneuma_gym.envs.controller_configs import ConfigPacker
+from pneuma_gym.envs.interval import IntervalEnv, IntervalRows, IntervalTask
+from pneuma_gym.envs.rows import Rows
 from pneuma_gym.errors import unknown_choice
-from pneuma_gym.params import PlantParams
-from pneuma_gym.plant.integrator import Solver
-from pneuma_gym.randomization import DomainRandomization
 
 ACTION_MODES = ("scale", "absolute")
+_OWN_ARGS = ("controller", "gain_layout", "action_mode", "base_gains", "max_scale")
 
 
-class GainSchedulingEnv(IntervalEnv):
-    """See the module docstring."""
+class GainScheduling(IntervalTask):
+    """The task of GainScheduling-v0: the action sets the controller's gains for the next
+    interval.
 
-    def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
-                 scenario: common.ScenarioLike | Sequence[common.ScenarioLike]
-                 = "paper-heave",
-                 plant: str | Path | PlantParams = "paper-rig",
-                 randomization: DomainRandomization | None = None,
-                 weights: CostWeights | None = None, options: Options | None = None,
-                 solver: Solver | None = None, decision_interval_s: float = 0.05,
-                 action_mode: str = "scale", base_gains: Sequence[float] | None = None,
-                 max_scale: float = 4.0, render_mode: str | None = None,
-                 **unknown: Any) -> None:
-        common.reject_unknown(type(self), unknown)
-        self.layout = common.resolve_layout(controller, gain_layout)
+    Parameters
+    ----------
+    config : EnvConfig
+    gain_layout : GainLayout
+    action_mode : {"scale", "absolute"}
+    base_gains : ndarray, shape (G,)
+        Physical gains of action 0 in scale mode.
+    max_scale : float
+        > 1: gains range over ``base_gains * max_scale ** [-1, 1]`` in scale mode.
+
+    Raises
+    ------
+    ValueError
+        An unknown action mode, ``max_scale`` <= 1 or not finite, base gains out of
+        range.
+    """
+
+    title = "GainSchedulingEnv"
+
+    def __init__(self, config: EnvConfig, gain_layout: GainLayout, action_mode: str,
+                 base_gains: np.ndarray, max_scale: float) -> None:
         if action_mode not in ACTION_MODES:
             raise ValueError(unknown_choice("action_mode", action_mode, ACTION_MODES))
         if not (np.isfinite(max_scale) and max_scale > 1.0):
             raise ValueError(f"max_scale = {max_scale} must be a finite number > 1")
+        self.layout = gain_layout
         self.action_mode = action_mode
         self.max_scale = float(max_scale)
-        base = (hand_tuned(controller).with_layout(gain_layout).values
-                if base_gains is None else base_gains)
-        self.base_gains = self.layout.check(np.asarray(base, dtype=float))
-        self.options = options
-        super().__init__(scenario, plant, randomization, weights, solver, decision_interval_s,
-                         render_mode, self.layout.size, options)
-        self.action_space = spaces.Box(-1.0, 1.0, (self.layout.size,), dtype=np.float32)
-        self._packer = common.ConfigPacker()
+        self.base_gains = gain_layout.check(np.asarray(base_gains, dtype=float))
+        super().__init__(config, tuple(f"gain_{n}_norm" for n in gain_layout.names),
+                         config.options)
+        self.action_space = spaces.Box(-1.0, 1.0, (gain_layout.size,), dtype=np.float32)
+        self.packer = ConfigPacker(gain_layout, config.options, self.solver.control_period)
 
     def gains_for(self, action: np.ndarray) -> np.ndarray:
         """Physical gains (..., G) for (clipped) actions (..., G)."""
@@ -107,11 +126,86 @@ class GainSchedulingEnv(IntervalEnv):
                            self.layout.upper)
         return self.layout.from_normalized(action)
 
-    def _reset_features(self) -> np.ndarray:
+    def reset_features(self) -> np.ndarray:
         return self.layout.to_normalized(self.base_gains)
 
-    def _configure(self, rows: IntervalRows, idx: common.Rows,
-                   actions: np.ndarray) -> None:
+    def configure(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
         gains = self.gains_for(actions)
         rows.features[idx] = self.layout.to_normalized(gains)
-        rows.cfg[idx] = self._packer(self.layout, gains, self.options, self.solver)
+        rows.cfg[idx] = self.packer.pack(gains)
+
+
+class GainSchedulingEnv(IntervalEnv):
+    """Retune the PID or cooperative controller every decision interval.
+
+    The controller runs the platform; each step sets its gains for the next
+    ``decision_interval_s`` (default 50 ms) and returns minus the interval's cost. The
+    observation holds tracking errors, demands, velocities, pressures and the current
+    gains (:attr:`observation_names`). See the module docstring for the spaces, reward
+    and arguments.
+
+    >>> import gymnasium as gym
+    >>> import numpy as np
+    >>> import pneuma_gym
+    >>> env = gym.make("PneumaGym/GainScheduling-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape
+    (31,)
+    >>> obs, reward, terminated, truncated, info = env.step(np.zeros(4, np.float32))
+    >>> info["t"], terminated, truncated
+    (0.05, False, False)
+    >>> env.unwrapped.observation_names[:2], env.unwrapped.observation_names[27]
+    (('err_leg1_mm/30', 'err_leg2_mm/30'), 'gain_Kp_a_norm')
+
+    ## Vectorized environment
+    A native vector env steps all sub-environments in one compiled, parallel call:
+
+    >>> envs = gym.make_vec("PneumaGym/GainScheduling-v0", num_envs=3,
+    ...                     vectorization_mode="vector_entry_point")
+    >>> envs
+    GainSchedulingVectorEnv(PneumaGym/GainScheduling-v0, num_envs=3)
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape
+    (3, 31)
+
+    ``vectorization_mode="sync"`` or ``"async"`` give Gymnasium's generic vector envs.
+
+    Parameters
+    ----------
+    controller : {"cooperative", "pid"}
+    gain_layout : {"shared", "per-loop"}
+    action_mode : {"scale", "absolute"}
+    base_gains : sequence of float or None
+        Physical gains of action 0 in scale mode; None for the hand-tuned ones.
+    max_scale : float
+    **shared
+        The shared arguments of :class:`~pneuma_gym.envs.config.EnvConfig`
+        (``decision_interval_s`` default 0.05 s).
+
+    Raises
+    ------
+    TypeError
+        An unknown argument (with a suggestion and the valid names).
+    ValueError
+        A bad argument value.
+    """
+
+    def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
+                 action_mode: str = "scale", base_gains: Sequence[float] | None = None,
+                 max_scale: float = 4.0, **shared: Unpack[SharedArgs]) -> None:
+        config = EnvConfig.from_kwargs(type(self).__name__, dict(shared), _OWN_ARGS,
+                                       decision_interval_s=0.05)
+        layout = layout_for(controller, gain_layout)
+        base = (hand_tuned(controller).with_layout(gain_layout).values
+                if base_gains is None else base_gains)
+        super().__init__(GainScheduling(config, layout, action_mode, np.asarray(base),
+                                        max_scale))
+
+    @property
+    def layout(self) -> GainLayout:
+        """The controller and gain layout the actions set."""
+        return self.task.layout
+
+    def gains_for(self, action: np.ndarray) -> np.ndarray:
+        """Physical gains (..., G) for (clipped) actions (..., G)."""
+        return self.task.gains_for(action)

@@ -47,7 +47,21 @@ One step: ``terminated=True`` after it (the task is done); never truncated.
 ``"per-loop"``), ``scenario`` (name, path, Scenario or a list), ``plant`` (preset, path or
 PlantParams), ``randomization`` (DomainRandomization or None), ``weights`` (CostWeights),
 ``options`` (PIDOptions / CooperativeOptions), ``solver`` (Solver), ``render_mode``
-(``"rgb_array"`` | ``"human"``: the platform at the end of the rollout).
+(``"rgb_array"`` | ``"human"``: the platform at the end of the rollout). The shared ones
+(all but ``controller`` and ``gain_layout``) are checked by
+:class:`~pneuma_gym.envs.config.EnvConfig`; an unknown name raises TypeError with a
+suggestion.
+
+## Reset options
+``reset(options={"case": EpisodeCase(scenario, plant_seed, sensor_seed)})`` plays that
+episode (:class:`~pneuma_gym.envs.episodes.EpisodeCase`) instead of drawing one from
+``self.np_random``; None and ``{}`` draw; other keys raise ValueError.
+
+## Vectorized environment
+``gym.make_vec("PneumaGym/GainTuning-v0", num_envs=N,
+vectorization_mode="vector_entry_point")`` returns
+:class:`~pneuma_gym.envs.vector.GainTuningVectorEnv`: the N rollouts of a step run in one
+compiled, parallel call, with bit for bit the results of N independent envs.
 
 ## Version History
 * v0: initial release.
@@ -55,29 +69,30 @@ PlantParams), ``randomization`` (DomainRandomization or None), ``weights`` (Cost
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
+from typing import Unpack
 
 import numpy as np
 from gymnasium import spaces
 
-from pneuma_gym.controllers.config import Options
-from pneuma_gym.cost import CostWeights, cost_from_sums
-from pneuma_gym.envs import common
+from pneuma_gym.controllers.gains import GainLayout, layout_for
+from pneuma_gym.cost import cost_from_sums
 from pneuma_gym.envs.base import PneumaEnv
-from pneuma_gym.params import PlantParams
-from pneuma_gym.plant.integrator import Solver
-from pneuma_gym.randomization import DomainRandomization
+from pneuma_gym.envs.config import EnvConfig, SharedArgs
+from pneuma_gym.envs.controller_configs import ConfigPacker
+from pneuma_gym.envs.features import (PLANT_FEATURE_NAMES, SCENARIO_FEATURE_NAMES,
+                                      plant_features, positions, scenario_features)
+from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch, object_array
+from pneuma_gym.envs.task import Task, check_actions
 
 #: info key -> CostBreakdown field, in the order of the info dict
 _COST_INFO = (("cost", "total"), ("tracking_mm", "tracking_mm"), ("sync_mm", "sync_mm"),
               ("effort", "effort"), ("chatter", "chatter"),
               ("end_stop_fraction", "end_stop_fraction"), ("failed", "failed"))
+_OWN_ARGS = ("controller", "gain_layout")
 
 
-class TuningRows(common.KernelRows):
-    """:class:`~pneuma_gym.envs.common.KernelRows` of GainTuning-v0, plus per row: the
+class TuningRows(KernelRows):
+    """:class:`~pneuma_gym.envs.rows.KernelRows` of GainTuning-v0, plus per row: the
     observation of the episode ``obs`` (b, 20) float32, the physical gains of the last
     rollout ``gains`` (b, G) and ``stepped`` (b,) bool. The kernel runs the whole episode
     demand with zero feed-forward."""
@@ -95,76 +110,139 @@ class TuningRows(common.KernelRows):
         return self.demand, self._zeros
 
 
-class GainTuningEnv(PneumaEnv):
-    """See the module docstring."""
+class GainTuning(Task):
+    """The task of GainTuning-v0: one whole rollout per step with the chosen gains.
 
-    def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
-                 scenario: common.ScenarioLike | Sequence[common.ScenarioLike]
-                 = "paper-heave",
-                 plant: str | Path | PlantParams = "paper-rig",
-                 randomization: DomainRandomization | None = None,
-                 weights: CostWeights | None = None, options: Options | None = None,
-                 solver: Solver | None = None, render_mode: str | None = None,
-                 **unknown: Any) -> None:
-        common.reject_unknown(type(self), unknown)
-        self.layout = common.resolve_layout(controller, gain_layout)
-        self.options = options
-        self._setup(scenario, plant, randomization, weights, solver, options, render_mode)
-        self.action_space = spaces.Box(-1.0, 1.0, (self.layout.size,), dtype=np.float32)
+    Parameters
+    ----------
+    config : EnvConfig
+    gain_layout : GainLayout
+        The controller and gain layout the actions set.
+
+    Raises
+    ------
+    ParameterError
+        ``config.options`` of the other controller.
+    """
+
+    title = "GainTuning-v0"
+    observation_names = PLANT_FEATURE_NAMES + SCENARIO_FEATURE_NAMES
+
+    def __init__(self, config: EnvConfig, gain_layout: GainLayout) -> None:
+        super().__init__(config, config.options)
+        self.layout = gain_layout
+        self.action_space = spaces.Box(-1.0, 1.0, (gain_layout.size,), dtype=np.float32)
         self.observation_space = spaces.Box(-10.0, 10.0, (20,), dtype=np.float32)
-        self._packer = common.ConfigPacker()
-        self._bind(self._make_rows(1), 0)
+        self.packer = ConfigPacker(gain_layout, config.options, self.solver.control_period)
 
-    def _features(self, ep: common.Episode) -> np.ndarray:
-        """The observation (20,) of an episode (fixed for the episode)."""
-        return np.concatenate([
-            common.plant_features(ep.params, self.source.base),
-            common.scenario_features(ep.demand, ep.pose_demand, self.solver.control_period),
-        ]).astype(np.float32)
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        self._episode = self.source.draw(self.np_random)
-        rows, i = self._rows, self._row
-        rows.load(i, self._episode)
-        rows.obs[i] = self._features(self._episode)
-        rows.stepped[i] = False
-        return rows.obs[i].copy(), {"scenario": self._episode.scenario}
-
-    # --- rows -----------------------------------------------------------------------
-    def _make_rows(self, b: int) -> TuningRows:
+    def make_rows(self, b: int) -> TuningRows:
         return TuningRows(b, self.layout.size)
 
-    def _prepare_rows(self, rows: TuningRows, idx: common.Rows, actions: np.ndarray) -> None:
+    def start(self, rows: TuningRows, idx: np.ndarray) -> None:
+        """The observation of each new episode (fixed for the episode)."""
+        dt = self.solver.control_period
+        for i in idx.tolist():
+            ep = rows.episodes[i]
+            rows.obs[i] = np.concatenate([
+                plant_features(ep.params, self.source.base),
+                scenario_features(ep.demand, ep.pose_demand, dt),
+            ]).astype(np.float32)
+        rows.stepped[idx] = False
+
+    def observe(self, rows: TuningRows, idx: Rows) -> np.ndarray:
+        return rows.obs[rows.index[idx]]
+
+    def prepare(self, rows: TuningRows, idx: Rows, actions: np.ndarray) -> None:
         """The whole rollout of rows ``idx`` with the gains of ``actions``, from the
         initial state."""
-        z = common.check_actions(actions, self.action_space.shape)
+        z = check_actions(actions, self.action_space.shape)
         gains = self.layout.from_normalized(z)
         rows.gains[idx] = gains
         rows.restart(idx)
-        rows.cfg[idx] = self._packer(self.layout, gains, self.options, self.solver)
+        rows.cfg[idx] = self.packer.pack(gains)
         rows.lengths[:] = 0
         rows.lengths[idx] = rows.n_ticks[idx]
 
-    def _finish_rows(self, rows: TuningRows, idx: common.Rows) -> common.StepBatch:
+    def finish(self, rows: TuningRows, idx: Rows) -> StepBatch:
         sel = rows.index[idx]
         m = sel.shape[0]
         rows.stepped[sel] = True
         dt = self.solver.control_period
-        costs = [cost_from_sums(rows.acc[i], rows.n_ticks[i] * dt, rows.n_ticks[i],
-                                rows.fail[i] >= 0, self.weights) for i in sel.tolist()]
+        costs = [cost_from_sums(rows.cost_sums[i], rows.n_ticks[i] * dt, rows.n_ticks[i],
+                                rows.fail_code[i] >= 0, self.weights) for i in sel.tolist()]
         names = self.layout.names
-        info = {"gains": common.object_array(dict(zip(names, g, strict=True))
-                                             for g in rows.gains[sel].tolist())}
+        info = {"gains": object_array(dict(zip(names, g, strict=True))
+                                      for g in rows.gains[sel].tolist())}
         for key, field in _COST_INFO:
             info[key] = np.array([getattr(c, field) for c in costs])
-        info["scenario"] = common.object_array(rows.scenario[i] for i in sel.tolist())
-        return common.StepBatch(rows.obs[sel], -info["cost"], np.ones(m, dtype=bool),
-                                np.zeros(m, dtype=bool), info)
+        info["scenario"] = rows.scenario_names(sel)
+        return StepBatch(rows.obs[sel], -info["cost"], np.ones(m, dtype=bool),
+                         np.zeros(m, dtype=bool), info)
 
-    def _view(self) -> tuple[np.ndarray, np.ndarray, str]:
-        ep = self._episode
-        if ep is None or not self._rows.stepped[self._row]:
+    def view(self, rows: TuningRows, i: int) -> tuple[np.ndarray, np.ndarray, str]:
+        ep = rows.episodes[i]
+        if ep is None or not rows.stepped[i]:
             return np.zeros(3), np.zeros(3), "GainTuning-v0"
-        return (common.positions(self._state.y), ep.demand[-1],
-                "GainTuning-v0 (end of the rollout)")
+        return positions(rows.y[i]), ep.demand[-1], "GainTuning-v0 (end of the rollout)"
+
+
+class GainTuningEnv(PneumaEnv):
+    """Choose the gains of the PID or cooperative controller once per episode.
+
+    Each step is one whole closed-loop rollout of the episode's scenario on the episode's
+    plant with the gains of the action; the reward is minus its cost. The observation
+    describes the plant and the scenario (:attr:`observation_names`). See the module
+    docstring for the spaces, reward and arguments.
+
+    >>> import gymnasium as gym
+    >>> import pneuma_gym
+    >>> from pneuma_gym.scenarios import get_scenario
+    >>> env = gym.make("PneumaGym/GainTuning-v0", controller="pid",
+    ...                scenario=get_scenario("paper-heave", duration_s=0.5))
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, info["scenario"]
+    ((20,), 'paper-heave')
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> terminated, truncated, list(info["gains"])
+    (True, False, ['Kp', 'Ki', 'Kd'])
+    >>> env.unwrapped.observation_names[14]
+    'rms_demand_h_mm/30'
+
+    ## Vectorized environment
+    A native vector env runs the rollouts of all sub-environments in one compiled,
+    parallel call:
+
+    >>> envs = gym.make_vec("PneumaGym/GainTuning-v0", num_envs=3,
+    ...                     vectorization_mode="vector_entry_point")
+    >>> envs
+    GainTuningVectorEnv(PneumaGym/GainTuning-v0, num_envs=3)
+    >>> envs.observation_space.shape
+    (3, 20)
+
+    ``vectorization_mode="sync"`` or ``"async"`` give Gymnasium's generic vector envs.
+
+    Parameters
+    ----------
+    controller : {"cooperative", "pid"}
+    gain_layout : {"shared", "per-loop"}
+    **shared
+        The shared arguments of :class:`~pneuma_gym.envs.config.EnvConfig` (all but
+        ``decision_interval_s``).
+
+    Raises
+    ------
+    TypeError
+        An unknown argument (with a suggestion and the valid names).
+    ValueError
+        An unknown controller or layout, or a bad shared argument.
+    """
+
+    def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
+                 **shared: Unpack[SharedArgs]) -> None:
+        config = EnvConfig.from_kwargs(type(self).__name__, dict(shared), _OWN_ARGS)
+        super().__init__(GainTuning(config, layout_for(controller, gain_layout)))
+
+    @property
+    def layout(self) -> GainLayout:
+        """The controller and gain layout the actions set."""
+        return self.task.layout

@@ -1,29 +1,27 @@
-"""Base of the environments that decide every interval (gain scheduling, valve control)."""
+"""The task and env base of the envs that decide every interval (gain scheduling, valve
+control): the compiled closed loop runs ``decision_interval_s`` per step."""
 
 from __future__ import annotations
 
 from abc import abstractmethod
-from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 from pneuma_gym.controllers.config import Options
-from pneuma_gym.cost import N_ACC, CostWeights
-from pneuma_gym.envs import common
+from pneuma_gym.cost import N_ACC
 from pneuma_gym.envs.base import PneumaEnv
+from pneuma_gym.envs.config import EnvConfig
+from pneuma_gym.envs.features import INTERVAL_BASE_NAMES, positions
 from pneuma_gym.envs.interval_math import INFO_KEYS, N_BASE_OBS, finish_rows, observe_rows
-from pneuma_gym.params import PlantParams
-from pneuma_gym.plant.integrator import Solver
-from pneuma_gym.randomization import DomainRandomization
+from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch
+from pneuma_gym.envs.task import Task, check_actions
 
 
-class IntervalRows(common.KernelRows):
-    """:class:`~pneuma_gym.envs.common.KernelRows` of the interval envs, plus per row: the
+class IntervalRows(KernelRows):
+    """:class:`~pneuma_gym.envs.rows.KernelRows` of the interval envs, plus per row: the
     error integrals ``integ`` (b, 3) m s, the action features of the observation
-    ``features`` (b, F), the cost sums before the running interval ``acc_before``
+    ``features`` (b, F), the cost sums before the running interval ``sums_before``
     (b, N_ACC), and the kernel's inputs for one interval: ``window`` (b, ticks, 3) leg
     demands, m, gathered from ``demand`` for the batched call, and ``ff`` (b, ticks, 3)
     feed-forward commands."""
@@ -33,12 +31,12 @@ class IntervalRows(common.KernelRows):
         self.ticks = ticks
         self.integ = np.zeros((b, 3))
         self.features = np.zeros((b, n_features))
-        self.acc_before = np.zeros((b, N_ACC))
+        self.sums_before = np.zeros((b, N_ACC))
         self.window = np.zeros((b, ticks, 3))
         self.ff = np.zeros((b, ticks, 3))
         self._offsets = np.arange(ticks)
 
-    def interval_end(self, idx: common.Rows) -> np.ndarray:
+    def interval_end(self, idx: Rows) -> np.ndarray:
         """(m,) tick at which the running interval of rows ``idx`` ends."""
         return np.minimum(self.tick[idx] + self.ticks, self.n_ticks[idx])
 
@@ -57,92 +55,99 @@ class IntervalRows(common.KernelRows):
         return self.demand[i, k0:k0 + n], self.ff[i, :n], self.cfg[i]
 
 
-class IntervalEnv(PneumaEnv):
-    """Runs the compiled closed loop for ``decision_interval_s`` per step.
+class IntervalTask(Task):
+    """A task that runs the closed loop for ``decision_interval_s`` per step.
 
-    Subclasses define the action space, :meth:`_configure` (the controller configuration,
+    Subclasses define the action space, :meth:`configure` (the controller configuration,
     feed-forward commands and action features for the next interval) and
-    :meth:`_reset_features` (the action features at the start of an episode).
+    :meth:`reset_features` (the action features at the start of an episode).
+
+    Parameters
+    ----------
+    config : EnvConfig
+        With a decision interval.
+    feature_names : tuple of str
+        Names of the action features that end the observation.
+    demand_options : PIDOptions, CooperativeOptions or None
+        The options every sampled demand is checked against.
     """
 
-    def __init__(self, scenario: common.ScenarioLike | Sequence[common.ScenarioLike],
-                 plant: str | Path | PlantParams, randomization: DomainRandomization | None,
-                 weights: CostWeights | None, solver: Solver | None,
-                 decision_interval_s: float, render_mode: str | None,
-                 n_action_features: int, options: Options | None = None) -> None:
-        self._setup(scenario, plant, randomization, weights, solver, options, render_mode)
-        ticks = decision_interval_s / self.solver.control_period
-        if not (np.isfinite(ticks) and ticks >= 1 - 1e-9 and abs(ticks - round(ticks)) < 1e-6):
-            raise ValueError(
-                f"decision_interval_s = {decision_interval_s} must be a whole number (>= 1) "
-                f"of control periods of {self.solver.control_period} s"
-            )
-        self.ticks = round(ticks)
-        self._n_features = n_action_features
-        self.observation_space = spaces.Box(-10.0, 10.0, (N_BASE_OBS + n_action_features,),
+    def __init__(self, config: EnvConfig, feature_names: tuple[str, ...],
+                 demand_options: Options | None) -> None:
+        super().__init__(config, demand_options)
+        self.ticks = config.decision_ticks
+        self._n_features = len(feature_names)
+        self.observation_names = INTERVAL_BASE_NAMES + feature_names
+        self.observation_space = spaces.Box(-10.0, 10.0, (N_BASE_OBS + self._n_features,),
                                             dtype=np.float32)
-        self._bind(self._make_rows(1), 0)
+        w = self.weights
+        self._weights = (float(w.tracking), float(w.sync), float(w.effort),
+                         float(w.chatter), float(w.end_stop), float(w.failure_penalty))
 
     # --- subclass hooks -------------------------------------------------------------
     @abstractmethod
-    def _configure(self, rows: IntervalRows, idx: common.Rows, actions: np.ndarray) -> None:
+    def configure(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
         """Write ``rows.cfg``, ``rows.ff`` and ``rows.features`` of rows ``idx`` for
         the next interval, from clipped actions (m, *action shape)."""
 
     @abstractmethod
-    def _reset_features(self) -> np.ndarray:
+    def reset_features(self) -> np.ndarray:
         """The action features (F,) at the start of an episode."""
 
     # --- rows -----------------------------------------------------------------------
-    def _make_rows(self, b: int) -> IntervalRows:
+    def make_rows(self, b: int) -> IntervalRows:
         return IntervalRows(b, self.ticks, self._n_features)
 
-    def _observe(self, rows: IntervalRows, idx: common.Rows) -> np.ndarray:
+    def start(self, rows: IntervalRows, idx: np.ndarray) -> None:
+        rows.integ[idx] = 0.0
+        rows.features[idx] = self.reset_features()
+
+    def observe(self, rows: IntervalRows, idx: Rows) -> np.ndarray:
         """Observations (m, O) of rows ``idx`` at their current tick."""
         sel = rows.index[idx]
         obs = np.empty((sel.shape[0], *self.observation_space.shape), dtype=np.float32)
-        observe_rows(sel, rows.tick, rows.n_ticks, rows.y, rows.demand, rows.integ, rows.gp,
-                     rows.features, obs)
+        observe_rows(sel, rows.tick, rows.n_ticks, rows.y, rows.demand, rows.integ,
+                     rows.global_params, rows.features, obs)
         return obs
 
-    def _prepare_rows(self, rows: IntervalRows, idx: common.Rows, actions: np.ndarray) -> None:
+    def prepare(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
         if (rows.failed[idx] | (rows.tick[idx] >= rows.n_ticks[idx])).any():
             raise RuntimeError("the episode has ended; call reset()")
-        self._configure(rows, idx, common.check_actions(actions, self.action_space.shape))
+        self.configure(rows, idx, check_actions(actions, self.action_space.shape))
         rows.lengths[:] = 0
         rows.lengths[idx] = rows.interval_end(idx) - rows.tick[idx]
-        rows.acc_before[idx] = rows.acc[idx]
+        rows.sums_before[idx] = rows.cost_sums[idx]
 
-    def _finish_rows(self, rows: IntervalRows, idx: common.Rows) -> common.StepBatch:
+    def finish(self, rows: IntervalRows, idx: Rows) -> StepBatch:
         sel = rows.index[idx]
         m = sel.shape[0]
         reward, info = np.empty(m), np.empty((len(INFO_KEYS), m))
         terminated, truncated = np.empty(m, dtype=bool), np.empty(m, dtype=bool)
-        w = self.weights
-        weights = (float(w.tracking), float(w.sync), float(w.effort), float(w.chatter),
-                   float(w.end_stop), float(w.failure_penalty))
-        finish_rows(sel, self.ticks, rows.tick, rows.n_ticks, rows.fail, rows.failed, rows.acc,
-                    rows.acc_before, rows.y, rows.demand, rows.integ, weights,
-                    float(self.solver.control_period), reward, terminated, truncated, info)
+        finish_rows(sel, self.ticks, rows.tick, rows.n_ticks, rows.fail_code, rows.failed,
+                    rows.cost_sums, rows.sums_before, rows.y, rows.demand, rows.integ,
+                    self._weights, float(self.solver.control_period), reward, terminated,
+                    truncated, info)
         cols = dict(zip(INFO_KEYS, info, strict=True))
         t = cols.pop("t")
-        return common.StepBatch(self._observe(rows, idx), reward, terminated, truncated,
-                                {**cols, "failed": terminated.copy(), "t": t})
+        return StepBatch(self.observe(rows, idx), reward, terminated, truncated,
+                         {**cols, "failed": terminated.copy(), "t": t})
 
-    # --- gymnasium API --------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        self._episode = self.source.draw(self.np_random)
-        rows, i = self._rows, self._row
-        rows.load(i, self._episode)
-        rows.integ[i] = 0.0
-        rows.features[i] = self._reset_features()
-        return self._observe(rows, self._row_idx)[0], {"scenario": self._episode.scenario}
-
-    def _view(self) -> tuple[np.ndarray, np.ndarray, str]:
-        st, ep = self._state, self._episode
+    def view(self, rows: IntervalRows, i: int) -> tuple[np.ndarray, np.ndarray, str]:
+        ep = rows.episodes[i]
         if ep is None:
-            return np.zeros(3), np.zeros(3), type(self).__name__
-        r = ep.demand[min(st.tick, ep.demand.shape[0] - 1)]
-        t = st.tick * self.solver.control_period
-        return common.positions(st.y), r, f"{type(self).__name__}  t = {t:.2f} s"
+            return np.zeros(3), np.zeros(3), self.title
+        tick = int(rows.tick[i])
+        demand = ep.demand[min(tick, ep.demand.shape[0] - 1)]
+        t = tick * self.solver.control_period
+        return positions(rows.y[i]), demand, f"{self.title}  t = {t:.2f} s"
+
+
+class IntervalEnv(PneumaEnv):
+    """A single env of an :class:`IntervalTask`."""
+
+    task: IntervalTask
+
+    @property
+    def ticks(self) -> int:
+        """Control ticks per decision."""
+        return self.task.ticks

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from pneuma_gym.cost import A_ABS_DIFF, A_ABS_ERR, A_CHATTER, A_EFFORT, A_STOP_TIME, A_TIME
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 
 N_BASE_OBS = 27
 #: rows of the ``info`` array of :func:`finish_rows`
@@ -35,18 +35,18 @@ def _clip10(v: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def _observe_row(i, tick, n_ticks, y, demand, integ, glob, features, out) -> None:
+def _observe_row(i, tick, n_ticks, y, demand, integ, global_params, features, out) -> None:
     """Observation (27 + F,) of row ``i`` at its tick into ``out`` (see observe_rows)."""
     last = n_ticks[i] - 1
     k = min(tick[i], last)
     k_next = min(tick[i] + 1, last)
-    p_atm = glob[i, L.G_P_ATM]
-    span = glob[i, L.G_P_SUPPLY] - p_atm
+    p_atm = global_params[i, plant_layout.G_P_ATM]
+    span = global_params[i, plant_layout.G_P_SUPPLY] - p_atm
     e = np.empty(3)
     for c in range(3):
-        e[c] = demand[i, k, c] - y[i, c * L.N_CYL_STATE + L.S_X]
+        e[c] = demand[i, k, c] - y[i, c * plant_layout.N_CYL_STATE + plant_layout.S_X]
     for c in range(3):
-        b = c * L.N_CYL_STATE
+        b = c * plant_layout.N_CYL_STATE
         r = demand[i, k, c]
         e_next = e[(c + 1) % 3]
         out[c] = _clip10(e[c] / 0.03)
@@ -54,41 +54,41 @@ def _observe_row(i, tick, n_ticks, y, demand, integ, glob, features, out) -> Non
         out[6 + c] = _clip10((e[c] - e_next) / 0.01)
         out[9 + c] = _clip10(integ[i, c] / 0.03)
         out[12 + c] = _clip10(r / 0.05)
-        out[15 + c] = _clip10(y[i, b + L.S_V] / 0.3)
-        out[18 + c] = _clip10((y[i, b + L.S_P_CAP] - p_atm) / span)
-        out[21 + c] = _clip10((y[i, b + L.S_P_ROD] - p_atm) / span)
+        out[15 + c] = _clip10(y[i, b + plant_layout.S_V] / 0.3)
+        out[18 + c] = _clip10((y[i, b + plant_layout.S_P_CAP] - p_atm) / span)
+        out[21 + c] = _clip10((y[i, b + plant_layout.S_P_ROD] - p_atm) / span)
         out[24 + c] = _clip10((demand[i, k_next, c] - r) / 0.03)
     for f in range(features.shape[1]):
         out[N_BASE_OBS + f] = _clip10(features[i, f])
 
 
 @njit(cache=True, error_model="numpy")
-def observe_rows(sel, tick, n_ticks, y, demand, integ, glob, features, obs) -> None:
+def observe_rows(sel, tick, n_ticks, y, demand, integ, global_params, features, obs) -> None:
     """Observations ``obs`` (m, 27 + F) float32 of rows ``sel`` (m,) at their tick.
 
     Per row i: state ``y[i]`` (N_STATE,), leg demands ``demand[i]`` (capacity, 3) m of
     which ``n_ticks[i]`` are valid, error integrals ``integ[i]`` (3,) m s, global plant
-    parameters ``glob[i]``, action features ``features[i]`` (F,). Leg errors (/30 mm),
+    parameters ``global_params[i]``, action features ``features[i]`` (F,). Leg errors (/30 mm),
     pair average and difference errors (/10 mm), error integrals (/30 mm s), demands
     (/50 mm), velocities (/0.3 m/s), cap and rod pressures ((p - p_atm)/(p_s - p_atm)),
     demand change to the next tick (/30 mm), action features; all clipped to [-10, 10].
     """
     for j in range(sel.shape[0]):
-        _observe_row(sel[j], tick, n_ticks, y, demand, integ, glob, features, obs[j])
+        _observe_row(sel[j], tick, n_ticks, y, demand, integ, global_params, features, obs[j])
 
 
 @njit(cache=True, error_model="numpy")
-def finish_rows(sel, ticks, tick, n_ticks, fail, failed, acc, acc_before, y, demand, integ,
-                weights, dt, reward, terminated, truncated, info) -> None:
+def finish_rows(sel, ticks, tick, n_ticks, fail_code, failed, cost_sums, sums_before, y,
+                demand, integ, weights, dt, reward, terminated, truncated, info) -> None:
     """Close the interval the kernel just ran in rows ``sel`` (m,).
 
     Updates per row i: ``tick[i]`` to the end of the interval (at most ``ticks`` control
     ticks of ``dt`` s, up to ``n_ticks[i]``), the error integrals ``integ[i]`` (3,) m s
     (demand at the last tick minus position, times the interval's time), ``failed[i]``
-    (kernel ``fail[i]`` >= 0). Writes per row j: ``reward[j]`` (-J of the interval, or
+    (kernel ``fail_code[i]`` >= 0). Writes per row j: ``reward[j]`` (-J of the interval, or
     -failure_penalty), ``terminated[j]`` (failed), ``truncated[j]`` (scenario ended) and
     ``info[:, j]`` (:data:`INFO_KEYS`: J and its parts as in cost_from_sums of the sums
-    ``acc[i] - acc_before[i]``, and the time, s). ``weights``: (tracking, sync, effort,
+    ``cost_sums[i] - sums_before[i]``, and the time, s). ``weights``: (tracking, sync, effort,
     chatter, end_stop, failure_penalty) of :class:`~pneuma_gym.cost.CostWeights`.
     """
     w_track, w_sync, w_effort, w_chatter, w_stop, penalty = weights
@@ -97,20 +97,20 @@ def finish_rows(sel, ticks, tick, n_ticks, fail, failed, acc, acc_before, y, dem
         k0 = tick[i]
         k1 = min(k0 + ticks, n_ticks[i])
         tick[i] = k1
-        dt_int = acc[i, A_TIME] - acc_before[i, A_TIME]
+        dt_int = cost_sums[i, A_TIME] - sums_before[i, A_TIME]
         t = 1e-12 if dt_int < 1e-12 else dt_int  # as np.maximum: NaN stays NaN
         n_done = k1 - k0
-        tracking = 1e3 * (acc[i, A_ABS_ERR] - acc_before[i, A_ABS_ERR]) / (3 * t)
-        sync = 1e3 * (acc[i, A_ABS_DIFF] - acc_before[i, A_ABS_DIFF]) / (3 * t)
-        effort = (acc[i, A_EFFORT] - acc_before[i, A_EFFORT]) / (3 * t)
-        chatter = (acc[i, A_CHATTER] - acc_before[i, A_CHATTER]) / (3 * max(n_done, 1))
-        stop = (acc[i, A_STOP_TIME] - acc_before[i, A_STOP_TIME]) / t
+        tracking = 1e3 * (cost_sums[i, A_ABS_ERR] - sums_before[i, A_ABS_ERR]) / (3 * t)
+        sync = 1e3 * (cost_sums[i, A_ABS_DIFF] - sums_before[i, A_ABS_DIFF]) / (3 * t)
+        effort = (cost_sums[i, A_EFFORT] - sums_before[i, A_EFFORT]) / (3 * t)
+        chatter = (cost_sums[i, A_CHATTER] - sums_before[i, A_CHATTER]) / (3 * max(n_done, 1))
+        stop = (cost_sums[i, A_STOP_TIME] - sums_before[i, A_STOP_TIME]) / t
         total = (w_track * tracking + w_sync * sync + w_effort * effort
                  + w_chatter * chatter + w_stop * stop)
         for c in range(3):
-            x = y[i, c * L.N_CYL_STATE + L.S_X]
+            x = y[i, c * plant_layout.N_CYL_STATE + plant_layout.S_X]
             integ[i, c] += (demand[i, k1 - 1, c] - x) * dt_int
-        term = fail[i] >= 0
+        term = fail_code[i] >= 0
         failed[i] = failed[i] or term
         reward[j] = -penalty if term else -total
         terminated[j] = term

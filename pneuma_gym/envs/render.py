@@ -2,10 +2,13 @@
 
 Draws the three cylinders (base to rod end), the actual plate plane through the rod ends
 (solid) and the demanded one (dashed). matplotlib is imported only when rendering.
+``human`` shows the frames in a matplotlib window; without a display (a non-interactive
+backend such as Agg) it warns once and draws nothing.
 """
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 
 from pneuma_gym.params import PlantParams
@@ -27,8 +30,25 @@ class PlatformRenderer:
         self.canvas = FigureCanvasAgg(self.fig)
         self.ax = self.fig.add_subplot(111, projection="3d")
         self._window = None
+        self._no_display = False
 
     def draw(self, legs: np.ndarray, demand: np.ndarray, title: str = "") -> np.ndarray | None:
+        """Draw the platform.
+
+        Parameters
+        ----------
+        legs, demand : array_like, shape (3,)
+            Leg positions and leg demands, m.
+        title : str
+
+        Returns
+        -------
+        ndarray, shape (H, W, 3), uint8, or None
+            The frame (``rgb_array``); None in ``human`` mode (shown in a window, or,
+            without a display, nothing but a warning the first time).
+        """
+        if self.mode == "human" and not self._window_possible():
+            return None
         ax = self.ax
         ax.cla()
         zero = -self.half - 0.02  # cylinder bodies start below the retracted end
@@ -60,6 +80,21 @@ class PlatformRenderer:
             return None
         return rgb
 
+    def _window_possible(self) -> bool:
+        """Whether ``human`` frames can be shown; warns once when not."""
+        if self._no_display:
+            return False
+        if self._window is None and not interactive_backend():
+            import matplotlib
+
+            gym.logger.warn(
+                f"render_mode='human' needs a display, but matplotlib's backend is "
+                f"{matplotlib.get_backend()!r} (non-interactive): nothing is shown. Use "
+                "render_mode='rgb_array' to get the frames, or an interactive backend.")
+            self._no_display = True
+            return False
+        return True
+
     def _show(self, rgb: np.ndarray) -> None:
         import matplotlib.pyplot as plt
 
@@ -79,3 +114,22 @@ class PlatformRenderer:
 
             plt.close(self._window[0])
             self._window = None
+
+
+def interactive_backend() -> bool:
+    """Whether matplotlib's backend can show windows (False for Agg and other file
+    backends, which matplotlib picks without a display)."""
+    import matplotlib
+
+    backend = str(matplotlib.get_backend())
+    if backend.startswith("module://"):  # e.g. the Jupyter inline backend
+        return True
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+    except ImportError:  # matplotlib < 3.9
+        from matplotlib import rcsetup
+
+        interactive = list(rcsetup.interactive_bk)
+    else:
+        interactive = backend_registry.list_builtin(BackendFilter.INTERACTIVE)
+    return backend.lower() in {b.lower() for b in interactive}

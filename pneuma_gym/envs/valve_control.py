@@ -15,7 +15,7 @@ raise ValueError.
 
 ## Observation Space
 ``Box(-10, 10, (30,), float32)``: indices 0-26 as GainScheduling-v0, then the last action
-(3).
+(3), named in ``observation_names`` (``"action_valve1"`` .. ``"action_valve3"``).
 
 ## Rewards
 ``-J`` of the interval (:mod:`pneuma_gym.cost`); ``-failure_penalty`` on failure.
@@ -30,7 +30,18 @@ terminated on failure.
 ## Arguments
 ``mode`` (``"direct"`` | ``"residual"``), ``base_controller``, ``base_gains``,
 ``residual_scale``, ``decision_interval_s``, and ``scenario``, ``plant``,
-``randomization``, ``weights``, ``options``, ``solver``, ``render_mode`` as GainTuning-v0.
+``randomization``, ``weights``, ``options``, ``solver``, ``render_mode`` as GainTuning-v0
+(``options`` are those of the base controller; unused in direct mode).
+
+## Reset options
+As GainTuning-v0: ``{"case": EpisodeCase(...)}`` plays that episode; None and ``{}`` draw.
+
+## Vectorized environment
+``gym.make_vec("PneumaGym/ValveControl-v0", num_envs=N,
+vectorization_mode="vector_entry_point")`` returns
+:class:`~pneuma_gym.envs.vector.ValveControlVectorEnv`: one compiled, parallel call runs
+the interval of all N sub-environments, with bit for bit the results of N independent
+envs.
 
 ## Version History
 * v0: initial release.
@@ -39,65 +50,143 @@ terminated on failure.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
+from typing import Unpack
 
 import numpy as np
 from gymnasium import spaces
 
-from pneuma_gym.controllers import kernel as K
-from pneuma_gym.controllers.config import Options
+from pneuma_gym.controllers import kernel as controller_kernel
 from pneuma_gym.controllers.defaults import hand_tuned
-from pneuma_gym.cost import CostWeights
-from pneuma_gym.envs import common
-from pneuma_gym.envs.interval import IntervalEnv, IntervalRows
+from pneuma_gym.controllers.gains import layout_for
+from pneuma_gym.envs.config import EnvConfig, SharedArgs
+from pneuma_gym.envs.controller_configs import ConfigPacker
+from pneuma_gym.envs.interval import IntervalEnv, IntervalRows, IntervalTask
+from pneuma_gym.envs.rows import Rows
 from pneuma_gym.errors import unknown_choice
-from pneuma_gym.params import PlantParams
-from pneuma_gym.plant.integrator import Solver
-from pneuma_gym.randomization import DomainRandomization
 
 MODES = ("direct", "residual")
+_OWN_ARGS = ("mode", "base_controller", "base_gains", "residual_scale")
 
 
-class ValveControlEnv(IntervalEnv):
-    """See the module docstring."""
+class ValveControl(IntervalTask):
+    """The task of ValveControl-v0: the action is the valve commands (or residuals on a
+    base controller's commands) held over the next interval.
 
-    def __init__(self, mode: str = "direct", base_controller: str = "cooperative",
-                 base_gains: Sequence[float] | None = None, residual_scale: float = 0.3,
-                 scenario: common.ScenarioLike | Sequence[common.ScenarioLike]
-                 = "paper-heave",
-                 plant: str | Path | PlantParams = "paper-rig",
-                 randomization: DomainRandomization | None = None,
-                 weights: CostWeights | None = None, options: Options | None = None,
-                 solver: Solver | None = None, decision_interval_s: float = 0.01,
-                 render_mode: str | None = None,
-                 **unknown: Any) -> None:
-        common.reject_unknown(type(self), unknown)
+    Parameters
+    ----------
+    config : EnvConfig
+    mode : {"direct", "residual"}
+    base_controller : {"cooperative", "pid"}
+        Residual mode: the controller under the residuals.
+    base_gains : sequence of float or None
+        Residual mode: its physical gains (shared layout); None for the hand-tuned ones.
+    residual_scale : float
+        In (0, 2]: residual mode adds ``residual_scale * action`` to the base commands.
+
+    Raises
+    ------
+    ValueError
+        An unknown mode or controller, a residual scale out of range, base gains out of
+        range.
+    """
+
+    title = "ValveControlEnv"
+
+    def __init__(self, config: EnvConfig, mode: str, base_controller: str,
+                 base_gains: Sequence[float] | None, residual_scale: float) -> None:
         if mode not in MODES:
             raise ValueError(unknown_choice("mode", mode, MODES))
         if not (np.isfinite(residual_scale) and 0.0 < residual_scale <= 2.0):
             raise ValueError(f"residual_scale = {residual_scale} must be in (0, 2]")
         self.mode = mode
         self.residual_scale = float(residual_scale)
-        super().__init__(scenario, plant, randomization, weights, solver, decision_interval_s,
-                         render_mode, 3, options if mode == "residual" else None)
+        self._ff_scale = self.residual_scale if mode == "residual" else 1.0
+        super().__init__(config, tuple(f"action_valve{v}" for v in range(1, 4)),
+                         config.options if mode == "residual" else None)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
         if mode == "residual":
-            layout = common.resolve_layout(base_controller, "shared")
+            layout = layout_for(base_controller, "shared")
             gains = (hand_tuned(base_controller).values if base_gains is None
                      else layout.check(np.asarray(base_gains, dtype=float)))
-            self._cfg = common.make_config(layout, np.asarray(gains), options, self.solver)
+            packer = ConfigPacker(layout, config.options, self.solver.control_period)
+            self._cfg = packer.pack(np.asarray(gains, dtype=float)[None])[0]
         else:
-            self._cfg = np.zeros(K.N_CFG)
-            self._cfg[K.K_KIND] = K.KIND_NONE
-            self._cfg[K.K_DT] = self.solver.control_period
+            self._cfg = np.zeros(controller_kernel.N_CFG)
+            self._cfg[controller_kernel.K_KIND] = controller_kernel.KIND_NONE
+            self._cfg[controller_kernel.K_DT] = self.solver.control_period
 
-    def _reset_features(self) -> np.ndarray:
+    def reset_features(self) -> np.ndarray:
         return np.zeros(3)
 
-    def _configure(self, rows: IntervalRows, idx: common.Rows,
-                   actions: np.ndarray) -> None:
+    def configure(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
         rows.features[idx] = actions
-        ff = actions * (self.residual_scale if self.mode == "residual" else 1.0)
-        rows.ff[idx] = ff[:, None, :]
+        rows.ff[idx] = (actions * self._ff_scale)[:, None, :]
         rows.cfg[idx] = self._cfg
+
+
+class ValveControlEnv(IntervalEnv):
+    """Drive the three proportional valves directly, or correct a base controller.
+
+    ``mode="direct"``: the action is the valve commands, held for ``decision_interval_s``
+    (default 10 ms); ``mode="residual"``: it is added, times ``residual_scale``, to the
+    commands of a base controller. The reward is minus the interval's cost; the
+    observation is that of GainScheduling-v0 with the last action in place of the gains
+    (:attr:`observation_names`). See the module docstring for the spaces, reward and
+    arguments.
+
+    >>> import gymnasium as gym
+    >>> import numpy as np
+    >>> import pneuma_gym
+    >>> env = gym.make("PneumaGym/ValveControl-v0", mode="residual")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape
+    (30,)
+    >>> obs, reward, terminated, truncated, info = env.step(np.zeros(3, np.float32))
+    >>> info["t"], terminated, truncated
+    (0.01, False, False)
+    >>> env.unwrapped.observation_names[-3:]
+    ('action_valve1', 'action_valve2', 'action_valve3')
+
+    ## Vectorized environment
+    A native vector env steps all sub-environments in one compiled, parallel call:
+
+    >>> envs = gym.make_vec("PneumaGym/ValveControl-v0", num_envs=3,
+    ...                     vectorization_mode="vector_entry_point")
+    >>> envs
+    ValveControlVectorEnv(PneumaGym/ValveControl-v0, num_envs=3)
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape
+    (3, 30)
+
+    ``vectorization_mode="sync"`` or ``"async"`` give Gymnasium's generic vector envs.
+
+    Parameters
+    ----------
+    mode : {"direct", "residual"}
+    base_controller : {"cooperative", "pid"}
+    base_gains : sequence of float or None
+    residual_scale : float
+    **shared
+        The shared arguments of :class:`~pneuma_gym.envs.config.EnvConfig`
+        (``decision_interval_s`` default 0.01 s).
+
+    Raises
+    ------
+    TypeError
+        An unknown argument (with a suggestion and the valid names).
+    ValueError
+        A bad argument value.
+    """
+
+    def __init__(self, mode: str = "direct", base_controller: str = "cooperative",
+                 base_gains: Sequence[float] | None = None, residual_scale: float = 0.3,
+                 **shared: Unpack[SharedArgs]) -> None:
+        config = EnvConfig.from_kwargs(type(self).__name__, dict(shared), _OWN_ARGS,
+                                       decision_interval_s=0.01)
+        super().__init__(ValveControl(config, mode, base_controller, base_gains,
+                                      residual_scale))
+
+    @property
+    def mode(self) -> str:
+        """``"direct"`` or ``"residual"``."""
+        return self.task.mode

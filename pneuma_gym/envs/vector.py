@@ -1,80 +1,130 @@
 """Native vector environments: N sub-environments stepped by one compiled, parallel call.
 
 ``gym.make_vec("PneumaGym/GainScheduling-v0", num_envs=64,
-vectorization_mode="vector_entry_point")`` returns one of these. Each sub-environment is
-an ordinary single env (its own ``np_random``, episode draws and resets), but all of them
-keep their episodes in the rows of one shared
-:class:`~pneuma_gym.envs.common.KernelRows`: a step validates and configures all rows at
-once, runs the kernel (:func:`pneuma_gym.rollout_kernel.closed_loop_batch_continue`,
-spread over all cores) in place on them, and computes all observations, rewards and
-infos at once -- with the code a single env runs on its one row, so the results are bit
-for bit those of independent single envs. The batched code uses the arguments of the
-first sub-environment (all are built from the same keyword arguments). Autoreset follows
-Gymnasium's default NEXT_STEP mode: the step after a sub-environment's episode ended
-resets it and returns its first observation with reward 0.
+vectorization_mode="vector_entry_point")`` returns one of these. The vector env holds one
+:class:`~pneuma_gym.envs.task.Task` (spaces, episode source, batched functions), N
+generators (one per sub-environment, seeded as N single envs would be) and one
+:class:`~pneuma_gym.envs.rows.KernelRows` with a row per sub-environment: a step checks
+and configures all rows at once, runs the kernel in place on them (one parallel call) and
+computes all observations, rewards and infos at once -- with the code a single env runs
+on its one row, so the results are bit for bit those of independent single envs.
+Autoreset follows Gymnasium's default NEXT_STEP mode: the step after a sub-environment's
+episode ended resets it and returns its first observation with reward 0.
 
-Stable-baselines3 does not take Gymnasium VectorEnvs; ``agents/sb3_vec.py`` adapts this
-class to SB3's VecEnv interface.
+For adapters that reset sub-environments themselves (``agents/sb3_vec.py`` adapts this
+class to stable-baselines3's VecEnv), :meth:`NativeVectorEnv.step_without_autoreset` and
+:meth:`NativeVectorEnv.reset_envs` are the public halves of that protocol.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from pneuma_gym.envs.common import Rows, StepBatch, object_array
+from pneuma_gym.envs.base import PneumaEnv
 from pneuma_gym.envs.gain_scheduling import GainSchedulingEnv
 from pneuma_gym.envs.gain_tuning import GainTuningEnv
+from pneuma_gym.envs.render import PlatformRenderer
+from pneuma_gym.envs.rows import Rows, StepBatch, info_dicts, run_closed_loop
+from pneuma_gym.envs.task import Task
 from pneuma_gym.envs.valve_control import ValveControlEnv
-from pneuma_gym.rollout_kernel import closed_loop_batch_continue
+from pneuma_gym.plant.integrator import Solver
+
+ResetOptions = Mapping[str, Any] | None
 
 
-class NativeVectorEnv(VectorEnv):
-    """Vectorised version of ``env_class``; keyword arguments go to every sub-env."""
+class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+    """Vectorised version of ``env_class``: its task on ``num_envs`` rows.
 
-    env_class: ClassVar[type] = GainTuningEnv
+    Parameters
+    ----------
+    num_envs : int
+        >= 1.
+    render_mode : {"rgb_array"} or None
+        ``render()`` draws sub-environment 0.
+    **kwargs
+        The arguments of ``env_class`` (the same for every sub-environment).
+
+    Attributes
+    ----------
+    task : Task
+        Spaces, episode source and batched functions shared by the sub-environments.
+    np_randoms : list of numpy.random.Generator or None
+        The generator of each sub-environment (None until its first reset).
+    observation_names : tuple of str
+        One readable name per channel of a sub-environment's observation.
+    """
+
+    env_class: ClassVar[type[PneumaEnv]] = GainTuningEnv
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP,
                                           "render_modes": ["rgb_array"]}
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None,
+                 **kwargs: Any) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} must be a whole number >= 1")
+        self.task: Task = self.env_class(render_mode=render_mode, **kwargs).task
         self.num_envs = num_envs
-        self.envs = [self.env_class(render_mode=render_mode, **kwargs)
-                     for _ in range(num_envs)]
         self.render_mode = render_mode
-        first = self.envs[0]
-        self.single_observation_space = first.observation_space
-        self.single_action_space = first.action_space
+        self.single_observation_space = self.task.observation_space
+        self.single_action_space = self.task.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.solver = first.solver
-        self._rows = first._make_rows(num_envs)
-        for i, env in enumerate(self.envs):
-            env._bind(self._rows, i)
+        self.observation_names = self.task.observation_names
+        self.np_randoms: list[np.random.Generator | None] = [None] * num_envs
+        self._rows = self.task.make_rows(num_envs)
         self._index = np.arange(num_envs)
         self._done = np.zeros(num_envs, dtype=bool)
+        self._renderer: PlatformRenderer | None = None
 
-    def reset(self, *, seed: int | list[int] | None = None,
-              options: dict[str, Any] | None = None):
+    @property
+    def solver(self) -> Solver:
+        """The integrator settings."""
+        return self.task.solver
+
+    # --- gymnasium API --------------------------------------------------------------
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: ResetOptions = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-environment.
+
+        Parameters
+        ----------
+        seed : int, sequence of (int or None), or None
+            An int seeds sub-environment i with ``seed + i``; a sequence gives each its
+            seed; None keeps the generators (seeding new ones from entropy).
+        options : dict or None
+            Passed to every sub-environment (see :meth:`PneumaEnv.reset
+            <pneuma_gym.envs.base.PneumaEnv.reset>`).
+
+        Returns
+        -------
+        obs : ndarray, shape (num_envs, O), float32
+        info : dict
+            Gymnasium's vector info: key -> (num_envs,) array, plus ``_key`` masks.
+
+        Raises
+        ------
+        ValueError
+            A seed list of the wrong length, or an unknown option key.
+        """
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, int):
-            seeds = [seed + i for i in range(self.num_envs)]
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
         else:
-            if len(seed) != self.num_envs:
-                raise ValueError(f"got {len(seed)} seeds for {self.num_envs} envs")
             seeds = list(seed)
-        obs = self._new_obs()
-        parts = [self._reset_env(i, obs, seed=s, options=options)
-                 for i, s in enumerate(seeds)]
-        self._done[:] = False
-        return obs, self._merge(self.num_envs, parts)
+        obs, info = self._reset_rows(self._index, seeds, [options] * self.num_envs)
+        return obs, self._merge(self.num_envs, [(self._index, info)])
 
-    def step(self, actions):
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, dict[str, Any]]:
+        """Step every sub-environment; those whose episode ended at the previous step are
+        reset instead (reward 0, flags False, the reset's info)."""
         actions = self._check(actions)
         n = self.num_envs
         done = self._done
@@ -83,7 +133,9 @@ class NativeVectorEnv(VectorEnv):
             obs, rew, term, trunc = res.obs, res.reward, res.terminated, res.truncated
             parts = [(self._index, res.info)]
         else:
-            obs, rew = self._new_obs(), np.zeros(n)
+            obs = np.zeros(self.observation_space.shape,
+                           dtype=self.single_observation_space.dtype)
+            rew = np.zeros(n)
             term, trunc = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
             parts = []
             idx = np.flatnonzero(~done)
@@ -92,16 +144,86 @@ class NativeVectorEnv(VectorEnv):
                 obs[idx], rew[idx] = res.obs, res.reward
                 term[idx], trunc[idx] = res.terminated, res.truncated
                 parts.append((idx, res.info))
-            parts += [self._reset_env(i, obs) for i in np.flatnonzero(done)]
+            again = np.flatnonzero(done)
+            obs[again], info = self.task.reset_rows(
+                self._rows, again, [self.np_randoms[i] for i in again.tolist()])
+            parts.append((again, info))
         self._done = term | trunc
         return obs, rew, term, trunc, self._merge(n, parts)
 
-    def step_envs(self, actions) -> StepBatch:
-        """Step every sub-environment once, without autoreset (for adapters that reset
-        sub-environments themselves, e.g. ``agents/sb3_vec.py``)."""
-        return self._step_rows(self._check(actions), slice(None))
+    # --- the public halves of an autoreset, for adapters ------------------------------
+    def step_without_autoreset(self, actions: np.ndarray) -> StepBatch:
+        """Step every sub-environment once; none is reset.
 
-    def _check(self, actions) -> np.ndarray:
+        Sub-environments whose episode ended stay so until :meth:`reset_envs` (stepping
+        them again raises, except GainTuning-v0, which replays its episode).
+
+        Parameters
+        ----------
+        actions : ndarray, shape (num_envs, *action shape)
+
+        Returns
+        -------
+        StepBatch
+            ``obs`` (num_envs, O), ``reward``, ``terminated``, ``truncated`` (num_envs,),
+            ``info`` key -> (num_envs,) array.
+        """
+        res = self._step_rows(self._check(actions), slice(None))
+        self._done = res.terminated | res.truncated
+        return res
+
+    def reset_envs(self, indices: Sequence[int] | np.ndarray,
+                   seeds: Sequence[int | None] | None = None,
+                   options: Sequence[ResetOptions] | None = None
+                   ) -> tuple[np.ndarray, list[dict[str, Any]]]:
+        """Reset the sub-environments ``indices`` (the others keep running).
+
+        Parameters
+        ----------
+        indices : sequence of int, length m
+        seeds : sequence of (int or None), length m, or None
+            A seed per sub-environment (None: keep its generator).
+        options : sequence of (dict or None), length m, or None
+            Reset options per sub-environment.
+
+        Returns
+        -------
+        obs : ndarray, shape (m, O), float32
+        infos : list of dict
+            The reset info of each, Python scalars.
+
+        Raises
+        ------
+        ValueError
+            Lengths that do not match, an index out of range or an unknown option key.
+        """
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= self.num_envs):
+            raise ValueError(f"indices must be in [0, {self.num_envs}), got {idx.tolist()}")
+        m = idx.size
+        seeds = [None] * m if seeds is None else list(seeds)
+        opts = [None] * m if options is None else list(options)
+        if len(opts) != m:
+            raise ValueError(f"got {len(opts)} options for {m} sub-environments")
+        obs, info = self._reset_rows(idx, seeds, opts)
+        return obs, info_dicts(info)
+
+    # --- internals ------------------------------------------------------------------
+    def _reset_rows(self, idx: np.ndarray, seeds: list[int | None],
+                    options: list[ResetOptions]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        if len(seeds) != idx.size:
+            raise ValueError(f"got {len(seeds)} seeds for {idx.size} envs")
+        for i, s in zip(idx.tolist(), seeds, strict=True):
+            if s is not None:
+                self.np_randoms[i] = seeding.np_random(s)[0]
+            elif self.np_randoms[i] is None:
+                self.np_randoms[i] = seeding.np_random()[0]
+        obs, info = self.task.reset_rows(self._rows, idx,
+                                         [self.np_randoms[i] for i in idx.tolist()], options)
+        self._done[idx] = False
+        return obs, info
+
+    def _check(self, actions: Any) -> np.ndarray:
         actions = np.asarray(actions)
         if actions.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, "
@@ -110,29 +232,11 @@ class NativeVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         return actions
 
-    def _new_obs(self) -> np.ndarray:
-        return np.zeros(self.observation_space.shape, dtype=self.single_observation_space.dtype)
-
-    def _reset_env(self, i: int, obs: np.ndarray, **kwargs: Any
-                   ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Reset sub-env ``i`` into ``obs[i]``; its info as a part for :meth:`_merge`."""
-        obs[i], info = self.envs[i].reset(**kwargs)
-        return np.array([i]), {k: _column([v]) for k, v in info.items()}
-
     def _step_rows(self, actions: np.ndarray, idx: Rows) -> StepBatch:
         """Step the sub-envs ``idx`` with ``actions`` (m, *action shape)."""
-        lead = self.envs[0]
-        lead._prepare_rows(self._rows, idx, actions)
-        self._run()
-        return lead._finish_rows(self._rows, idx)
-
-    def _run(self) -> None:
-        """One compiled call over all rows (rows with length 0 are skipped)."""
-        r, s = self._rows, self.solver
-        demand, ff = r.batch_inputs()
-        closed_loop_batch_continue(demand, r.lengths, ff, r.cfg, r.cp, r.gp, r.mass,
-                                   r.coupled, r.y, r.mode, r.seeds, s.physics_dt, s.substeps,
-                                   s.method_id, s.max_rate_dt, r.acc, r.impact, r.cs, r.fail)
+        self.task.prepare(self._rows, idx, actions)
+        run_closed_loop(self._rows, self.task.solver)
+        return self.task.finish(self._rows, idx)
 
     @staticmethod
     def _merge(n: int, parts: list[tuple[np.ndarray, dict[str, np.ndarray]]]
@@ -161,21 +265,20 @@ class NativeVectorEnv(VectorEnv):
             out[f"_{k}"] = mask
         return out
 
-    def render(self):
-        return self.envs[0].render() if self.render_mode == "rgb_array" else None
+    def render(self) -> np.ndarray | None:
+        """Sub-environment 0 as an RGB array (``render_mode="rgb_array"``), else None."""
+        return self.render_env(0) if self.render_mode == "rgb_array" else None
+
+    def render_env(self, i: int) -> np.ndarray:
+        """Sub-environment ``i`` as an RGB array (H, W, 3) uint8."""
+        if self._renderer is None:
+            self._renderer = PlatformRenderer(self.task.source.base, "rgb_array")
+        return self._renderer.draw(*self.task.view(self._rows, i))
 
     def close_extras(self, **kwargs: Any) -> None:
-        for env in self.envs:
-            env.close()
-
-
-def _column(values: list[Any]) -> np.ndarray:
-    """Info values of several sub-envs as an array: bool, float64 or object."""
-    if all(isinstance(v, (bool, np.bool_)) for v in values):
-        return np.array([bool(v) for v in values])
-    if all(isinstance(v, (int, float, np.number)) for v in values):
-        return np.array([float(v) for v in values])
-    return object_array(values)
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def _merged_dtype(columns: list[np.ndarray]) -> type:
@@ -186,15 +289,21 @@ def _merged_dtype(columns: list[np.ndarray]) -> type:
 
 
 class GainTuningVectorEnv(NativeVectorEnv):
-    env_class: ClassVar[type] = GainTuningEnv
+    """GainTuning-v0 on ``num_envs`` rows (see :class:`NativeVectorEnv`)."""
+
+    env_class: ClassVar[type[PneumaEnv]] = GainTuningEnv
 
 
 class GainSchedulingVectorEnv(NativeVectorEnv):
-    env_class: ClassVar[type] = GainSchedulingEnv
+    """GainScheduling-v0 on ``num_envs`` rows (see :class:`NativeVectorEnv`)."""
+
+    env_class: ClassVar[type[PneumaEnv]] = GainSchedulingEnv
 
 
 class ValveControlVectorEnv(NativeVectorEnv):
-    env_class: ClassVar[type] = ValveControlEnv
+    """ValveControl-v0 on ``num_envs`` rows (see :class:`NativeVectorEnv`)."""
+
+    env_class: ClassVar[type[PneumaEnv]] = ValveControlEnv
 
 
 __all__ = ["GainSchedulingVectorEnv", "GainTuningVectorEnv", "NativeVectorEnv",

@@ -1,0 +1,173 @@
+"""The arguments every PneumaGym environment shares, as one frozen, checked record.
+
+:class:`EnvConfig` holds scenario, plant, randomisation, cost weights, controller
+options, solver, decision interval and render mode. The env constructors take their own
+arguments (controller, gain layout, action mode, ...) as keywords and pass the shared ones
+to :meth:`EnvConfig.from_kwargs`, which rejects unknown names with a suggestion.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, TypedDict
+
+from pneuma_gym import scenarios
+from pneuma_gym.controllers.config import CooperativeOptions, Options, PIDOptions
+from pneuma_gym.cost import CostWeights
+from pneuma_gym.errors import ParameterError, unknown_choice
+from pneuma_gym.params import PlantParams
+from pneuma_gym.plant.integrator import Solver
+from pneuma_gym.randomization import DomainRandomization
+
+ScenarioLike = str | Path | scenarios.Scenario
+RENDER_MODES = ("rgb_array", "human")
+
+
+class SharedArgs(TypedDict, total=False):
+    """The shared keyword arguments of the env constructors (see :class:`EnvConfig`)."""
+
+    scenario: ScenarioLike | Sequence[ScenarioLike]
+    plant: str | Path | PlantParams
+    randomization: DomainRandomization | None
+    weights: CostWeights | None
+    options: Options | None
+    solver: Solver | None
+    decision_interval_s: float
+    render_mode: str | None
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The shared arguments of a PneumaGym environment, checked at construction.
+
+    Parameters
+    ----------
+    scenario : str, Path, Scenario or a non-empty sequence of them
+        The demand trajectory of every episode (a registry name, a ``.toml`` / ``.csv``
+        file or a :class:`~pneuma_gym.scenarios.Scenario`); with several, each episode
+        draws one. Stored as a tuple when a sequence is given.
+    plant : str, Path or PlantParams
+        Plant preset name, TOML file or parameters.
+    randomization : DomainRandomization or None
+        Randomises the plant per episode; None plays the nominal plant.
+    weights : CostWeights or None
+        Cost weights of the reward; None for the defaults.
+    options : PIDOptions, CooperativeOptions or None
+        Controller options (None: the controller's defaults).
+    solver : Solver or None
+        Integrator settings; None for the defaults.
+    decision_interval_s : float or None
+        Time between decisions, s, a whole number (>= 1) of control periods; None for an
+        env that decides once per episode.
+    render_mode : {"rgb_array", "human"} or None
+
+    Raises
+    ------
+    TypeError
+        An argument of the wrong type.
+    ValueError
+        An empty scenario list, an unknown render mode or a decision interval that is not
+        a whole number of control periods.
+    """
+
+    scenario: ScenarioLike | tuple[ScenarioLike, ...] = "paper-heave"
+    plant: str | Path | PlantParams = "paper-rig"
+    randomization: DomainRandomization | None = None
+    weights: CostWeights = field(default_factory=CostWeights)
+    options: Options | None = None
+    solver: Solver = field(default_factory=Solver)
+    decision_interval_s: float | None = None
+    render_mode: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.weights is None:
+            object.__setattr__(self, "weights", CostWeights())
+        if self.solver is None:
+            object.__setattr__(self, "solver", Solver())
+        if isinstance(self.scenario, (list, tuple)):
+            if not self.scenario:
+                raise ParameterError("scenario list is empty")
+            object.__setattr__(self, "scenario", tuple(self.scenario))
+        for item in self.scenario_list:
+            _check_type("scenario", item, (str, Path, scenarios.Scenario))
+        _check_type("plant", self.plant, (str, Path, PlantParams))
+        _check_type("randomization", self.randomization, (DomainRandomization, type(None)))
+        _check_type("weights", self.weights, (CostWeights,))
+        _check_type("options", self.options, (PIDOptions, CooperativeOptions, type(None)))
+        _check_type("solver", self.solver, (Solver,))
+        if self.render_mode is not None and self.render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode {self.render_mode!r} is not one of "
+                             f"{list(RENDER_MODES)}")
+        if self.decision_interval_s is not None:
+            self.decision_ticks  # noqa: B018  (raises for a bad interval)
+
+    @property
+    def scenario_list(self) -> tuple[ScenarioLike, ...]:
+        """The scenario argument as a tuple (one item for a single scenario)."""
+        return self.scenario if isinstance(self.scenario, tuple) else (self.scenario,)
+
+    @property
+    def decision_ticks(self) -> int:
+        """Control ticks per decision.
+
+        Raises
+        ------
+        ValueError
+            No decision interval, or one that is not a whole number (>= 1) of control
+            periods.
+        """
+        dt = self.decision_interval_s
+        if dt is None:
+            raise ValueError("this environment has no decision_interval_s")
+        try:
+            ticks = float(dt) / self.solver.control_period
+        except (TypeError, ValueError):
+            raise TypeError(f"decision_interval_s must be a number, got {dt!r}") from None
+        if not (math.isfinite(ticks) and ticks >= 1 - 1e-9
+                and abs(ticks - round(ticks)) < 1e-6):
+            raise ValueError(
+                f"decision_interval_s = {dt} must be a whole number (>= 1) "
+                f"of control periods of {self.solver.control_period} s"
+            )
+        return round(ticks)
+
+    @classmethod
+    def from_kwargs(cls, owner: str, kwargs: dict[str, Any], own: Collection[str],
+                    decision_interval_s: float | None = None) -> EnvConfig:
+        """The config of an env constructor's shared keyword arguments.
+
+        Parameters
+        ----------
+        owner : str
+            The env class name, for error messages.
+        kwargs : dict
+            The shared keyword arguments given to the constructor.
+        own : collection of str
+            The constructor's own argument names (listed as valid in errors).
+        decision_interval_s : float or None
+            The env's default decision interval, s; None for an env without one (then
+            ``decision_interval_s`` is an unknown argument).
+
+        Raises
+        ------
+        TypeError
+            An unknown argument: names it, the closest valid name and all valid names.
+        """
+        valid = {f.name for f in fields(cls)}
+        if decision_interval_s is None:
+            valid.discard("decision_interval_s")
+        for key in kwargs:
+            if key not in valid:
+                raise TypeError(unknown_choice(f"argument of {owner}", key, [*own, *valid]))
+        if decision_interval_s is not None:
+            kwargs = {"decision_interval_s": decision_interval_s, **kwargs}
+        return cls(**kwargs)
+
+
+def _check_type(name: str, value: Any, types: tuple[type, ...]) -> None:
+    if not isinstance(value, types):
+        want = " or ".join("None" if t is type(None) else t.__name__ for t in types)
+        raise TypeError(f"{name} must be {want}, got {type(value).__name__} {value!r}")

@@ -1,0 +1,200 @@
+"""Where episodes come from: the scenario and plant of each episode, packed for the kernel.
+
+An :class:`EpisodeSource` resolves the scenarios and the base plant once. At a reset it
+either draws an episode from the env's generator (:meth:`EpisodeSource.draw`) or builds
+the one an :class:`EpisodeCase` names (:meth:`EpisodeSource.from_case`) -- the hook for a
+fixed list of cases (a benchmark suite), passed as ``reset(options={"case": case})``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pneuma_gym import scenarios
+from pneuma_gym.controllers.config import Options, check_demand
+from pneuma_gym.envs.config import ScenarioLike
+from pneuma_gym.params import PlantParams, resolve
+from pneuma_gym.plant.integrator import Solver
+from pneuma_gym.plant.pack import PackedPlant, pack
+from pneuma_gym.randomization import DomainRandomization
+
+#: noise seeds are drawn from [0, NOISE_SEED_END)
+NOISE_SEED_END = 2**63
+
+
+@dataclass
+class Episode:
+    """The plant and demand of one episode, packed for the kernel.
+
+    Attributes
+    ----------
+    params : PlantParams
+        The plant of the episode (randomised or nominal).
+    packed : PackedPlant
+        ``params`` packed for the kernel.
+    demand : ndarray, shape (N, 3)
+        Leg demands, m, one row per control tick (C-contiguous).
+    pose_demand : ndarray, shape (N, 3)
+        Pose demands (alpha rad, beta rad, h m).
+    scenario : str
+        Scenario name.
+    noise_seed : numpy.uint64
+        Seed of the sensor noise.
+    """
+
+    params: PlantParams
+    packed: PackedPlant
+    demand: np.ndarray
+    pose_demand: np.ndarray
+    scenario: str
+    noise_seed: np.uint64
+
+
+@dataclass(frozen=True)
+class EpisodeCase:
+    """One episode named in full, independent of the env's generator.
+
+    Parameters
+    ----------
+    scenario : str, Path or Scenario
+        The demand trajectory (resolved as the env's ``scenario`` argument).
+    plant_seed : int or None
+        None plays the nominal plant; an int seeds ``numpy.random.default_rng`` for one
+        draw of the env's ``randomization`` (which must then be set).
+    sensor_seed : int
+        Seed of the sensor noise, in [0, 2**63).
+
+    Raises
+    ------
+    ValueError
+        A negative seed or a sensor seed >= 2**63.
+    """
+
+    scenario: ScenarioLike
+    plant_seed: int | None
+    sensor_seed: int
+
+    def __post_init__(self) -> None:
+        if self.plant_seed is not None and int(self.plant_seed) < 0:
+            raise ValueError(f"plant_seed = {self.plant_seed} must be >= 0 or None")
+        if not 0 <= int(self.sensor_seed) < NOISE_SEED_END:
+            raise ValueError(f"sensor_seed = {self.sensor_seed} must be in [0, 2**63)")
+
+
+def sample_demand(scenario: scenarios.Scenario, base: PlantParams, solver: Solver,
+                  options: Options | None) -> Any:
+    """Sample ``scenario`` at the control period and check the controller can run it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    base : PlantParams
+        Gives the platform radius and stroke limit.
+    solver : Solver
+        Gives the control period, s.
+    options : PIDOptions, CooperativeOptions or None
+        Checked against the demand (:func:`~pneuma_gym.controllers.config.check_demand`).
+
+    Returns
+    -------
+    Demand
+        ``legs`` (N, 3) m and ``pose`` (N, 3).
+
+    Raises
+    ------
+    ScenarioError
+        The demand leaves the workspace.
+    ParameterError
+        The controller options cannot run this demand.
+    """
+    demand = scenario.sample(solver.control_period, radius=base.geometry.radius,
+                             stroke_limit_m=base.cylinder.half_stroke)
+    check_demand(options, demand.legs, solver.control_period)
+    return demand
+
+
+class EpisodeSource:
+    """Draws episodes: one of the scenarios (``random-smooth`` with a seed drawn per
+    episode) and the nominal or a randomised plant.
+
+    Parameters
+    ----------
+    scenario : sequence of (str, Path or Scenario)
+        The scenarios an episode draws from (uniformly; no draw for one).
+    plant : str, Path or PlantParams
+        The base plant.
+    randomization : DomainRandomization or None
+        Randomises the base plant per episode.
+    solver : Solver
+    options : PIDOptions, CooperativeOptions or None
+        Checked against every sampled demand.
+
+    Raises
+    ------
+    ScenarioError
+        An unknown scenario (with a suggestion).
+    ParameterError
+        An unknown plant preset.
+    """
+
+    def __init__(self, scenario: Sequence[ScenarioLike], plant: str | Path | PlantParams,
+                 randomization: DomainRandomization | None, solver: Solver,
+                 options: Options | None = None) -> None:
+        self.scenarios = [scenarios.resolve(s) for s in scenario]
+        self.base = resolve(plant)
+        self.randomization = randomization
+        self.solver = solver
+        self.options = options
+        self._cache: dict[int, Any] = {}
+
+    def draw(self, rng: np.random.Generator) -> Episode:
+        """A new episode from ``rng``.
+
+        Draws, in this order: the scenario index (only with several scenarios), the
+        ``random-smooth`` seed (only for that scenario), the plant (only with
+        randomisation), the noise seed.
+        """
+        i = int(rng.integers(len(self.scenarios))) if len(self.scenarios) > 1 else 0
+        scen = self.scenarios[i]
+        if scen.name == "random-smooth":
+            scen = scen.with_overrides(seed=int(rng.integers(0, 1000)))
+            demand = sample_demand(scen, self.base, self.solver, self.options)
+        else:
+            if i not in self._cache:
+                self._cache[i] = sample_demand(scen, self.base, self.solver, self.options)
+            demand = self._cache[i]
+        params = (self.randomization.sample(self.base, rng) if self.randomization
+                  else self.base)
+        noise_seed = np.uint64(rng.integers(0, NOISE_SEED_END, dtype=np.int64))
+        return self._episode(scen.name, demand, params, noise_seed)
+
+    def from_case(self, case: EpisodeCase) -> Episode:
+        """The episode ``case`` names (no generator involved).
+
+        Raises
+        ------
+        ValueError
+            ``case.plant_seed`` is set but the env has no randomisation.
+        """
+        scen = scenarios.resolve(case.scenario)
+        if case.plant_seed is None:
+            params = self.base
+        elif self.randomization is None:
+            raise ValueError(f"case {case} has a plant_seed, but the env has no "
+                             "randomization to draw the plant from")
+        else:
+            params = self.randomization.sample(
+                self.base, np.random.default_rng(int(case.plant_seed)))
+        demand = sample_demand(scen, self.base, self.solver, self.options)
+        return self._episode(scen.name, demand, params, np.uint64(case.sensor_seed))
+
+    def _episode(self, name: str, demand: Any, params: PlantParams,
+                 noise_seed: np.uint64) -> Episode:
+        return Episode(params=params, packed=pack(params, self.solver.control_period),
+                       demand=np.ascontiguousarray(demand.legs), pose_demand=demand.pose,
+                       scenario=name, noise_seed=noise_seed)

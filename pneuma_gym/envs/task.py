@@ -1,0 +1,190 @@
+"""A task: what one kind of PneumaGym environment does, as batched functions on rows.
+
+A :class:`Task` owns the spaces, the channel names, the episode source and three pure
+batched functions on rows of a :class:`~pneuma_gym.envs.rows.KernelRows` -- reset
+(:meth:`Task.reset_rows`), the half step before the compiled closed loop
+(:meth:`Task.prepare`: check the actions, write the kernel's inputs) and the half step
+after it (:meth:`Task.finish`: observations, rewards, flags, infos). A single env runs
+them on its one row, the native vector env on the rows of all its sub-environments, so
+both give bit for bit the same results.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+
+from pneuma_gym.controllers.config import Options
+from pneuma_gym.envs.config import EnvConfig
+from pneuma_gym.envs.episodes import Episode, EpisodeCase, EpisodeSource
+from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch
+
+#: the keys ``reset(options=...)`` accepts
+RESET_OPTION_KEYS = ("case",)
+
+
+class Task(ABC):
+    """Spaces, episode source and batched reset / step functions of one env kind.
+
+    Parameters
+    ----------
+    config : EnvConfig
+        The shared arguments.
+    demand_options : PIDOptions, CooperativeOptions or None
+        The options every sampled demand is checked against (None: no check).
+
+    Attributes
+    ----------
+    observation_space, action_space : gymnasium.spaces.Box
+    observation_names : tuple of str
+        One readable name per observation channel (:mod:`pneuma_gym.envs.features`).
+    source : EpisodeSource
+    """
+
+    #: the title of rendered frames
+    title: ClassVar[str] = ""
+    observation_space: spaces.Box
+    action_space: spaces.Box
+    observation_names: tuple[str, ...]
+
+    def __init__(self, config: EnvConfig, demand_options: Options | None) -> None:
+        self.config = config
+        self.solver = config.solver
+        self.weights = config.weights
+        self.source = EpisodeSource(config.scenario_list, config.plant, config.randomization,
+                                    config.solver, demand_options)
+
+    @abstractmethod
+    def make_rows(self, b: int) -> KernelRows:
+        """Empty storage for ``b`` episodes of this task."""
+
+    # --- reset ----------------------------------------------------------------------
+    def episode(self, rng: np.random.Generator, options: Mapping[str, Any] | None
+                ) -> Episode:
+        """The episode a reset plays: ``options["case"]`` if given, else a draw from
+        ``rng``.
+
+        Raises
+        ------
+        ValueError
+            An unknown option key (naming the valid ones).
+        TypeError
+            ``options`` not a mapping, or a case that is not an EpisodeCase.
+        """
+        case = reset_case(options)
+        return self.source.draw(rng) if case is None else self.source.from_case(case)
+
+    def reset_rows(self, rows: KernelRows, idx: np.ndarray,
+                   rngs: Sequence[np.random.Generator],
+                   options: Sequence[Mapping[str, Any] | None] | None = None
+                   ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Start a new episode in each row of ``idx``.
+
+        Parameters
+        ----------
+        rows : KernelRows
+        idx : ndarray, shape (m,), int
+            The rows to reset.
+        rngs : sequence of numpy.random.Generator, length m
+            The generator each row draws its episode from.
+        options : sequence of (mapping or None), length m, or None
+            The reset options of each row (see :data:`RESET_OPTION_KEYS`).
+
+        Returns
+        -------
+        obs : ndarray, shape (m, O), float32
+        info : dict of str to ndarray, shape (m,)
+            ``"scenario"``: the scenario names (object).
+        """
+        opts = options if options is not None else [None] * len(idx)
+        for i, rng, opt in zip(idx.tolist(), rngs, opts, strict=True):
+            rows.load(i, self.episode(rng, opt))
+        self.start(rows, idx)
+        return self.observe(rows, idx), {"scenario": rows.scenario_names(idx)}
+
+    @abstractmethod
+    def start(self, rows: KernelRows, idx: np.ndarray) -> None:
+        """Task state of the freshly loaded rows ``idx`` at the start of their episodes."""
+
+    @abstractmethod
+    def observe(self, rows: KernelRows, idx: Rows) -> np.ndarray:
+        """Observations (m, O) float32 of rows ``idx``."""
+
+    # --- the two halves of a step -----------------------------------------------------
+    @abstractmethod
+    def prepare(self, rows: KernelRows, idx: Rows, actions: np.ndarray) -> None:
+        """Check ``actions`` (m, *action shape) of rows ``idx`` and write the inputs of
+        the next kernel call (``rows.lengths`` 0 for the other rows).
+
+        Raises
+        ------
+        ValueError
+            NaN/inf actions or a wrong shape.
+        RuntimeError
+            A row whose episode has ended.
+        """
+
+    @abstractmethod
+    def finish(self, rows: KernelRows, idx: Rows) -> StepBatch:
+        """Observations, rewards, flags and infos of rows ``idx`` after the kernel ran."""
+
+    # --- rendering ------------------------------------------------------------------
+    @abstractmethod
+    def view(self, rows: KernelRows, i: int) -> tuple[np.ndarray, np.ndarray, str]:
+        """Leg positions (3,) m, leg demands (3,) m and a title to draw row ``i``."""
+
+
+def reset_case(options: Mapping[str, Any] | None) -> EpisodeCase | None:
+    """The episode case of reset ``options``, or None.
+
+    Raises
+    ------
+    ValueError
+        An unknown key, naming the valid ones.
+    TypeError
+        ``options`` is not a mapping, or ``"case"`` is not an EpisodeCase.
+    """
+    if not options:
+        return None
+    if not isinstance(options, Mapping):
+        raise TypeError(f"reset options must be a dict, got {type(options).__name__}")
+    for key in options:
+        if key not in RESET_OPTION_KEYS:
+            raise ValueError(f"unknown reset option {key!r}; valid keys: "
+                             f"{', '.join(RESET_OPTION_KEYS)}")
+    case = options.get("case")
+    if case is not None and not isinstance(case, EpisodeCase):
+        raise TypeError(f"reset option 'case' must be an EpisodeCase, got {case!r}")
+    return case
+
+
+def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """Checked, clipped actions.
+
+    Parameters
+    ----------
+    actions : array_like, shape (m, *shape)
+    shape : tuple of int
+        The action shape of one env.
+
+    Returns
+    -------
+    ndarray, shape (m, *shape), float64
+        Clipped to [-1, 1] (documented in each env).
+
+    Raises
+    ------
+    ValueError
+        NaN/inf (naming the first bad action) or a wrong shape.
+    """
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape[1:] != shape:
+        raise ValueError(f"action must have shape {shape}, got {a.shape[1:]}")
+    finite = np.isfinite(a).reshape(a.shape[0], -1).all(axis=1)
+    if not finite.all():
+        raise ValueError(f"action must be finite, got {a[np.argmin(finite)]}")
+    return np.clip(a, -1.0, 1.0)
