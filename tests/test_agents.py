@@ -16,6 +16,8 @@ from agents import evaluate, train
 from agents.sb3_vec import make_sb3_vec_env
 from pneuma_gym import scenarios
 from pneuma_gym.envs import ENV_IDS
+from pneuma_gym.envs.episodes import EpisodeCase
+from pneuma_gym.randomization import DomainRandomization
 
 SHORT = scenarios.get_scenario("paper-heave", duration_s=0.5)
 
@@ -40,9 +42,75 @@ def test_adapter_follows_the_sb3_vecenv_protocol() -> None:
                 dones_seen += 1
                 assert info["TimeLimit.truncated"] is True
                 assert info["terminal_observation"].shape == venv.observation_space.shape
+            else:  # as DummyVecEnv: on every step
+                assert info["TimeLimit.truncated"] is False
+                assert "terminal_observation" not in info
     assert dones_seen == 2
     assert venv.get_attr("ticks") == [50, 50]
     venv.close()
+
+
+def _singles(n: int, **kw) -> list[gym.Env]:
+    return [gym.make("PneumaGym/GainScheduling-v0", **kw) for _ in range(n)]
+
+
+def test_adapter_seeds_like_sb3() -> None:
+    """seed(s) gives sub-env i the seed s + i at the next reset only; seed(None) draws a
+    seed (SB3's VecEnv.seed), it does not leave the envs unseeded."""
+    kw = {"scenario": SHORT, "randomization": DomainRandomization()}
+    venv = make_sb3_vec_env("PneumaGym/GainScheduling-v0", n_envs=2, seed=None, **kw)
+    assert venv.seed(7) == [7, 8]
+    first = venv.reset()
+    for i, env in enumerate(_singles(2, **kw)):
+        np.testing.assert_array_equal(first[i], env.reset(seed=7 + i)[0])
+    assert not np.array_equal(venv.reset(), first)  # the seeds were used once
+    venv.seed(7)
+    np.testing.assert_array_equal(venv.reset(), first)
+    seeds = venv.seed(None)
+    assert all(isinstance(s, int) for s in seeds) and seeds[1] == seeds[0] + 1
+    drawn = venv.reset()
+    for i, env in enumerate(_singles(2, **kw)):
+        np.testing.assert_array_equal(drawn[i], env.reset(seed=seeds[i])[0])
+
+
+def test_adapter_keeps_reset_infos() -> None:
+    venv = make_sb3_vec_env("PneumaGym/GainScheduling-v0", n_envs=2, seed=0, scenario=SHORT)
+    venv.reset()
+    assert venv.reset_infos == [{"scenario": "paper-heave"}] * 2
+    venv.reset_infos = [{}, {}]
+    for _ in range(10):  # to the end of the 0.5 s episodes: autoreset in step_wait
+        _, _, dones, _ = venv.step(np.zeros((2, 4), dtype=np.float32))
+    assert dones.all()
+    assert venv.reset_infos == [{"scenario": "paper-heave"}] * 2
+
+
+def test_adapter_passes_reset_options_once() -> None:
+    kw = {"scenario": SHORT, "randomization": DomainRandomization()}
+    venv = make_sb3_vec_env("PneumaGym/GainScheduling-v0", n_envs=2, seed=0, **kw)
+    case = EpisodeCase(SHORT, plant_seed=5, sensor_seed=9)
+    venv.set_options([{"case": case}, {}])
+    obs = venv.reset()
+    single = gym.make("PneumaGym/GainScheduling-v0", **kw)
+    np.testing.assert_array_equal(obs[0], single.reset(options={"case": case})[0])
+    np.testing.assert_array_equal(obs[1], single.reset(seed=1)[0])  # no options: a draw
+    venv.set_options({"case": case})  # one dict: for every sub-env
+    obs = venv.reset()
+    np.testing.assert_array_equal(obs[0], obs[1])
+    assert not np.array_equal(venv.reset()[0], obs[0])  # the options were used once
+    venv.set_options({"scenario": "paper-heave"})
+    with pytest.raises(ValueError, match="unknown reset option 'scenario'"):
+        venv.reset()
+
+
+def test_adapter_attributes_are_shared_and_not_settable() -> None:
+    venv = make_sb3_vec_env("PneumaGym/GainScheduling-v0", n_envs=2, seed=0, scenario=SHORT)
+    assert venv.get_attr("render_mode") == [None, None]
+    assert venv.get_attr("observation_names", indices=[1])[0][0] == "err_leg1_mm/30"
+    with pytest.raises(AttributeError, match="no_such"):
+        venv.get_attr("no_such")
+    with pytest.raises(AttributeError, match="share"):
+        venv.set_attr("ticks", 10)
+    assert venv.env_method("gains_for", np.zeros(4), indices=[0])[0].shape == (4,)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

@@ -14,6 +14,7 @@ from pneuma_gym import scenarios
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.cost import A_TIME, cost_from_sums
 from pneuma_gym.envs import ENV_IDS
+from pneuma_gym.envs.features import positions
 from pneuma_gym.plant import layout
 from pneuma_gym.randomization import DomainRandomization
 from pneuma_gym.rollout import simulate
@@ -32,6 +33,9 @@ def test_registered_on_import_and_by_module_prefix() -> None:
 def test_gymnasium_env_checker_passes_without_warnings(env_id: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # the checker also renders in "human" mode, which warns on this headless machine
+        # (tested in test_human_render_without_a_display_warns_once_and_returns_none)
+        warnings.filterwarnings("ignore", message=".*render_mode='human' needs a display")
         env = gym.make(env_id, scenario=SHORT)
         check_env(env.unwrapped)
 
@@ -110,7 +114,7 @@ def test_valve_control_direct_commands_reach_the_valves() -> None:
     env.reset(seed=0)
     for _ in range(20):
         obs, *_ = env.step(np.array([1.0, 0.0, -1.0], dtype=np.float32))
-    x = pneuma_gym.envs.common.positions(env.unwrapped.kernel_state.y)
+    x = positions(env.unwrapped.kernel_state.y)
     assert x[0] > 0.01 and x[2] < -0.01 and abs(x[1]) < x[0]
     np.testing.assert_allclose(obs[-3:], [1.0, 0.0, -1.0])
 
@@ -121,15 +125,15 @@ def test_interval_reward_and_observation_follow_their_formulas() -> None:
     env = gym.make("PneumaGym/GainScheduling-v0", scenario=SHORT,
                    randomization=DomainRandomization()).unwrapped
     env.reset(seed=3)
-    st, ep, dt = env.kernel_state, env._episode, env.solver.control_period
+    st, ep, dt = env.kernel_state, env.episode, env.solver.control_period
     g = ep.packed.glob
     p_atm, span = g[layout.G_P_ATM], g[layout.G_P_SUPPLY] - g[layout.G_P_ATM]
     rng, integ, n = np.random.default_rng(1), np.zeros(3), ep.demand.shape[0]
     for _ in range(13):  # to the end of the 0.6 s episode
         a = rng.uniform(-1.5, 1.5, 4).astype(np.float32)
-        before = st.acc.copy()
+        before = st.cost_sums.copy()
         obs, r, _term, trunc, info = env.step(a)
-        delta, k = st.acc - before, st.tick
+        delta, k = st.cost_sums - before, st.tick
         c = cost_from_sums(delta, delta[A_TIME], env.ticks, False, env.weights)
         assert (r, info["cost"], info["tracking_mm"], info["sync_mm"], info["chatter"],
                 info["end_stop_fraction"], info["t"]) == (
@@ -268,20 +272,22 @@ def test_native_vector_env_is_thread_independent() -> None:
     np.testing.assert_array_equal(run(1), run(2))
 
 
-def test_human_render_draws_without_a_display() -> None:
-    """'human' shows the same 3-D view in a matplotlib window (headless here: Agg)."""
+def test_human_render_without_a_display_warns_once_and_returns_none() -> None:
+    """'human' shows the 3-D view in a matplotlib window; with a non-interactive backend
+    (Agg: no display) it warns once, draws nothing and returns None."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     env = gym.make("PneumaGym/GainScheduling-v0", scenario=SHORT, render_mode="human")
     env.reset(seed=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # Agg is non-interactive
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         env.step(np.zeros(4, dtype=np.float32))  # steps render in human mode
         assert env.render() is None
+        env.step(np.zeros(4, dtype=np.float32))
+    display = [w for w in caught if "needs a display" in str(w.message)]
+    assert len(display) == 1 and "agg" in str(display[0].message).lower()
     renderer = env.unwrapped._renderer
-    assert renderer is not None and renderer._window is not None
-    img = renderer._window[1].get_array()
-    assert img.shape[2] == 3 and np.asarray(img).std() > 5
+    assert renderer is not None and renderer._window is None
     env.close()
     assert env.unwrapped._renderer is None
