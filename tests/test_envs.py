@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import pneuma_gym
 from pneuma_gym import scenarios
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.cost import A_TIME, cost_from_sums

@@ -79,8 +79,13 @@ from pneuma_gym.cost import cost_from_sums
 from pneuma_gym.envs.base import PneumaEnv
 from pneuma_gym.envs.config import EnvConfig, SharedArgs
 from pneuma_gym.envs.controller_configs import ConfigPacker
-from pneuma_gym.envs.features import (PLANT_FEATURE_NAMES, SCENARIO_FEATURE_NAMES,
-                                      plant_features, positions, scenario_features)
+from pneuma_gym.envs.features import (
+    PLANT_FEATURE_NAMES,
+    SCENARIO_FEATURE_NAMES,
+    plant_features,
+    positions,
+    scenario_features,
+)
 from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch, object_array
 from pneuma_gym.envs.task import Task, check_actions
 
