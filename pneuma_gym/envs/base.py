@@ -18,7 +18,7 @@ from pneuma_gym.cost import CostWeights
 from pneuma_gym.envs.config import RENDER_MODES
 from pneuma_gym.envs.episodes import Episode
 from pneuma_gym.envs.render import PlatformRenderer
-from pneuma_gym.envs.rows import KernelState, info_row, run_closed_loop
+from pneuma_gym.envs.rows import KernelRows, KernelState, info_row, run_closed_loop
 from pneuma_gym.envs.task import Task
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
@@ -29,6 +29,9 @@ _ROW_INDEX = np.zeros(1, dtype=np.int64)
 
 class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
     """One platform, one episode at a time, run by a :class:`~pneuma_gym.envs.task.Task`.
+
+    The env keeps its episode in a one-row :class:`~pneuma_gym.envs.rows.KernelRows`,
+    made at the first reset.
 
     Parameters
     ----------
@@ -50,8 +53,8 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = task.action_space
         self.observation_names = task.observation_names
         self.render_mode = task.config.render_mode
-        self._rows = task.make_rows(1)
-        self._state = self._rows.state(0)
+        self._rows: KernelRows | None = None  # made at the first reset
+        self._state: KernelState | None = None
         self._renderer: PlatformRenderer | None = None
 
     # --- what the task holds --------------------------------------------------------
@@ -73,11 +76,19 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def episode(self) -> Episode | None:
         """The running episode (None before the first reset)."""
-        return self._rows.episodes[0]
+        return None if self._rows is None else self._rows.episodes[0]
 
     @property
     def kernel_state(self) -> KernelState:
-        """The state the kernel continues from (views, updated in place by the kernel)."""
+        """The state the kernel continues from (views, updated in place by the kernel).
+
+        Raises
+        ------
+        RuntimeError
+            Before the first reset.
+        """
+        if self._state is None:
+            raise RuntimeError("call reset() first")
         return self._state
 
     # --- gymnasium API --------------------------------------------------------------
@@ -105,6 +116,9 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
             An unknown option key (naming the valid ones).
         """
         super().reset(seed=seed)
+        if self._rows is None:
+            self._rows = self.task.make_rows(1)
+            self._state = self._rows.state(0)
         obs, info = self.task.reset_rows(self._rows, _ROW_INDEX, [self.np_random], [options])
         return obs[0], info_row(info, 0)
 
@@ -119,7 +133,7 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
             Before the first reset, or after the episode ended.
         """
         rows = self._rows
-        if rows.episodes[0] is None:
+        if rows is None:
             raise RuntimeError("call reset() before step()")
         self.task.prepare(rows, _ROW, np.asarray(action, dtype=np.float64)[None])
         run_closed_loop(rows, self.task.solver)
@@ -136,6 +150,8 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         if self._renderer is None:
             self._renderer = PlatformRenderer(self.task.source.base, self.render_mode)
+        if self._rows is None:  # before the first reset: the platform at rest
+            return self._renderer.draw(np.zeros(3), np.zeros(3), self.task.title)
         return self._renderer.draw(*self.task.view(self._rows, 0))
 
     def close(self) -> None:

@@ -1,11 +1,12 @@
 """Observation features and the names of the observation channels.
 
-Channel names follow one scheme, ``<quantity>_<where>_<unit>/<scale>``: the value in the
-observation is the quantity in that unit divided by the scale (then clipped to [-10, 10]),
-e.g. ``"err_leg1_mm/30"`` is the tracking error of leg 1 in mm divided by 30. Legs are
-``leg1`` .. ``leg3``, the leg pairs of the cooperative controller ``A`` (legs 1-2), ``B``
-(2-3) and ``C`` (3-1), the valve branches ``branch1`` .. ``branch3``. Dimensionless
-channels have no unit (``"p_cap_leg1_rel"``, ``"gain_Kp_norm"``).
+Channel names follow one scheme, ``<quantity>[_<where>][_<unit>][/<scale>]``: the value in
+the observation is the quantity in that unit divided by the scale (then clipped to
+[-10, 10]), e.g. ``"err_leg1_mm/30"`` is the tracking error of leg 1 in mm divided by 30.
+``<where>`` is a leg ``leg1`` .. ``leg3``, a leg pair of the cooperative controller ``A``
+(legs 1-2), ``B`` (2-3) or ``C`` (3-1), a plant branch ``branch1`` .. ``branch3`` or a
+valve ``valve1`` .. ``valve3``. Dimensionless channels have no unit: ``_rel`` is a
+pressure relative to the supply span, ``_norm`` a normalised gain, ``log_`` a log-ratio.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """A task: what one kind of PneumaGym environment does, as batched functions on rows.
 
-A :class:`Task` owns the spaces, the channel names, the episode source and three pure
+A :class:`Task` owns the spaces, the channel names, the episode source and three
 batched functions on rows of a :class:`~pneuma_gym.envs.rows.KernelRows` -- reset
 (:meth:`Task.reset_rows`), the half step before the compiled closed loop
 (:meth:`Task.prepare`: check the actions, write the kernel's inputs) and the half step

@@ -68,6 +68,8 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                  **kwargs: Any) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} must be a whole number >= 1")
+        # the env constructor checks the arguments and builds the task (an env holds
+        # nothing else until its first reset)
         self.task: Task = self.env_class(render_mode=render_mode, **kwargs).task
         self.num_envs = num_envs
         self.render_mode = render_mode
