@@ -20,20 +20,20 @@ from pneuma_gym.envs.task import Task, check_actions
 
 class IntervalRows(KernelRows):
     """:class:`~pneuma_gym.envs.rows.KernelRows` of the interval envs, plus per row: the
-    error integrals ``integ`` (b, 3) m s, the action features of the observation
+    error integrals ``err_integral`` (b, 3) m s, the action features of the observation
     ``features`` (b, F), the cost sums before the running interval ``sums_before``
     (b, N_ACC), and the kernel's inputs for one interval: ``window`` (b, ticks, 3) leg
-    demands, m, gathered from ``demand`` for the batched call, and ``ff`` (b, ticks, 3)
+    demands, m, gathered from ``demand`` for the batched call, and ``feedforward`` (b, ticks, 3)
     feed-forward commands."""
 
     def __init__(self, b: int, ticks: int, n_features: int) -> None:
         super().__init__(b)
         self.ticks = ticks
-        self.integ = np.zeros((b, 3))
+        self.err_integral = np.zeros((b, 3))
         self.features = np.zeros((b, n_features))
         self.sums_before = np.zeros((b, N_ACC))
         self.window = np.zeros((b, ticks, 3))
-        self.ff = np.zeros((b, ticks, 3))
+        self.feedforward = np.zeros((b, ticks, 3))
         self._offsets = np.arange(ticks)
 
     def interval_end(self, idx: Rows) -> np.ndarray:
@@ -47,12 +47,12 @@ class IntervalRows(KernelRows):
                 + (self.index * self.demand.shape[1])[:, None])
         np.take(self.demand.reshape(-1, 3), flat.ravel(), axis=0,
                 out=self.window.reshape(-1, 3), mode="clip")  # indices are in range
-        return self.window, self.ff
+        return self.window, self.feedforward
 
     def inputs(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Row ``i`` of the next call; the demand is a view of the episode's table."""
         k0, n = self.tick[i], self.lengths[i]
-        return self.demand[i, k0:k0 + n], self.ff[i, :n], self.cfg[i]
+        return self.demand[i, k0:k0 + n], self.feedforward[i, :n], self.cfg[i]
 
 
 class IntervalTask(Task):
@@ -87,7 +87,7 @@ class IntervalTask(Task):
     # --- subclass hooks -------------------------------------------------------------
     @abstractmethod
     def configure(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
-        """Write ``rows.cfg``, ``rows.ff`` and ``rows.features`` of rows ``idx`` for
+        """Write ``rows.cfg``, ``rows.feedforward`` and ``rows.features`` of rows ``idx`` for
         the next interval, from clipped actions (m, *action shape)."""
 
     @abstractmethod
@@ -99,14 +99,14 @@ class IntervalTask(Task):
         return IntervalRows(b, self.ticks, self._n_features)
 
     def start(self, rows: IntervalRows, idx: np.ndarray) -> None:
-        rows.integ[idx] = 0.0
+        rows.err_integral[idx] = 0.0
         rows.features[idx] = self.reset_features()
 
     def observe(self, rows: IntervalRows, idx: Rows) -> np.ndarray:
         """Observations (m, O) of rows ``idx`` at their current tick."""
         sel = rows.index[idx]
         obs = np.empty((sel.shape[0], *self.observation_space.shape), dtype=np.float32)
-        observe_rows(sel, rows.tick, rows.n_ticks, rows.y, rows.demand, rows.integ,
+        observe_rows(sel, rows.tick, rows.n_ticks, rows.y, rows.demand, rows.err_integral,
                      rows.global_params, rows.features, obs)
         return obs
 
@@ -124,7 +124,7 @@ class IntervalTask(Task):
         reward, info = np.empty(m), np.empty((len(INFO_KEYS), m))
         terminated, truncated = np.empty(m, dtype=bool), np.empty(m, dtype=bool)
         finish_rows(sel, self.ticks, rows.tick, rows.n_ticks, rows.fail_code, rows.failed,
-                    rows.cost_sums, rows.sums_before, rows.y, rows.demand, rows.integ,
+                    rows.cost_sums, rows.sums_before, rows.y, rows.demand, rows.err_integral,
                     self._weights, float(self.solver.control_period), reward, terminated,
                     truncated, info)
         cols = dict(zip(INFO_KEYS, info, strict=True))

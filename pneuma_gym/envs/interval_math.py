@@ -35,7 +35,8 @@ def _clip10(v: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def _observe_row(i, tick, n_ticks, y, demand, integ, global_params, features, out) -> None:
+def _observe_row(i, tick, n_ticks, y, demand, err_integral, global_params, features,
+                 out) -> None:
     """Observation (27 + F,) of row ``i`` at its tick into ``out`` (see observe_rows)."""
     last = n_ticks[i] - 1
     k = min(tick[i], last)
@@ -52,7 +53,7 @@ def _observe_row(i, tick, n_ticks, y, demand, integ, global_params, features, ou
         out[c] = _clip10(e[c] / 0.03)
         out[3 + c] = _clip10(0.5 * (e[c] + e_next) / 0.01)
         out[6 + c] = _clip10((e[c] - e_next) / 0.01)
-        out[9 + c] = _clip10(integ[i, c] / 0.03)
+        out[9 + c] = _clip10(err_integral[i, c] / 0.03)
         out[12 + c] = _clip10(r / 0.05)
         out[15 + c] = _clip10(y[i, b + plant_layout.S_V] / 0.3)
         out[18 + c] = _clip10((y[i, b + plant_layout.S_P_CAP] - p_atm) / span)
@@ -63,27 +64,29 @@ def _observe_row(i, tick, n_ticks, y, demand, integ, global_params, features, ou
 
 
 @njit(cache=True, error_model="numpy")
-def observe_rows(sel, tick, n_ticks, y, demand, integ, global_params, features, obs) -> None:
+def observe_rows(sel, tick, n_ticks, y, demand, err_integral, global_params, features,
+                 obs) -> None:
     """Observations ``obs`` (m, 27 + F) float32 of rows ``sel`` (m,) at their tick.
 
     Per row i: state ``y[i]`` (N_STATE,), leg demands ``demand[i]`` (capacity, 3) m of
-    which ``n_ticks[i]`` are valid, error integrals ``integ[i]`` (3,) m s, global plant
+    which ``n_ticks[i]`` are valid, error integrals ``err_integral[i]`` (3,) m s, global plant
     parameters ``global_params[i]``, action features ``features[i]`` (F,). Leg errors (/30 mm),
     pair average and difference errors (/10 mm), error integrals (/30 mm s), demands
     (/50 mm), velocities (/0.3 m/s), cap and rod pressures ((p - p_atm)/(p_s - p_atm)),
     demand change to the next tick (/30 mm), action features; all clipped to [-10, 10].
     """
     for j in range(sel.shape[0]):
-        _observe_row(sel[j], tick, n_ticks, y, demand, integ, global_params, features, obs[j])
+        _observe_row(sel[j], tick, n_ticks, y, demand, err_integral, global_params, features,
+                     obs[j])
 
 
 @njit(cache=True, error_model="numpy")
 def finish_rows(sel, ticks, tick, n_ticks, fail_code, failed, cost_sums, sums_before, y,
-                demand, integ, weights, dt, reward, terminated, truncated, info) -> None:
+                demand, err_integral, weights, dt, reward, terminated, truncated, info) -> None:
     """Close the interval the kernel just ran in rows ``sel`` (m,).
 
     Updates per row i: ``tick[i]`` to the end of the interval (at most ``ticks`` control
-    ticks of ``dt`` s, up to ``n_ticks[i]``), the error integrals ``integ[i]`` (3,) m s
+    ticks of ``dt`` s, up to ``n_ticks[i]``), the error integrals ``err_integral[i]`` (3,) m s
     (demand at the last tick minus position, times the interval's time), ``failed[i]``
     (kernel ``fail_code[i]`` >= 0). Writes per row j: ``reward[j]`` (-J of the interval, or
     -failure_penalty), ``terminated[j]`` (failed), ``truncated[j]`` (scenario ended) and
@@ -109,7 +112,7 @@ def finish_rows(sel, ticks, tick, n_ticks, fail_code, failed, cost_sums, sums_be
                  + w_chatter * chatter + w_stop * stop)
         for c in range(3):
             x = y[i, c * plant_layout.N_CYL_STATE + plant_layout.S_X]
-            integ[i, c] += (demand[i, k1 - 1, c] - x) * dt_int
+            err_integral[i, c] += (demand[i, k1 - 1, c] - x) * dt_int
         term = fail_code[i] >= 0
         failed[i] = failed[i] or term
         reward[j] = -penalty if term else -total

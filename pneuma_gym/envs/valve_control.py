@@ -120,7 +120,7 @@ class ValveControl(IntervalTask):
 
     def configure(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
         rows.features[idx] = actions
-        rows.ff[idx] = (actions * self._ff_scale)[:, None, :]
+        rows.feedforward[idx] = (actions * self._ff_scale)[:, None, :]
         rows.cfg[idx] = self._cfg
 
 
