@@ -60,7 +60,17 @@ class Task(ABC):
 
     @abstractmethod
     def make_rows(self, b: int) -> KernelRows:
-        """Empty storage for ``b`` episodes of this task."""
+        """Empty storage for ``b`` episodes of this task.
+
+        Parameters
+        ----------
+        b : int
+            Number of rows (1 for a single env, ``num_envs`` for a vector env).
+
+        Returns
+        -------
+        KernelRows
+        """
 
     # --- reset ----------------------------------------------------------------------
     def episode(self, rng: np.random.Generator, options: Mapping[str, Any] | None
@@ -108,11 +118,17 @@ class Task(ABC):
 
     @abstractmethod
     def start(self, rows: KernelRows, idx: np.ndarray) -> None:
-        """Task state of the freshly loaded rows ``idx`` at the start of their episodes."""
+        """Set the task's own state of the freshly loaded rows ``idx`` (m,) to the start
+        of their episodes."""
 
     @abstractmethod
     def observe(self, rows: KernelRows, idx: Rows) -> np.ndarray:
-        """Observations (m, O) float32 of rows ``idx``."""
+        """Observations of rows ``idx``.
+
+        Returns
+        -------
+        ndarray, shape (m, O), float32
+        """
 
     # --- the two halves of a step -----------------------------------------------------
     @abstractmethod
@@ -130,12 +146,25 @@ class Task(ABC):
 
     @abstractmethod
     def finish(self, rows: KernelRows, idx: Rows) -> StepBatch:
-        """Observations, rewards, flags and infos of rows ``idx`` after the kernel ran."""
+        """Close the step of rows ``idx`` after the kernel ran.
+
+        Returns
+        -------
+        StepBatch
+            Observations, rewards, flags and infos of the m rows.
+        """
 
     # --- rendering ------------------------------------------------------------------
     @abstractmethod
     def view(self, rows: KernelRows, i: int) -> tuple[np.ndarray, np.ndarray, str]:
-        """Leg positions (3,) m, leg demands (3,) m and a title to draw row ``i``."""
+        """What to draw of row ``i``.
+
+        Returns
+        -------
+        legs, demand : ndarray, shape (3,)
+            Leg positions and leg demands, m.
+        title : str
+        """
 
 
 def reset_case(options: Mapping[str, Any] | None) -> EpisodeCase | None:
