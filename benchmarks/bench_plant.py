@@ -28,7 +28,7 @@ from _common import best_of, open_loop_commands
 
 from pneuma_gym.params import preset
 from pneuma_gym.plant import Solver, simulate_open_loop
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.dynamics import friction_magnitude, rhs
 from pneuma_gym.plant.pack import pack
 from pneuma_gym.plant.state import initial_state
@@ -50,9 +50,9 @@ def solve_ivp_rtf(duration_s: float) -> float:
     y0, _ = initial_state(packed)
     u_table = open_loop_commands(duration_s)
     cp, gp, mass = packed.cyl, packed.glob, packed.mass
-    dydt, force, acc, lam, work = (np.zeros(L.N_STATE), np.zeros(3), np.zeros(3),
+    dydt, force, acc, lam, work = (np.zeros(plant_layout.N_STATE), np.zeros(3), np.zeros(3),
                                    np.zeros(3), np.zeros((3, 4)))
-    mode = np.full(3, L.MODE_SLIDING_UP, dtype=np.int64)
+    mode = np.full(3, plant_layout.MODE_SLIDING_UP, dtype=np.int64)
     k_stop, c_stop = 1e6, 2e3  # N/m, N s/m
 
     def f(t: float, y: np.ndarray) -> np.ndarray:
@@ -60,14 +60,16 @@ def solve_ivp_rtf(duration_s: float) -> float:
         rhs(y, mode, u_table[k], cp, gp, mass, False, dydt, force, acc, lam, work)
         out = dydt.copy()
         for c in range(3):
-            b = c * L.N_CYL_STATE
-            x, v, hs = y[b + L.S_X], y[b + L.S_V], cp[c, L.C_HALF_STROKE]
+            b = c * plant_layout.N_CYL_STATE
+            x, v = y[b + plant_layout.S_X], y[b + plant_layout.S_V]
+            hs = cp[c, plant_layout.C_HALF_STROKE]
             # rhs applied -F_fric(v) (mode "up"); replace it by -tanh(v/eps) F_fric(v)
-            out[b + L.S_V] += (friction_magnitude(v, cp, c) * (1.0 - np.tanh(v / 1e-3))
-                               / cp[c, L.C_MASS])
+            out[b + plant_layout.S_V] += (friction_magnitude(v, cp, c) * (1.0 - np.tanh(v / 1e-3))
+                               / cp[c, plant_layout.C_MASS])
             pen = x - hs if x > hs else (x + hs if x < -hs else 0.0)
             if pen != 0.0:
-                out[b + L.S_V] += (-k_stop * pen - c_stop * v) / cp[c, L.C_MASS]
+                out[b + plant_layout.S_V] += ((-k_stop * pen - c_stop * v)
+                                              / cp[c, plant_layout.C_MASS])
         return out
 
     t0 = time.perf_counter()

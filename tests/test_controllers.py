@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pneuma_gym import scenarios as S
-from pneuma_gym.controllers import kernel as K
+from pneuma_gym import scenarios
+from pneuma_gym.controllers import kernel as controller_kernel
 from pneuma_gym.controllers.config import (
     CooperativeOptions,
     PIDOptions,
@@ -19,11 +19,14 @@ from pneuma_gym.controllers.config import (
 )
 from pneuma_gym.controllers.cooperative_errors import cooperative_errors
 from pneuma_gym.controllers.gains import GainSet
+from pneuma_gym.controllers.kernel import cooperative_step, pid_step
 from pneuma_gym.controllers.protocol import Controller, PythonPID
 from pneuma_gym.errors import ParameterError
 from pneuma_gym.rollout import simulate
 
 DT = 1e-3
+INTEG = slice(controller_kernel.CS_INTEG, controller_kernel.CS_INTEG + 3)
+INTEG_D = slice(controller_kernel.CS_INTEG_D, controller_kernel.CS_INTEG_D + 3)
 
 
 def _pid(kp: float, ki: float, kd: float, **opts) -> np.ndarray:
@@ -37,7 +40,7 @@ def _coop(gains, layout: str = "shared", **opts) -> np.ndarray:
 
 def _run(step, cfg, r_seq, y_seq, cs=None) -> tuple[np.ndarray, np.ndarray]:
     """Apply ``step`` for each (r, y) row; returns (commands (n, 3), cs)."""
-    cs = np.zeros(K.N_CS) if cs is None else cs
+    cs = np.zeros(controller_kernel.N_CS) if cs is None else cs
     out = np.zeros((len(r_seq), 3))
     u = np.zeros(3)
     for k, (r, y) in enumerate(zip(r_seq, y_seq, strict=True)):
@@ -57,14 +60,14 @@ def test_pid_pure_p_is_clipped_kp_e() -> None:
     cfg = _pid(40.0, 0.0, 0.0)
     r = np.array([0.01, -0.005, 0.03])
     y = np.array([0.0, 0.0, 0.0])
-    u, cs = _run(K.pid_step, cfg, _const(r, 5), _const(y, 5))
+    u, cs = _run(pid_step, cfg, _const(r, 5), _const(y, 5))
     expect = np.clip(40.0 * (r - y), -1.0, 1.0)
     assert expect[2] == 1.0  # 1.2 saturates
     for row in u:
         np.testing.assert_allclose(row, expect, rtol=0, atol=1e-15)
-    np.testing.assert_array_equal(cs[K.CS_INTEG:K.CS_INTEG + 3], 0.0)
+    np.testing.assert_array_equal(cs[INTEG], 0.0)
     # controller_step dispatches to the same code
-    u2, _ = _run(K.controller_step, cfg, _const(r, 5), _const(y, 5))
+    u2, _ = _run(controller_kernel.controller_step, cfg, _const(r, 5), _const(y, 5))
     np.testing.assert_array_equal(u2, u)
 
 
@@ -73,10 +76,10 @@ def test_pid_integral_accumulates_ki_e_dt() -> None:
     cfg = _pid(0.0, ki, 0.0)
     e = np.array([1e-3, -2e-3, 0.5e-3])
     n = 100
-    u, cs = _run(K.pid_step, cfg, _const(e, n), _const(np.zeros(3), n))
+    u, cs = _run(pid_step, cfg, _const(e, n), _const(np.zeros(3), n))
     k = np.arange(1, n + 1)[:, None]
     np.testing.assert_allclose(u, k * ki * e * DT, rtol=1e-12, atol=1e-18)
-    np.testing.assert_allclose(cs[K.CS_INTEG:K.CS_INTEG + 3], n * ki * e * DT, rtol=1e-12)
+    np.testing.assert_allclose(cs[INTEG], n * ki * e * DT, rtol=1e-12)
 
 
 def test_pid_derivative_on_measurement_no_kick_on_demand_step() -> None:
@@ -85,8 +88,8 @@ def test_pid_derivative_on_measurement_no_kick_on_demand_step() -> None:
     r[2:, :] = 0.01  # demand step at tick 2, measurement constant
     y = np.zeros((n, 3))
     kd = 0.01
-    u_meas, _ = _run(K.pid_step, _pid(0.0, 0.0, kd, derivative_on_measurement=True), r, y)
-    u_err, _ = _run(K.pid_step, _pid(0.0, 0.0, kd, derivative_on_measurement=False), r, y)
+    u_meas, _ = _run(pid_step, _pid(0.0, 0.0, kd, derivative_on_measurement=True), r, y)
+    u_err, _ = _run(pid_step, _pid(0.0, 0.0, kd, derivative_on_measurement=False), r, y)
     np.testing.assert_array_equal(u_meas, 0.0)
     a = DT / (0.005 + DT)
     np.testing.assert_allclose(u_err[2], kd * a * 0.01 / DT, rtol=1e-12)   # the kick
@@ -102,12 +105,12 @@ def test_pid_derivative_filter_time_constant(tau: float) -> None:
     y[1:, :] = dy                                # step in the measurement at tick 1
     r = np.zeros((n, 3))
     cfg = _pid(0.0, 0.0, 1.0, deriv_filter_s=tau, derivative_on_measurement=True)
-    cs = np.zeros(K.N_CS)
+    cs = np.zeros(controller_kernel.N_CS)
     u = np.zeros(3)
     d = np.zeros(n)
     for k in range(n):
-        K.pid_step(cfg, cs, r[k], y[k], u)
-        d[k] = cs[K.CS_DFILT]
+        controller_kernel.pid_step(cfg, cs, r[k], y[k], u)
+        d[k] = cs[controller_kernel.CS_DFILT]
     raw = -dy / DT
     a = DT / (tau + DT) if tau > 0 else 1.0
     assert d[0] == 0.0                                    # first tick: no derivative
@@ -129,16 +132,16 @@ def test_pid_anti_windup_stops_integral_growth() -> None:
     n = 1000
     r = _const([0.05, -0.05, 0.05], n)   # Kp e = +-5: saturated throughout
     y = np.zeros((n, 3))
-    _, cs_on = _run(K.pid_step, _pid(100.0, 10.0, 0.0, anti_windup=True), r, y)
-    _, cs_off = _run(K.pid_step, _pid(100.0, 10.0, 0.0, anti_windup=False), r, y)
-    np.testing.assert_array_equal(cs_on[K.CS_INTEG:K.CS_INTEG + 3], 0.0)
-    np.testing.assert_allclose(cs_off[K.CS_INTEG:K.CS_INTEG + 3],
+    _, cs_on = _run(pid_step, _pid(100.0, 10.0, 0.0, anti_windup=True), r, y)
+    _, cs_off = _run(pid_step, _pid(100.0, 10.0, 0.0, anti_windup=False), r, y)
+    np.testing.assert_array_equal(cs_on[INTEG], 0.0)
+    np.testing.assert_allclose(cs_off[INTEG],
                                n * 10.0 * np.array([0.05, -0.05, 0.05]) * DT, rtol=1e-12)
     # recovery after the error reverses: with anti-windup the output follows the error at
     # once, without it the wound-up integral keeps the valve the wrong way
     back = _const([-0.002, 0.002, -0.002], 1)
-    u_on, _ = _run(K.pid_step, _pid(100.0, 10.0, 0.0, anti_windup=True), back, y[:1], cs_on)
-    u_off, _ = _run(K.pid_step, _pid(100.0, 10.0, 0.0, anti_windup=False), back, y[:1],
+    u_on, _ = _run(pid_step, _pid(100.0, 10.0, 0.0, anti_windup=True), back, y[:1], cs_on)
+    u_off, _ = _run(pid_step, _pid(100.0, 10.0, 0.0, anti_windup=False), back, y[:1],
                     cs_off)
     np.testing.assert_allclose(u_on[0], [-0.2, 0.2, -0.2], atol=1e-4)
     np.testing.assert_allclose(u_off[0], [0.3, -0.3, 0.3], atol=1e-4)
@@ -147,19 +150,19 @@ def test_pid_anti_windup_stops_integral_growth() -> None:
 def test_pid_anti_windup_lets_integral_unwind() -> None:
     """Conditional integration: the integral may shrink while saturated (error against
     the saturation direction is never held)."""
-    cs = np.zeros(K.N_CS)
-    cs[K.CS_INTEG:K.CS_INTEG + 3] = 2.0           # wound up
-    cs[K.CS_STARTED] = 1.0
+    cs = np.zeros(controller_kernel.N_CS)
+    cs[INTEG] = 2.0           # wound up
+    cs[controller_kernel.CS_STARTED] = 1.0
     r = _const([-1e-3, -1e-3, -1e-3], 1)           # small negative error, output still > 1
-    u, cs = _run(K.pid_step, _pid(10.0, 50.0, 0.0, anti_windup=True), r, np.zeros((1, 3)), cs)
-    np.testing.assert_allclose(cs[K.CS_INTEG:K.CS_INTEG + 3], 2.0 - 50.0 * 1e-3 * DT)
+    u, cs = _run(pid_step, _pid(10.0, 50.0, 0.0, anti_windup=True), r, np.zeros((1, 3)), cs)
+    np.testing.assert_allclose(cs[INTEG], 2.0 - 50.0 * 1e-3 * DT)
     assert np.all(u[0] == 1.0)
 
 
 def test_pid_per_loop_gains_per_cylinder() -> None:
     gs = GainSet("pid", "per-loop", (10.0, 20.0, 30.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1))
     cfg = pack_controller(gs, PIDOptions(), DT)
-    u, _ = _run(K.pid_step, cfg, _const([0.01, 0.01, 0.01], 1), np.zeros((1, 3)))
+    u, _ = _run(pid_step, cfg, _const([0.01, 0.01, 0.01], 1), np.zeros((1, 3)))
     np.testing.assert_allclose(u[0], np.array([10.0, 20.0, 30.0]) * 0.01 + 1.0 * 0.01 * DT)
 
 
@@ -174,19 +177,19 @@ def test_cooperative_equal_errors_is_ordinary_pi(combination: str) -> None:
     n = 200
     r = _const([0.02, 0.02, 0.02], n)
     y = r - e
-    u, cs = _run(K.cooperative_step, cfg, r, y)
+    u, cs = _run(cooperative_step, cfg, r, y)
     k = np.arange(1, n + 1)
     expect = kp_a * e + ki_a * e * DT * k
     for c in range(3):
         np.testing.assert_allclose(u[:, c], expect, rtol=1e-12)
-    np.testing.assert_allclose(cs[K.CS_INTEG_D:K.CS_INTEG_D + 3], 0.0, atol=1e-15)
+    np.testing.assert_allclose(cs[INTEG_D], 0.0, atol=1e-15)
 
 
 def _opposite(gains, combination: str = "mean") -> np.ndarray:
     d = 2e-3
     r = np.zeros((1, 3))
     y = np.array([[-d, d, 0.0]])  # e1 = +d, e2 = -d, e3 = 0
-    u, _ = _run(K.cooperative_step, _coop(gains, combination=combination), r, y)
+    u, _ = _run(cooperative_step, _coop(gains, combination=combination), r, y)
     return u[0]
 
 
@@ -213,7 +216,7 @@ def test_cooperative_equal_loop_gains_decouple(combination: str) -> None:
     cfg = _coop((40.0, 20.0, 40.0, 20.0), combination=combination)
     rng = np.random.default_rng(7)
     e = rng.uniform(-5e-3, 5e-3, size=(20, 3))
-    u, _ = _run(K.cooperative_step, cfg, np.zeros_like(e), -e)
+    u, _ = _run(cooperative_step, cfg, np.zeros_like(e), -e)
     integ = np.cumsum(e, axis=0) * DT * 20.0
     np.testing.assert_allclose(u, np.clip(40.0 * e + integ, -1, 1), rtol=1e-9, atol=1e-15)
 
@@ -224,7 +227,7 @@ def test_pair_errors_difference_form_fig4() -> None:
     y = np.array([0.004, -0.01, 0.05])
     e = r - y
     for p, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
-        ea, ed = K.pair_errors(cfg, r, y, p)
+        ea, ed = controller_kernel.pair_errors(cfg, r, y, p)
         assert ea == pytest.approx(0.5 * ((r[i] + r[j]) - (y[i] + y[j])), abs=1e-15)
         assert ea == pytest.approx(0.5 * (e[i] + e[j]), abs=1e-15)
         assert ed == pytest.approx((r[i] - r[j]) - (y[i] - y[j]), abs=1e-15)
@@ -232,7 +235,8 @@ def test_pair_errors_difference_form_fig4() -> None:
     # the numpy metrics module agrees
     eps_a, eps_d = cooperative_errors(r, y, form="difference")
     for p in range(3):
-        assert K.pair_errors(cfg, r, y, p) == pytest.approx((eps_a[p], eps_d[p]), abs=1e-15)
+        assert controller_kernel.pair_errors(cfg, r, y, p) == pytest.approx(
+            (eps_a[p], eps_d[p]), abs=1e-15)
 
 
 def test_pair_errors_ratio_form() -> None:
@@ -243,8 +247,8 @@ def test_pair_errors_ratio_form() -> None:
     r = np.array([0.02, 0.02, 0.02])
     y = np.array([0.013, 0.027, 0.021])
     for p in range(3):
-        ea_r, ed_r = K.pair_errors(ratio, r, y, p)
-        ea_d, ed_d = K.pair_errors(diff, r, y, p)
+        ea_r, ed_r = controller_kernel.pair_errors(ratio, r, y, p)
+        ea_d, ed_d = controller_kernel.pair_errors(diff, r, y, p)
         assert ea_r == ea_d
         assert ed_r == pytest.approx(ed_d, rel=1e-12, abs=1e-15)
     # unequal demands: m (e_i / r_i' - e_j / r_j') with shifted demands, m = their mean;
@@ -254,7 +258,7 @@ def test_pair_errors_ratio_form() -> None:
     e = r - y
     _, eps_ratio = cooperative_errors(r, y, form="ratio", offset_m=o)
     for p, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
-        _, ed = K.pair_errors(ratio, r, y, p)
+        _, ed = controller_kernel.pair_errors(ratio, r, y, p)
         m = 0.5 * (r[i] + r[j]) + o
         assert ed == pytest.approx(m * (e[i] / (r[i] + o) - e[j] / (r[j] + o)), rel=1e-10)
         assert ed == pytest.approx(m * eps_ratio[p], rel=1e-10)
@@ -265,7 +269,7 @@ def test_pair_errors_ratio_form() -> None:
 
 
 def test_ratio_form_singular_demand_is_rejected_cleanly() -> None:
-    sc = S.steps((0.0, -0.05), 0.02, space="legs", channels="x1")
+    sc = scenarios.steps((0.0, -0.05), 0.02, space="legs", channels="x1")
     with pytest.raises(ValueError):
         simulate("cooperative", scenario=sc, plant="ideal",
                  options=CooperativeOptions(difference="ratio"))
@@ -278,13 +282,13 @@ def test_per_pair_gains_mean_pair_a_only_moves_cylinders_1_and_2() -> None:
     rng = np.random.default_rng(3)
     r = rng.uniform(-0.02, 0.02, size=(30, 3))
     y = r - rng.uniform(-3e-3, 3e-3, size=(30, 3))
-    u0, _ = _run(K.cooperative_step, _coop(base, "per-loop"), r, y)
-    u1, _ = _run(K.cooperative_step, _coop(changed, "per-loop"), r, y)
+    u0, _ = _run(cooperative_step, _coop(base, "per-loop"), r, y)
+    u1, _ = _run(cooperative_step, _coop(changed, "per-loop"), r, y)
     assert np.all(np.abs(u1[:, 0] - u0[:, 0]) > 1e-6)
     assert np.all(np.abs(u1[:, 1] - u0[:, 1]) > 1e-6)
     np.testing.assert_array_equal(u1[:, 2], u0[:, 2])  # pair A asks nothing of cylinder 3
     # per-loop with equal loops equals shared
-    us, _ = _run(K.cooperative_step, _coop(base[:4]), r, y)
+    us, _ = _run(cooperative_step, _coop(base[:4]), r, y)
     np.testing.assert_array_equal(us, u0)
 
 
@@ -296,8 +300,8 @@ def test_per_pair_gains_pinv_spreads_to_all_cylinders() -> None:
     changed[0] = 80.0
     r = np.zeros((1, 3))
     y = np.array([[-2e-3, -1e-3, 0.0]])
-    u0, _ = _run(K.cooperative_step, _coop(base, "per-loop", combination="pinv"), r, y)
-    u1, _ = _run(K.cooperative_step, _coop(changed, "per-loop", combination="pinv"), r, y)
+    u0, _ = _run(cooperative_step, _coop(base, "per-loop", combination="pinv"), r, y)
+    u1, _ = _run(cooperative_step, _coop(changed, "per-loop", combination="pinv"), r, y)
     assert abs(u1[0, 2] - u0[0, 2]) > 1e-3
 
 
@@ -305,16 +309,17 @@ def test_cooperative_anti_windup_holds_pair_integrators() -> None:
     n = 500
     r = _const([0.05, 0.05, 0.05], n)
     y = np.zeros((n, 3))
-    _, on = _run(K.cooperative_step, _coop((40.0, 20.0, 40.0, 10.0), anti_windup=True), r, y)
-    _, off = _run(K.cooperative_step, _coop((40.0, 20.0, 40.0, 10.0), anti_windup=False), r, y)
-    np.testing.assert_array_equal(on[K.CS_INTEG:K.CS_INTEG + 3], 0.0)
-    np.testing.assert_allclose(off[K.CS_INTEG:K.CS_INTEG + 3], n * 20.0 * 0.05 * DT)
+    _, on = _run(cooperative_step, _coop((40.0, 20.0, 40.0, 10.0), anti_windup=True), r, y)
+    _, off = _run(cooperative_step, _coop((40.0, 20.0, 40.0, 10.0), anti_windup=False), r, y)
+    np.testing.assert_array_equal(on[INTEG], 0.0)
+    np.testing.assert_allclose(off[INTEG], n * 20.0 * 0.05 * DT)
 
 
 def test_controller_step_kind_none_leaves_u() -> None:
-    cfg = np.zeros(K.N_CFG)
+    cfg = np.zeros(controller_kernel.N_CFG)
     u = np.array([0.3, -0.2, 0.1])
-    K.controller_step(cfg, np.zeros(K.N_CS), np.ones(3), np.zeros(3), u)
+    controller_kernel.controller_step(cfg, np.zeros(controller_kernel.N_CS), np.ones(3),
+                                      np.zeros(3), u)
     np.testing.assert_array_equal(u, [0.3, -0.2, 0.1])
 
 
@@ -343,21 +348,23 @@ def test_pack_controller_options_land_in_cfg() -> None:
     cfg = pack_controller(GainSet("pid", "shared", (1.0, 1.0, 1.0)),
                           PIDOptions(deriv_filter_s=0.01, derivative_on_measurement=False,
                                      anti_windup=False), 2e-3)
-    assert cfg.shape == (K.N_CFG,)
-    assert (cfg[K.K_DT], cfg[K.K_DFILT], cfg[K.K_D_ON_MEAS], cfg[K.K_ANTIWINDUP]) == (
+    assert cfg.shape == (controller_kernel.N_CFG,)
+    assert (cfg[controller_kernel.K_DT], cfg[controller_kernel.K_DFILT],
+            cfg[controller_kernel.K_D_ON_MEAS], cfg[controller_kernel.K_ANTIWINDUP]) == (
         2e-3, 0.01, 0.0, 0.0)
     cfg = pack_controller(GainSet("cooperative", "shared", (1.0, 1.0, 1.0, 1.0)),
                           CooperativeOptions(combination="pinv", difference="ratio",
                                              ratio_offset_m=0.07), DT)
-    assert cfg[K.K_KIND] == K.KIND_COOPERATIVE
-    assert (cfg[K.K_COMBINE], cfg[K.K_DIFF_FORM], cfg[K.K_OFFSET]) == (1.0, 1.0, 0.07)
+    assert cfg[controller_kernel.K_KIND] == controller_kernel.KIND_COOPERATIVE
+    assert (cfg[controller_kernel.K_COMBINE], cfg[controller_kernel.K_DIFF_FORM],
+            cfg[controller_kernel.K_OFFSET]) == (1.0, 1.0, 0.07)
 
 
 # ============================================================================ plug-in
 
 
 # up then down: both saturation directions (and so both anti-windup branches) are used
-SHORT = S.steps((0.03, -0.03), 0.3, space="pose", channels="h", name="up-down")
+SHORT = scenarios.steps((0.03, -0.03), 0.3, space="pose", channels="h", name="up-down")
 
 
 def test_python_pid_plugin_matches_compiled_pid() -> None:

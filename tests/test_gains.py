@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from pneuma_gym.controllers import kernel as K
+from pneuma_gym.controllers import kernel as controller_kernel
 from pneuma_gym.controllers.config import pack_controller
 from pneuma_gym.controllers.gains import GainLayout, GainSet, layout_for
 from pneuma_gym.errors import ParameterError
@@ -218,12 +218,13 @@ def test_with_layout_unknown_name_suggests() -> None:
 
 def test_expand_pid_shared_puts_gains_where_the_kernel_reads() -> None:
     cfg = pack_controller(GainSet("pid", "shared", (1.0, 2.0, 3.0)), None, 1e-3)
-    g = cfg[K.K_GAINS:]
+    g = cfg[controller_kernel.K_GAINS:]
     np.testing.assert_array_equal(g[0:3], [1.0, 1.0, 1.0])   # Kp per cylinder
     np.testing.assert_array_equal(g[3:6], [2.0, 2.0, 2.0])   # Ki
     np.testing.assert_array_equal(g[6:9], [3.0, 3.0, 3.0])   # Kd
     np.testing.assert_array_equal(g[9:12], [0.0, 0.0, 0.0])
-    assert cfg[K.K_KIND] == K.KIND_PID and cfg[K.K_DT] == 1e-3
+    assert cfg[controller_kernel.K_KIND] == controller_kernel.KIND_PID
+    assert cfg[controller_kernel.K_DT] == 1e-3
 
 
 def test_expand_pid_per_loop_order() -> None:

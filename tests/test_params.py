@@ -34,7 +34,7 @@ from pneuma_gym.params import (
     to_dict,
 )
 from pneuma_gym.plant import Solver, pack, simulate_open_loop
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 
 #: What the paper-rig preset documents (params.py module docstring), per branch.
 PAPER_RIG_SCATTER = {
@@ -79,16 +79,16 @@ def test_paper_rig_scatter_reaches_the_packed_plant() -> None:
     cp = pack(rig).cyl
     fr, cyl = rig.friction, rig.cylinder
     scale = np.array(PAPER_RIG_SCATTER["friction_scale"])
-    np.testing.assert_allclose(cp[:, L.C_COULOMB], fr.coulomb * scale, rtol=1e-15)
-    np.testing.assert_allclose(cp[:, L.C_STATIC], fr.static * scale, rtol=1e-15)
-    np.testing.assert_allclose(cp[:, L.C_VISCOUS],
+    np.testing.assert_allclose(cp[:, plant_layout.C_COULOMB], fr.coulomb * scale, rtol=1e-15)
+    np.testing.assert_allclose(cp[:, plant_layout.C_STATIC], fr.static * scale, rtol=1e-15)
+    np.testing.assert_allclose(cp[:, plant_layout.C_VISCOUS],
                                fr.viscous * np.array(PAPER_RIG_SCATTER["viscous_scale"]),
                                rtol=1e-15)
-    np.testing.assert_allclose(cp[:, L.C_NULL_OFFSET], PAPER_RIG_SCATTER["null_offset"],
+    np.testing.assert_allclose(cp[:, plant_layout.C_NULL_OFFSET], PAPER_RIG_SCATTER["null_offset"],
                                rtol=0)
     dv = np.array(PAPER_RIG_SCATTER["dead_volume_scale"])
-    np.testing.assert_allclose(cp[:, L.C_V0_CAP], cyl.dead_volume_cap * dv, rtol=1e-15)
-    np.testing.assert_allclose(cp[:, L.C_V0_ROD], cyl.dead_volume_rod * dv, rtol=1e-15)
+    np.testing.assert_allclose(cp[:, plant_layout.C_V0_CAP], cyl.dead_volume_cap * dv, rtol=1e-15)
+    np.testing.assert_allclose(cp[:, plant_layout.C_V0_ROD], cyl.dead_volume_rod * dv, rtol=1e-15)
 
 
 def test_unknown_preset_suggests() -> None:
@@ -287,9 +287,10 @@ def test_overriding_bore_updates_derived_areas() -> None:
                                                      rel=1e-14)
     assert p.cylinder.half_stroke == 0.1
     cp = pack(p).cyl
-    np.testing.assert_allclose(cp[:, L.C_AREA_CAP], p.cylinder.area_cap, rtol=1e-15)
-    np.testing.assert_allclose(cp[:, L.C_AREA_ROD_SIDE], p.cylinder.area_rod_side, rtol=1e-15)
-    np.testing.assert_allclose(cp[:, L.C_HALF_STROKE], 0.1, rtol=1e-15)
+    np.testing.assert_allclose(cp[:, plant_layout.C_AREA_CAP], p.cylinder.area_cap, rtol=1e-15)
+    np.testing.assert_allclose(cp[:, plant_layout.C_AREA_ROD_SIDE], p.cylinder.area_rod_side,
+                               rtol=1e-15)
+    np.testing.assert_allclose(cp[:, plant_layout.C_HALF_STROKE], 0.1, rtol=1e-15)
 
 
 def test_derived_quantities_are_not_stored_fields(tmp_path: Path) -> None:
@@ -363,12 +364,12 @@ def test_position_sensor_faster_than_the_loop_is_read_every_tick() -> None:
     """A sensor at least as fast as the control loop is read every tick (latest sample)."""
     for rate in (1000.0, 2000.0, 1500.0):
         g = pack(preset("ideal").replace(sensors={"position_rate": rate})).glob
-        assert g[L.G_POS_DECIM] == 1.0
+        assert g[plant_layout.G_POS_DECIM] == 1.0
 
 
 def test_position_rate_divisors_pack() -> None:
     for rate, decim in ((1000.0, 1), (500.0, 2), (250.0, 4), (100.0, 10)):
         g = pack(preset("ideal").replace(sensors={"position_rate": rate})).glob
-        assert g[L.G_POS_DECIM] == decim
+        assert g[plant_layout.G_POS_DECIM] == decim
     g = pack(preset("ideal").replace(sensors={"position_rate": 50.0}), control_period=0.02).glob
-    assert g[L.G_POS_DECIM] == 1
+    assert g[plant_layout.G_POS_DECIM] == 1

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from pneuma_gym.params import PlantParams, preset
 from pneuma_gym.plant import PlantTrajectory, Solver, initial_state, pack, simulate_open_loop
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.dynamics import rhs
 
 PLANTS = {
@@ -99,13 +99,14 @@ def _staggered_steps(n: int = 1000) -> np.ndarray:
 def _atol() -> np.ndarray:
     """Absolute tolerances per state component: 1e-10 m, 1e-9 m/s, 1e-3 Pa, spool 1e-10
     (and 1e-7 /s for its rate), 1e-13 kg for the mass-flow diagnostics."""
-    per_leg = {L.S_X: 1e-10, L.S_V: 1e-9, L.S_P_CAP: 1e-3, L.S_P_ROD: 1e-3,
-               L.S_SPOOL: 1e-10, L.S_SPOOL_RATE: 1e-7, L.S_MASS_IN_CAP: 1e-13,
-               L.S_MASS_IN_ROD: 1e-13}
-    atol = np.full(L.N_STATE, 1e-3)  # S_P_LINE, Pa
+    per_leg = {plant_layout.S_X: 1e-10, plant_layout.S_V: 1e-9, plant_layout.S_P_CAP: 1e-3,
+               plant_layout.S_P_ROD: 1e-3, plant_layout.S_SPOOL: 1e-10,
+               plant_layout.S_SPOOL_RATE: 1e-7, plant_layout.S_MASS_IN_CAP: 1e-13,
+               plant_layout.S_MASS_IN_ROD: 1e-13}
+    atol = np.full(plant_layout.N_STATE, 1e-3)  # S_P_LINE, Pa
     for c in range(3):
         for k, v in per_leg.items():
-            atol[c * L.N_CYL_STATE + k] = v
+            atol[c * plant_layout.N_CYL_STATE + k] = v
     return atol
 
 
@@ -118,8 +119,8 @@ def _radau_reference(params: PlantParams, u: np.ndarray) -> np.ndarray:
     this smooth ODE as long as no piston touches a stop."""
     pk = pack(params)
     y, _ = initial_state(pk)
-    mode = np.full(3, L.MODE_SLIDING_UP, dtype=np.int64)
-    dydt = np.zeros(L.N_STATE)
+    mode = np.full(3, plant_layout.MODE_SLIDING_UP, dtype=np.int64)
+    dydt = np.zeros(plant_layout.N_STATE)
     scratch = (np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)))
 
     def f(_t: float, state: np.ndarray, uc: np.ndarray) -> np.ndarray:
@@ -130,7 +131,7 @@ def _radau_reference(params: PlantParams, u: np.ndarray) -> np.ndarray:
     dt = Solver().control_period
     changes = np.flatnonzero(np.any(np.diff(u, axis=0) != 0.0, axis=1)) + 1
     bounds = np.concatenate([[0], changes, [n]])
-    out = np.empty((n, L.N_STATE))
+    out = np.empty((n, plant_layout.N_STATE))
     atol = _atol()
     for a, b in itertools.pairwise(bounds):
         t_eval = np.arange(a, b + 1) * dt
@@ -143,7 +144,7 @@ def _radau_reference(params: PlantParams, u: np.ndarray) -> np.ndarray:
 
 
 def _channel(states: np.ndarray, k: int) -> np.ndarray:
-    return states[:, [c * L.N_CYL_STATE + k for c in range(3)]]
+    return states[:, [c * plant_layout.N_CYL_STATE + k for c in range(3)]]
 
 
 def _reversal_ticks(tr: PlantTrajectory) -> list[np.ndarray]:
@@ -176,14 +177,14 @@ def test_agrees_with_scipy_radau_on_the_same_rhs(name: str) -> None:
             assert np.abs(rev[i][:, None] - rev[j][None, :]).min() > 2
 
     ref = _radau_reference(p, u)
-    assert np.abs(_channel(ref, L.S_X) - tr.x).max() < 1e-6  # m
-    err_p = max(np.abs(_channel(ref, L.S_P_CAP) - tr.p_cap).max(),
-                np.abs(_channel(ref, L.S_P_ROD) - tr.p_rod).max())
+    assert np.abs(_channel(ref, plant_layout.S_X) - tr.x).max() < 1e-6  # m
+    err_p = max(np.abs(_channel(ref, plant_layout.S_P_CAP) - tr.p_cap).max(),
+                np.abs(_channel(ref, plant_layout.S_P_ROD) - tr.p_rod).max())
     assert err_p < 5.0  # Pa
-    assert np.abs(_channel(ref, L.S_V) - tr.v).max() < 1e-4  # m/s
-    assert np.abs(_channel(ref, L.S_SPOOL) - tr.spool).max() < 1e-8
+    assert np.abs(_channel(ref, plant_layout.S_V) - tr.v).max() < 1e-4  # m/s
+    assert np.abs(_channel(ref, plant_layout.S_SPOOL) - tr.spool).max() < 1e-8
     # the remaining difference is truncation error of the fixed step: it shrinks with it
     fine = simulate_open_loop(u, p, solver=Solver().halved(4))
-    err_p_fine = max(np.abs(_channel(ref, L.S_P_CAP) - fine.p_cap).max(),
-                     np.abs(_channel(ref, L.S_P_ROD) - fine.p_rod).max())
+    err_p_fine = max(np.abs(_channel(ref, plant_layout.S_P_CAP) - fine.p_cap).max(),
+                     np.abs(_channel(ref, plant_layout.S_P_ROD) - fine.p_rod).max())
     assert err_p_fine < 0.5 * err_p

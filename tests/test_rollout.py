@@ -9,8 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from pneuma_gym import kinematics
-from pneuma_gym import scenarios as S
+from pneuma_gym import kinematics, scenarios
 from pneuma_gym.controllers.config import CooperativeOptions, PIDOptions
 from pneuma_gym.controllers.gains import GainSet
 from pneuma_gym.controllers.protocol import PythonPID
@@ -20,8 +19,8 @@ from pneuma_gym.params import preset
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.rollout import Rollout, simulate
 
-SHORT = S.get_scenario("paper-heave", duration_s=1.0)
-ROLL = S.get_scenario("roll-pitch", duration_s=1.0)   # differential motion: nonzero sync
+SHORT = scenarios.get_scenario("paper-heave", duration_s=1.0)
+ROLL = scenarios.get_scenario("roll-pitch", duration_s=1.0)   # differential motion: nonzero sync
 
 
 @pytest.fixture(scope="module")
@@ -168,7 +167,7 @@ def _coarse():
 
 
 def test_diverging_rollout_stops_with_finite_flagged_cost() -> None:
-    sc = S.get_scenario("paper-heave", duration_s=2.0)
+    sc = scenarios.get_scenario("paper-heave", duration_s=2.0)
     ro = simulate("pid", scenario=sc, **_coarse())
     w = CostWeights()
     assert ro.cost.failed
@@ -182,13 +181,13 @@ def test_diverging_rollout_stops_with_finite_flagged_cost() -> None:
 
 
 def test_diverging_rollout_raises_on_request() -> None:
-    sc = S.get_scenario("paper-heave", duration_s=2.0)
+    sc = scenarios.get_scenario("paper-heave", duration_s=2.0)
     with pytest.raises(SimulationError, match=r"t = \d"):
         simulate("pid", scenario=sc, raise_on_failure=True, **_coarse())
 
 
 def test_diverging_plugin_rollout_is_flagged_too() -> None:
-    sc = S.get_scenario("paper-heave", duration_s=2.0)
+    sc = scenarios.get_scenario("paper-heave", duration_s=2.0)
     comp = simulate("pid", (40.0, 20.0, 0.3), scenario=sc, **_coarse())
     plug = simulate(PythonPID(40.0, 20.0, 0.3), scenario=sc, **_coarse())
     assert plug.cost.failed and plug.info == comp.info
@@ -200,7 +199,7 @@ def test_diverging_plugin_rollout_is_flagged_too() -> None:
 
 
 def test_record_every_subsamples_the_full_recording() -> None:
-    sc = S.get_scenario("paper-heave", duration_s=1.005)      # 1005 ticks: a partial block
+    sc = scenarios.get_scenario("paper-heave", duration_s=1.005)      # 1005 ticks: a partial block
     full = simulate("cooperative", scenario=sc, plant="paper-rig", seed=4)
     sub = simulate("cooperative", scenario=sc, plant="paper-rig", seed=4, record_every=10)
     assert len(full.t) == 1005 and len(sub.t) == 101
@@ -290,7 +289,7 @@ def test_metrics_keys_and_values(heave) -> None:
 
 
 def test_metrics_settling_inf_only_when_not_settled(heave) -> None:
-    sluggish = simulate("pid", (1.0, 0.1, 1e-4), scenario=S.get_scenario("paper-heave",
+    sluggish = simulate("pid", (1.0, 0.1, 1e-4), scenario=scenarios.get_scenario("paper-heave",
                         duration_s=2.0), plant="paper-rig")
     m = sluggish.metrics()
     assert m["x1"]["n_unsettled"] == 1 and m["x1"]["settling_time_s"] == math.inf

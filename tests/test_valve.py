@@ -14,7 +14,7 @@ import pytest
 
 from pneuma_gym.params import PlantParams, Valve, preset
 from pneuma_gym.plant import InitialState, initial_state, pack, simulate_open_loop
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.dynamics import rhs
 from pneuma_gym.plant.valve import (
     RHO_ANR,
@@ -52,10 +52,11 @@ def _sanville_reference(p_up: float, p_dn: float, area: float, k: float = 1.4,
 
 
 def test_constants_of_air() -> None:
-    assert GP[L.G_PCR] == pytest.approx(0.528282, abs=1e-6)
-    assert GP[L.G_C1] == pytest.approx(0.0404184, rel=1e-6)  # s K^0.5 / m
+    assert GP[plant_layout.G_PCR] == pytest.approx(0.528282, abs=1e-6)
+    assert GP[plant_layout.G_C1] == pytest.approx(0.0404184, rel=1e-6)  # s K^0.5 / m
     # C1 is the subsonic flow function evaluated at the critical ratio
-    assert sanville_phi(GP[L.G_PCR], 1.4, 287.0) == pytest.approx(GP[L.G_C1], rel=1e-14)
+    assert sanville_phi(GP[plant_layout.G_PCR], 1.4, 287.0) == pytest.approx(
+        GP[plant_layout.G_C1], rel=1e-14)
 
 
 @pytest.mark.parametrize("r", [0.05, 0.3, 0.5, 0.528, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99, 0.998])
@@ -69,7 +70,7 @@ def test_sanville_matches_the_corrected_eq13(r: float) -> None:
 def test_choked_subsonic_continuity_at_critical_ratio(k: float) -> None:
     """The choked and subsonic branches meet at P_cr (relative jump < 1e-9)."""
     gp = _glob(k)
-    p_cr = gp[L.G_PCR]
+    p_cr = gp[plant_layout.G_PCR]
     below = sanville_flow(P_UP, P_UP * p_cr * (1.0 - 1e-13), AREA, gp)  # choked branch
     above = sanville_flow(P_UP, P_UP * p_cr * (1.0 + 1e-13), AREA, gp)  # subsonic branch
     assert abs(above - below) / below < 1e-9
@@ -80,7 +81,7 @@ def test_subsonic_curve_peaks_at_critical_ratio(k: float) -> None:
     """The subsonic flow function has its maximum at P_cr: choking is where it would turn
     over (the flow at P_cr is >= the flow at any nearby ratio on either side)."""
     gp = _glob(k)
-    p_cr = gp[L.G_PCR]
+    p_cr = gp[plant_layout.G_PCR]
     peak = sanville_phi(p_cr, k, 287.0)
     for d in (1e-1, 1e-2, 1e-3, 1e-4):
         assert sanville_phi(p_cr - d, k, 287.0) < peak
@@ -117,7 +118,7 @@ def test_continuity_at_laminar_ratio(gp: np.ndarray) -> None:
     """The laminar segment (regularisation for r -> 1) joins the turbulent law without a
     jump. The turbulent slope there is ~1/(2(1 - r)) ~ 500 relative per unit r, so a
     bracket of 2e-13 in r moves the flow by ~1e-10 relative."""
-    rl = gp[L.G_LAMINAR]
+    rl = gp[plant_layout.G_LAMINAR]
     below = signed_flow(P_UP, P_UP * rl * (1.0 - 1e-13), AREA, gp)
     above = signed_flow(P_UP, P_UP * rl * (1.0 + 1e-13), AREA, gp)
     assert abs(above - below) / below < 1e-9
@@ -126,7 +127,7 @@ def test_continuity_at_laminar_ratio(gp: np.ndarray) -> None:
 @pytest.mark.parametrize("gp", [GP, GP_ISO], ids=["sanville", "iso6358"])
 def test_laminar_segment_is_linear_with_finite_slope(gp: np.ndarray) -> None:
     """Above laminar_ratio the flow is linear in (1 - r), so dm/dr stays bounded at r = 1."""
-    rl = gp[L.G_LAMINAR]
+    rl = gp[plant_layout.G_LAMINAR]
     rs = np.linspace(rl + 1e-6, 1.0 - 1e-9, 7)
     flows = np.array([signed_flow(P_UP, P_UP * r, AREA, gp) for r in rs])
     slopes = flows / (1.0 - rs)
@@ -134,12 +135,13 @@ def test_laminar_segment_is_linear_with_finite_slope(gp: np.ndarray) -> None:
 
 
 def test_flow_decreases_monotonically_from_critical_ratio_to_one() -> None:
-    rs = np.linspace(GP[L.G_PCR], 1.0, 4001)
+    rs = np.linspace(GP[plant_layout.G_PCR], 1.0, 4001)
     flows = np.array([sanville_flow(P_UP, P_UP * r, AREA, GP) for r in rs])
     assert np.all(np.diff(flows) < 0.0)
     assert flows[-1] == 0.0
     # and constant (choked) below P_cr
-    choked = [sanville_flow(P_UP, P_UP * r, AREA, GP) for r in np.linspace(0.01, GP[L.G_PCR], 50)]
+    choked = [sanville_flow(P_UP, P_UP * r, AREA, GP)
+              for r in np.linspace(0.01, GP[plant_layout.G_PCR], 50)]
     np.testing.assert_allclose(choked, flows[0], rtol=1e-14)
 
 
@@ -151,7 +153,7 @@ def test_nominal_flow_is_about_100_l_per_min_anr() -> None:
     assert 85.0 <= q_anr <= 115.0
     # through the packed per-cylinder area too
     cp = pack(preset("ideal")).cyl
-    assert signed_flow(7.013e5, 6.013e5, cp[0, L.C_VALVE_AREA], GP) == m
+    assert signed_flow(7.013e5, 6.013e5, cp[0, plant_layout.C_VALVE_AREA], GP) == m
 
 
 # ----------------------------------------------------------------- ISO 6358
@@ -159,7 +161,7 @@ def test_nominal_flow_is_about_100_l_per_min_anr() -> None:
 
 def test_iso6358_default_has_the_sanville_choked_flow() -> None:
     """By default the sonic conductance C is derived so that choked flows agree."""
-    for r in (0.01, 0.1, 0.25, GP_ISO[L.G_ISO_B]):
+    for r in (0.01, 0.1, 0.25, GP_ISO[plant_layout.G_ISO_B]):
         assert signed_flow(P_UP, r * P_UP, AREA, GP_ISO) == pytest.approx(
             signed_flow(P_UP, r * P_UP, AREA, GP), rel=1e-12)
 
@@ -179,12 +181,12 @@ def test_iso6358_explicit_conductance() -> None:
 @pytest.mark.parametrize("b", [0.2, 0.3, 0.45])
 def test_iso6358_continuity_at_b_and_shape(b: float) -> None:
     gp = _glob(flow_model="iso6358", iso_critical_ratio=b)
-    cond = AREA * gp[L.G_ISO_C_PER_AREA]
+    cond = AREA * gp[plant_layout.G_ISO_C_PER_AREA]
     below = iso6358_flow(P_UP, P_UP * b * (1 - 1e-13), cond, gp)
     above = iso6358_flow(P_UP, P_UP * b * (1 + 1e-13), cond, gp)
     assert abs(above - below) / below < 1e-9
     # elliptic subsonic law: phi = sqrt(1 - ((r - b)/(1 - b))^2)
-    r = 0.5 * (b + gp[L.G_LAMINAR])
+    r = 0.5 * (b + gp[plant_layout.G_LAMINAR])
     z = (r - b) / (1 - b)
     assert iso6358_flow(P_UP, P_UP * r, cond, gp) == pytest.approx(below * math.sqrt(1 - z * z),
                                                                    rel=1e-12)
@@ -235,13 +237,13 @@ def _chamber_flows(params: PlantParams, spool: float, p_cap: float, p_rod: float
     pk = pack(params)
     y, _ = initial_state(pk, InitialState(pressures=(p_cap, p_rod)))
     for c in range(3):
-        y[c * L.N_CYL_STATE + L.S_SPOOL] = spool
-    mode = np.full(3, L.MODE_STUCK, dtype=np.int64)
-    dydt = np.zeros(L.N_STATE)
+        y[c * plant_layout.N_CYL_STATE + plant_layout.S_SPOOL] = spool
+    mode = np.full(3, plant_layout.MODE_STUCK, dtype=np.int64)
+    dydt = np.zeros(plant_layout.N_STATE)
     rhs(y, mode, np.full(3, spool), pk.cyl, pk.glob, pk.mass, pk.coupled, dydt, np.zeros(3),
         np.zeros(3), np.zeros(3), np.zeros((3, 4)))
-    idx = np.arange(3) * L.N_CYL_STATE
-    return dydt[idx + L.S_MASS_IN_CAP], dydt[idx + L.S_MASS_IN_ROD]
+    idx = np.arange(3) * plant_layout.N_CYL_STATE
+    return dydt[idx + plant_layout.S_MASS_IN_CAP], dydt[idx + plant_layout.S_MASS_IN_ROD]
 
 
 @pytest.mark.parametrize("u", [0.005, 0.05, 0.3, 1.0])

@@ -23,7 +23,7 @@ import math
 
 from numba import njit
 
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.valve import edge_opening, signed_flow
 
 
@@ -39,20 +39,21 @@ def applied_force(y, c: int, cp) -> float:
 
     Coulomb/static friction and constraint forces are not included.
     """
-    b = c * L.N_CYL_STATE
+    b = c * plant_layout.N_CYL_STATE
     return (
-        y[b + L.S_P_CAP] * cp[c, L.C_AREA_CAP]
-        - y[b + L.S_P_ROD] * cp[c, L.C_AREA_ROD_SIDE]
-        - cp[c, L.C_P_ATM_FORCE]
-        - cp[c, L.C_WEIGHT]
-        - cp[c, L.C_VISCOUS] * y[b + L.S_V]
+        y[b + plant_layout.S_P_CAP] * cp[c, plant_layout.C_AREA_CAP]
+        - y[b + plant_layout.S_P_ROD] * cp[c, plant_layout.C_AREA_ROD_SIDE]
+        - cp[c, plant_layout.C_P_ATM_FORCE]
+        - cp[c, plant_layout.C_WEIGHT]
+        - cp[c, plant_layout.C_VISCOUS] * y[b + plant_layout.S_V]
     )
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def is_held(m: int) -> bool:
     """True for the modes in which a leg does not move (stuck or on a stop)."""
-    return m == L.MODE_STUCK or m == L.MODE_UPPER_STOP or m == L.MODE_LOWER_STOP
+    return (m == plant_layout.MODE_STUCK or m == plant_layout.MODE_UPPER_STOP
+            or m == plant_layout.MODE_LOWER_STOP)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -64,9 +65,9 @@ def any_held(mode) -> bool:
 @njit(cache=True, error_model="numpy", inline="always")
 def friction_magnitude(v: float, cp, c: int) -> float:
     """Coulomb + Stribeck friction magnitude (N): F_c + (F_s - F_c) exp(-(v/v_s)^2)."""
-    z = v / cp[c, L.C_STRIBECK_V]
-    fc = cp[c, L.C_COULOMB]
-    return fc + (cp[c, L.C_STATIC] - fc) * math.exp(-z * z)
+    z = v / cp[c, plant_layout.C_STRIBECK_V]
+    fc = cp[c, plant_layout.C_COULOMB]
+    return fc + (cp[c, plant_layout.C_STATIC] - fc) * math.exp(-z * z)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -76,10 +77,10 @@ def leg_force(y, mode, c: int, cp) -> float:
     right-hand side stays smooth and a velocity reversal is a located event)."""
     f = applied_force(y, c, cp)
     m = mode[c]
-    if m == L.MODE_SLIDING_UP:
-        f -= friction_magnitude(y[c * L.N_CYL_STATE + L.S_V], cp, c)
-    elif m == L.MODE_SLIDING_DOWN:
-        f += friction_magnitude(y[c * L.N_CYL_STATE + L.S_V], cp, c)
+    if m == plant_layout.MODE_SLIDING_UP:
+        f -= friction_magnitude(y[c * plant_layout.N_CYL_STATE + plant_layout.S_V], cp, c)
+    elif m == plant_layout.MODE_SLIDING_DOWN:
+        f += friction_magnitude(y[c * plant_layout.N_CYL_STATE + plant_layout.S_V], cp, c)
     return f
 
 
@@ -139,25 +140,25 @@ def rhs(y, mode, u, cp, gp, mass, coupled: bool, dydt, force, acc, lam, work) ->
     Modes are frozen over a call; ``force``, ``acc``, ``lam`` (3,) and ``work`` (3, 4) are
     scratch arrays.
     """
-    p_atm = gp[L.G_P_ATM]
-    rt = gp[L.G_R] * gp[L.G_T]
-    a_in = gp[L.G_ALPHA_IN]
-    a_out = gp[L.G_ALPHA_OUT]
-    a_vol = gp[L.G_ALPHA_VOL]
-    line = gp[L.G_LINE_VOLUME] > 0.0
-    p_sup = y[L.S_P_LINE] if line else gp[L.G_P_SUPPLY]
+    p_atm = gp[plant_layout.G_P_ATM]
+    rt = gp[plant_layout.G_R] * gp[plant_layout.G_T]
+    a_in = gp[plant_layout.G_ALPHA_IN]
+    a_out = gp[plant_layout.G_ALPHA_OUT]
+    a_vol = gp[plant_layout.G_ALPHA_VOL]
+    line = gp[plant_layout.G_LINE_VOLUME] > 0.0
+    p_sup = y[plant_layout.S_P_LINE] if line else gp[plant_layout.G_P_SUPPLY]
     draw = 0.0
     for c in range(3):
-        b = c * L.N_CYL_STATE
-        x = y[b + L.S_X]
-        v = y[b + L.S_V]
-        pd = y[b + L.S_P_CAP]
-        pu = y[b + L.S_P_ROD]
-        s = y[b + L.S_SPOOL]
-        sd = y[b + L.S_SPOOL_RATE]
-        se = s + cp[c, L.C_NULL_OFFSET]
-        amax = cp[c, L.C_VALVE_AREA]
-        w = cp[c, L.C_UNDERLAP]
+        b = c * plant_layout.N_CYL_STATE
+        x = y[b + plant_layout.S_X]
+        v = y[b + plant_layout.S_V]
+        pd = y[b + plant_layout.S_P_CAP]
+        pu = y[b + plant_layout.S_P_ROD]
+        s = y[b + plant_layout.S_SPOOL]
+        sd = y[b + plant_layout.S_SPOOL_RATE]
+        se = s + cp[c, plant_layout.C_NULL_OFFSET]
+        amax = cp[c, plant_layout.C_VALVE_AREA]
+        w = cp[c, plant_layout.C_UNDERLAP]
         a_pos = amax * edge_opening(se, w)   # P->A (supply->cap) and B->R (rod->exhaust)
         a_neg = amax * edge_opening(-se, w)  # P->B (supply->rod) and A->R (cap->exhaust)
         m_pa = signed_flow(p_sup, pd, a_pos, gp)
@@ -165,30 +166,31 @@ def rhs(y, mode, u, cp, gp, mass, coupled: bool, dydt, force, acc, lam, work) ->
         m_pb = signed_flow(p_sup, pu, a_neg, gp)
         m_br = signed_flow(pu, p_atm, a_pos, gp)
         draw += m_pa + m_pb
-        ad = cp[c, L.C_AREA_CAP]
-        au = cp[c, L.C_AREA_ROD_SIDE]
-        hs = cp[c, L.C_HALF_STROKE]
-        inv_vd = 1.0 / (cp[c, L.C_V0_CAP] + ad * (hs + x))
-        inv_vu = 1.0 / (cp[c, L.C_V0_ROD] + au * (hs - x))
+        ad = cp[c, plant_layout.C_AREA_CAP]
+        au = cp[c, plant_layout.C_AREA_ROD_SIDE]
+        hs = cp[c, plant_layout.C_HALF_STROKE]
+        inv_vd = 1.0 / (cp[c, plant_layout.C_V0_CAP] + ad * (hs + x))
+        inv_vu = 1.0 / (cp[c, plant_layout.C_V0_ROD] + au * (hs - x))
         wd = _weighted(m_pa, a_in, a_out) + _weighted(-m_ar, a_in, a_out)
         wu = _weighted(m_pb, a_in, a_out) + _weighted(-m_br, a_in, a_out)
-        dydt[b + L.S_X] = v
-        dydt[b + L.S_P_CAP] = (rt * wd - a_vol * pd * ad * v) * inv_vd
-        dydt[b + L.S_P_ROD] = (rt * wu + a_vol * pu * au * v) * inv_vu
-        om = cp[c, L.C_SPOOL_OMEGA]
-        dydt[b + L.S_SPOOL] = sd
-        dydt[b + L.S_SPOOL_RATE] = om * om * (u[c] - s) - 2.0 * cp[c, L.C_SPOOL_ZETA] * om * sd
-        dydt[b + L.S_MASS_IN_CAP] = m_pa - m_ar
-        dydt[b + L.S_MASS_IN_ROD] = m_pb - m_br
+        dydt[b + plant_layout.S_X] = v
+        dydt[b + plant_layout.S_P_CAP] = (rt * wd - a_vol * pd * ad * v) * inv_vd
+        dydt[b + plant_layout.S_P_ROD] = (rt * wu + a_vol * pu * au * v) * inv_vu
+        om = cp[c, plant_layout.C_SPOOL_OMEGA]
+        dydt[b + plant_layout.S_SPOOL] = sd
+        dydt[b + plant_layout.S_SPOOL_RATE] = (om * om * (u[c] - s)
+                                               - 2.0 * cp[c, plant_layout.C_SPOOL_ZETA] * om * sd)
+        dydt[b + plant_layout.S_MASS_IN_CAP] = m_pa - m_ar
+        dydt[b + plant_layout.S_MASS_IN_ROD] = m_pb - m_br
         force[c] = leg_force(y, mode, c, cp)
     solve_accelerations(force, mode, mass, coupled, acc, lam, work)
     for c in range(3):
-        dydt[c * L.N_CYL_STATE + L.S_V] = acc[c]
+        dydt[c * plant_layout.N_CYL_STATE + plant_layout.S_V] = acc[c]
     if line:
-        m_feed = signed_flow(gp[L.G_P_SUPPLY], p_sup, gp[L.G_FEED_AREA], gp)
-        dydt[L.S_P_LINE] = rt * (m_feed - draw) / gp[L.G_LINE_VOLUME]
+        m_feed = signed_flow(gp[plant_layout.G_P_SUPPLY], p_sup, gp[plant_layout.G_FEED_AREA], gp)
+        dydt[plant_layout.S_P_LINE] = rt * (m_feed - draw) / gp[plant_layout.G_LINE_VOLUME]
     else:
-        dydt[L.S_P_LINE] = 0.0
+        dydt[plant_layout.S_P_LINE] = 0.0
 
 
 EVENT_NONE = 0
@@ -213,9 +215,9 @@ def constraint_forces(y, mode, cp, mass, coupled: bool, force, acc, lam, work) -
 @njit(cache=True, error_model="numpy", inline="always")
 def _release_excess(m: int, lam: float, fs: float) -> float:
     """How far a held leg's constraint force is beyond what holds it (> 0: released)."""
-    if m == L.MODE_STUCK:
+    if m == plant_layout.MODE_STUCK:
         return abs(lam) - fs
-    if m == L.MODE_UPPER_STOP:
+    if m == plant_layout.MODE_UPPER_STOP:
         return lam  # the stop can only push down
     return -lam  # lower stop: can only push up
 
@@ -231,17 +233,17 @@ def find_event(y0, y1, mode, lam0, lam1, cp):
     leg = -1
     kind = EVENT_NONE
     for c in range(3):
-        b = c * L.N_CYL_STATE
+        b = c * plant_layout.N_CYL_STATE
         m = mode[c]
         th = 2.0
         k = EVENT_NONE
         if not is_held(m):
-            hs = cp[c, L.C_HALF_STROKE]
-            x0 = y0[b + L.S_X]
-            x1 = y1[b + L.S_X]
-            d = 1.0 if m == L.MODE_SLIDING_UP else -1.0
-            v0 = d * y0[b + L.S_V]  # speed along the sliding direction
-            v1 = d * y1[b + L.S_V]
+            hs = cp[c, plant_layout.C_HALF_STROKE]
+            x0 = y0[b + plant_layout.S_X]
+            x1 = y1[b + plant_layout.S_X]
+            d = 1.0 if m == plant_layout.MODE_SLIDING_UP else -1.0
+            v0 = d * y0[b + plant_layout.S_V]  # speed along the sliding direction
+            v1 = d * y1[b + plant_layout.S_V]
             if x1 >= hs and x1 > x0:
                 th, k = (hs - x0) / (x1 - x0), EVENT_UPPER_STOP
             elif x1 <= -hs and x1 < x0:
@@ -251,7 +253,7 @@ def find_event(y0, y1, mode, lam0, lam1, cp):
                 if tv < th:
                     th, k = tv, EVENT_STICK
         else:
-            fs = cp[c, L.C_STATIC]
+            fs = cp[c, plant_layout.C_STATIC]
             e0 = _release_excess(m, lam0[c], fs)
             e1 = _release_excess(m, lam1[c], fs)
             if e1 > 0.0:
@@ -266,22 +268,23 @@ def find_event(y0, y1, mode, lam0, lam1, cp):
 def _event_function(y, f, c: int, kind: int, m: int, lam: float, cp):
     """Value and time derivative of the function whose zero is the event (see
     :func:`refine_event`); ``f`` is the state derivative at ``y``."""
-    b = c * L.N_CYL_STATE
+    b = c * plant_layout.N_CYL_STATE
     if kind == EVENT_STICK:
-        d = 1.0 if m == L.MODE_SLIDING_UP else -1.0
-        return d * y[b + L.S_V], d * f[b + L.S_V]
+        d = 1.0 if m == plant_layout.MODE_SLIDING_UP else -1.0
+        return d * y[b + plant_layout.S_V], d * f[b + plant_layout.S_V]
     if kind == EVENT_UPPER_STOP:
-        return y[b + L.S_X] - cp[c, L.C_HALF_STROKE], y[b + L.S_V]
+        return y[b + plant_layout.S_X] - cp[c, plant_layout.C_HALF_STROKE], y[b + plant_layout.S_V]
     if kind == EVENT_LOWER_STOP:
-        return -cp[c, L.C_HALF_STROKE] - y[b + L.S_X], -y[b + L.S_V]
+        return (-cp[c, plant_layout.C_HALF_STROKE] - y[b + plant_layout.S_X],
+                -y[b + plant_layout.S_V])
     # release of a held leg: lam = -(applied force) without a plate; its rate follows the
     # pressure rates (the plate's coupling terms are neglected in this refinement only)
-    dlam = -(f[b + L.S_P_CAP] * cp[c, L.C_AREA_CAP]
-             - f[b + L.S_P_ROD] * cp[c, L.C_AREA_ROD_SIDE])
-    if m == L.MODE_STUCK:
+    dlam = -(f[b + plant_layout.S_P_CAP] * cp[c, plant_layout.C_AREA_CAP]
+             - f[b + plant_layout.S_P_ROD] * cp[c, plant_layout.C_AREA_ROD_SIDE])
+    if m == plant_layout.MODE_STUCK:
         sg = 1.0 if lam >= 0.0 else -1.0
-        return abs(lam) - cp[c, L.C_STATIC], sg * dlam
-    if m == L.MODE_UPPER_STOP:
+        return abs(lam) - cp[c, plant_layout.C_STATIC], sg * dlam
+    if m == plant_layout.MODE_UPPER_STOP:
         return lam, dlam
     return -lam, -dlam
 
@@ -324,23 +327,23 @@ def settle_held_leg(leg: int, y, mode, cp, mass, coupled: bool, force, acc, lam,
                     work) -> None:
     """Give a leg at rest the mode its forces allow: held by its stop or by static
     friction, or sliding in the direction of the net force (in place)."""
-    b = leg * L.N_CYL_STATE
-    hs = cp[leg, L.C_HALF_STROKE]
-    fs = cp[leg, L.C_STATIC]
-    x = y[b + L.S_X]
+    b = leg * plant_layout.N_CYL_STATE
+    hs = cp[leg, plant_layout.C_HALF_STROKE]
+    fs = cp[leg, plant_layout.C_STATIC]
+    x = y[b + plant_layout.S_X]
     at_upper = x >= hs
     at_lower = x <= -hs
-    mode[leg] = L.MODE_STUCK
+    mode[leg] = plant_layout.MODE_STUCK
     constraint_forces(y, mode, cp, mass, coupled, force, acc, lam, work)
     push = -lam[leg]  # net force the holder must resist, + up
     if at_upper and push >= 0.0:
-        mode[leg] = L.MODE_UPPER_STOP
+        mode[leg] = plant_layout.MODE_UPPER_STOP
     elif at_lower and push <= 0.0:
-        mode[leg] = L.MODE_LOWER_STOP
+        mode[leg] = plant_layout.MODE_LOWER_STOP
     elif push > fs:
-        mode[leg] = L.MODE_SLIDING_UP
+        mode[leg] = plant_layout.MODE_SLIDING_UP
     elif push < -fs:
-        mode[leg] = L.MODE_SLIDING_DOWN
+        mode[leg] = plant_layout.MODE_SLIDING_DOWN
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -351,23 +354,24 @@ def apply_event(y, mode, leg: int, kind: int, cp, mass, coupled: bool, force, ac
     At a stick event the velocity is set to exactly zero; at a stop the piston is put on
     the stop and its impact speed (m/s) raises ``impact[leg]``.
     """
-    b = leg * L.N_CYL_STATE
+    b = leg * plant_layout.N_CYL_STATE
     if kind == EVENT_UPPER_STOP or kind == EVENT_LOWER_STOP:  # noqa: SIM109 (numba-friendly)
-        impact[leg] = max(impact[leg], abs(y[b + L.S_V]))
-        hs = cp[leg, L.C_HALF_STROKE]
-        y[b + L.S_X] = hs if kind == EVENT_UPPER_STOP else -hs
+        impact[leg] = max(impact[leg], abs(y[b + plant_layout.S_V]))
+        hs = cp[leg, plant_layout.C_HALF_STROKE]
+        y[b + plant_layout.S_X] = hs if kind == EVENT_UPPER_STOP else -hs
     if kind == EVENT_RELEASE:
-        if mode[leg] != L.MODE_STUCK:
+        if mode[leg] != plant_layout.MODE_STUCK:
             # a stop gives way (its force would have to pull): static friction takes over,
             # with its own release event later (no re-check of the stop: it just released)
-            mode[leg] = L.MODE_STUCK
+            mode[leg] = plant_layout.MODE_STUCK
             constraint_forces(y, mode, cp, mass, coupled, force, acc, lam, work)
-            if abs(lam[leg]) <= cp[leg, L.C_STATIC]:
+            if abs(lam[leg]) <= cp[leg, plant_layout.C_STATIC]:
                 return
         # static friction gives way: slide in the direction of the net force
-        mode[leg] = L.MODE_SLIDING_UP if lam[leg] < 0.0 else L.MODE_SLIDING_DOWN
+        mode[leg] = (plant_layout.MODE_SLIDING_UP if lam[leg] < 0.0
+                     else plant_layout.MODE_SLIDING_DOWN)
         return
-    y[b + L.S_V] = 0.0
+    y[b + plant_layout.S_V] = 0.0
     settle_held_leg(leg, y, mode, cp, mass, coupled, force, acc, lam, work)
 
 
@@ -382,27 +386,28 @@ def update_modes(y, mode, cp, mass, coupled: bool, force, acc, lam, work, impact
     allow (:func:`settle_held_leg`).
     """
     for c in range(3):
-        b = c * L.N_CYL_STATE
-        hs = cp[c, L.C_HALF_STROKE]
-        x = y[b + L.S_X]
+        b = c * plant_layout.N_CYL_STATE
+        hs = cp[c, plant_layout.C_HALF_STROKE]
+        x = y[b + plant_layout.S_X]
         m = mode[c]
         if not is_held(m):
-            d = 1.0 if m == L.MODE_SLIDING_UP else -1.0
+            d = 1.0 if m == plant_layout.MODE_SLIDING_UP else -1.0
             if x >= hs or x <= -hs:
-                impact[c] = max(impact[c], abs(y[b + L.S_V]))
-                y[b + L.S_X] = hs if x >= hs else -hs
-                y[b + L.S_V] = 0.0
+                impact[c] = max(impact[c], abs(y[b + plant_layout.S_V]))
+                y[b + plant_layout.S_X] = hs if x >= hs else -hs
+                y[b + plant_layout.S_V] = 0.0
                 settle_held_leg(c, y, mode, cp, mass, coupled, force, acc, lam, work)
-            elif d * y[b + L.S_V] < 0.0:
-                y[b + L.S_V] = 0.0
+            elif d * y[b + plant_layout.S_V] < 0.0:
+                y[b + plant_layout.S_V] = 0.0
                 settle_held_leg(c, y, mode, cp, mass, coupled, force, acc, lam, work)
     if not any_held(mode):
         return
     constraint_forces(y, mode, cp, mass, coupled, force, acc, lam, work)
     for c in range(3):
         m = mode[c]
-        if is_held(m) and _release_excess(m, lam[c], cp[c, L.C_STATIC]) > 0.0:
-            if m == L.MODE_STUCK:
-                mode[c] = L.MODE_SLIDING_UP if lam[c] < 0.0 else L.MODE_SLIDING_DOWN
+        if is_held(m) and _release_excess(m, lam[c], cp[c, plant_layout.C_STATIC]) > 0.0:
+            if m == plant_layout.MODE_STUCK:
+                mode[c] = (plant_layout.MODE_SLIDING_UP if lam[c] < 0.0
+                           else plant_layout.MODE_SLIDING_DOWN)
             else:
                 settle_held_leg(c, y, mode, cp, mass, coupled, force, acc, lam, work)

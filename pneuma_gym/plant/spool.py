@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 
 #: Cache layout: 2 slots, each [h, then per cylinder and per stage j (0..3) Phi11, Phi12,
 #: Phi21, Phi22] -- stage j < 3 at time A[method, j + 1] h, j = 3 at the end of the step.
@@ -71,8 +71,8 @@ def coefficients(cache, cp, h: float, stage_times) -> int:
     if cache[off] != h:
         cache[off] = h
         for c in range(3):
-            om = cp[c, L.C_SPOOL_OMEGA]
-            ze = cp[c, L.C_SPOOL_ZETA]
+            om = cp[c, plant_layout.C_SPOOL_OMEGA]
+            ze = cp[c, plant_layout.C_SPOOL_ZETA]
             for j in range(4):
                 frac = stage_times[j + 1] if j < 3 else 1.0
                 p11, p12, p21, p22 = transition(om, ze, frac * h)
@@ -88,12 +88,12 @@ def coefficients(cache, cp, h: float, stage_times) -> int:
 def set_exact(dst, y0, u, cache, off: int, j: int) -> None:
     """Write into ``dst`` the spool states at stage ``j`` from the step start ``y0``."""
     for c in range(3):
-        b = c * L.N_CYL_STATE
-        z0 = y0[b + L.S_SPOOL] - u[c]
-        zd0 = y0[b + L.S_SPOOL_RATE]
+        b = c * plant_layout.N_CYL_STATE
+        z0 = y0[b + plant_layout.S_SPOOL] - u[c]
+        zd0 = y0[b + plant_layout.S_SPOOL_RATE]
         base = off + 1 + (c * 4 + j) * 4
-        dst[b + L.S_SPOOL] = u[c] + cache[base] * z0 + cache[base + 1] * zd0
-        dst[b + L.S_SPOOL_RATE] = cache[base + 2] * z0 + cache[base + 3] * zd0
+        dst[b + plant_layout.S_SPOOL] = u[c] + cache[base] * z0 + cache[base + 1] * zd0
+        dst[b + plant_layout.S_SPOOL_RATE] = cache[base + 2] * z0 + cache[base + 3] * zd0
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -147,14 +147,14 @@ def first_kink(y, u, cp, cache, off: int, h: float) -> float:
     """
     best = h
     for c in range(3):
-        b = c * L.N_CYL_STATE
-        s0 = y[b + L.S_SPOOL]
+        b = c * plant_layout.N_CYL_STATE
+        s0 = y[b + plant_layout.S_SPOOL]
         z0 = s0 - u[c]
-        zd0 = y[b + L.S_SPOOL_RATE]
+        zd0 = y[b + plant_layout.S_SPOOL_RATE]
         base = off + 1 + (c * 4 + 3) * 4
         s1 = u[c] + cache[base] * z0 + cache[base + 1] * zd0
-        null = cp[c, L.C_NULL_OFFSET]
-        w = cp[c, L.C_UNDERLAP]
+        null = cp[c, plant_layout.C_NULL_OFFSET]
+        w = cp[c, plant_layout.C_UNDERLAP]
         for k in range(4):
             if k == 0:
                 level = -w - null
@@ -167,7 +167,8 @@ def first_kink(y, u, cp, cache, off: int, h: float) -> float:
             g0 = s0 - level
             g1 = s1 - level
             if g0 * g1 < 0.0 and abs(g0) > KINK_TOLERANCE:
-                t = _crossing_time(cp[c, L.C_SPOOL_OMEGA], cp[c, L.C_SPOOL_ZETA], z0, zd0,
-                                   u[c], level, h, g0, g1)
+                t = _crossing_time(cp[c, plant_layout.C_SPOOL_OMEGA],
+                                   cp[c, plant_layout.C_SPOOL_ZETA], z0, zd0, u[c], level, h,
+                                   g0, g1)
                 best = min(best, t)
     return best

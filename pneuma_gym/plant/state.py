@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pneuma_gym.errors import ParameterError
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.pack import PackedPlant, centred_equilibrium_pressure
 
 
@@ -39,35 +39,36 @@ def initial_state(packed: PackedPlant, initial: InitialState | None = None
     pos = np.asarray(initial.positions, dtype=float)
     if pos.shape != (3,) or not np.all(np.isfinite(pos)):
         raise ParameterError(f"InitialState.positions must be 3 finite numbers in m, got {pos}")
-    y = np.zeros(L.N_STATE)
-    mode = np.full(3, L.MODE_STUCK, dtype=np.int64)
+    y = np.zeros(plant_layout.N_STATE)
+    mode = np.full(3, plant_layout.MODE_STUCK, dtype=np.int64)
     for c in range(3):
-        hs = cp[c, L.C_HALF_STROKE]
+        hs = cp[c, plant_layout.C_HALF_STROKE]
         if abs(pos[c]) > hs:
             raise ParameterError(
                 f"InitialState.positions[{c}] = {pos[c]} m is outside the stroke [-{hs}, {hs}] m"
             )
-        b = c * L.N_CYL_STATE
-        y[b + L.S_X] = pos[c]
+        b = c * plant_layout.N_CYL_STATE
+        y[b + plant_layout.S_X] = pos[c]
         if pos[c] >= hs:
-            mode[c] = L.MODE_UPPER_STOP
+            mode[c] = plant_layout.MODE_UPPER_STOP
         elif pos[c] <= -hs:
-            mode[c] = L.MODE_LOWER_STOP
-        y[b + L.S_P_CAP], y[b + L.S_P_ROD] = _pressures(packed, c, initial.pressures)
-    y[L.S_P_LINE] = gp[L.G_P_SUPPLY]
+            mode[c] = plant_layout.MODE_LOWER_STOP
+        y[b + plant_layout.S_P_CAP], y[b + plant_layout.S_P_ROD] = _pressures(packed, c,
+                                                                              initial.pressures)
+    y[plant_layout.S_P_LINE] = gp[plant_layout.G_P_SUPPLY]
     return y, mode
 
 
 def _pressures(packed: PackedPlant, c: int, spec: str | Sequence[float]) -> tuple[float, float]:
     cp, gp = packed.cyl, packed.glob
-    p_atm, p_s = gp[L.G_P_ATM], gp[L.G_P_SUPPLY]
+    p_atm, p_s = gp[plant_layout.G_P_ATM], gp[plant_layout.G_P_SUPPLY]
     if isinstance(spec, str):
         if spec == "atmospheric":
             return p_atm, p_atm
         if spec == "balanced":
             p_rod = centred_equilibrium_pressure(packed, c)
-            p_cap = (p_rod * cp[c, L.C_AREA_ROD_SIDE] + cp[c, L.C_P_ATM_FORCE]
-                     + cp[c, L.C_WEIGHT]) / cp[c, L.C_AREA_CAP]
+            p_cap = (p_rod * cp[c, plant_layout.C_AREA_ROD_SIDE] + cp[c, plant_layout.C_P_ATM_FORCE]
+                     + cp[c, plant_layout.C_WEIGHT]) / cp[c, plant_layout.C_AREA_CAP]
             return p_cap, p_rod
         raise ParameterError(
             f"InitialState.pressures = {spec!r}: use 'balanced', 'atmospheric' or "
