@@ -60,11 +60,11 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return kw
 
 
-def make_model(algo: str, venv: Any, seed: int, n_steps: int | None = None) -> Any:
+def make_model(algo: str, venv: Any, seed: int) -> Any:
     import stable_baselines3 as sb3
 
     if algo == "ppo":
-        return sb3.PPO("MlpPolicy", venv, seed=seed, n_steps=n_steps or 256, batch_size=64,
+        return sb3.PPO("MlpPolicy", venv, seed=seed, n_steps=256, batch_size=64,
                        verbose=0, device="cpu")
     if algo == "a2c":
         return sb3.A2C("MlpPolicy", venv, seed=seed, verbose=0, device="cpu")

@@ -1,4 +1,7 @@
-"""``make demo``: a short open-loop simulation of the paper rig, printed and plotted.
+"""A 2 s open-loop demo of the paper rig (``python -m pneuma_gym.demo``), printed and plotted.
+
+(``make demo`` is the paper comparison, ``pneuma-tune compare``; this is the quick look at
+the plant alone.)
 
 Runs 2 s of the ``paper-rig`` preset with valve steps, prints the response at a few
 instants and writes ``runs/demo/open_loop.png`` (positions and chamber pressures).
