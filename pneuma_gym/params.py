@@ -36,6 +36,13 @@ from pneuma_gym.toml_files import read_toml
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
 
+def critical_pressure_ratio(k: float) -> float:
+    """Critical pressure ratio P_cr = (2/(k+1))^(k/(k-1)) of a gas with heat-capacity ratio
+    ``k`` (> 1): below it the valve flow is choked (~0.528 for air, k = 1.4; the paper
+    rounds it to 0.528, the code uses this exact value everywhere)."""
+    return (2.0 / (k + 1.0)) ** (k / (k - 1.0))
+
+
 def _f(default: float, unit: str, lo: float, hi: float, note: str = "") -> Any:
     """A float field with unit, inclusive valid range [lo, hi] and an optional note."""
     return field(default=default, metadata={"unit": unit, "range": (lo, hi), "note": note})
@@ -83,9 +90,9 @@ class Gas(_Checked):
 
     @property
     def critical_ratio(self) -> float:
-        """Critical pressure ratio P_cr = (2/(k+1))^(k/(k-1)) (~0.528 for air)."""
-        k = self.heat_capacity_ratio
-        return (2.0 / (k + 1.0)) ** (k / (k - 1.0))
+        """Critical pressure ratio P_cr = (2/(k+1))^(k/(k-1)) (~0.528 for air), see
+        :func:`critical_pressure_ratio`."""
+        return critical_pressure_ratio(self.heat_capacity_ratio)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
-from pneuma_gym.plant import layout as L
+from pneuma_gym.params import critical_pressure_ratio
+from pneuma_gym.plant import layout as plant_layout
 
 #: Density of air at ISO 8778 reference conditions (20 degC, 100 kPa), kg/m^3.
 RHO_ANR = 1.185
@@ -63,12 +64,12 @@ def psi_coefficients(k: float) -> tuple[float, float, np.ndarray]:
     (the fit and its check take ~1 ms, and every plant of a batch is packed); the
     returned array is read-only.
     """
-    p_cr = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
+    p_cr = critical_pressure_ratio(k)
     centre, half = 0.5 * (p_cr + 1.0), 0.5 * (1.0 - p_cr)
-    n = 4 * (L.PSI_DEGREE + 1)
+    n = 4 * (plant_layout.PSI_DEGREE + 1)
     nodes = np.cos(np.pi * (np.arange(n) + 0.5) / n)
     cheb = np.polynomial.chebyshev.chebfit(nodes, psi_exact(centre + half * nodes, k),
-                                           L.PSI_DEGREE)
+                                           plant_layout.PSI_DEGREE)
     coef = np.polynomial.chebyshev.cheb2poly(cheb)
     r = np.linspace(p_cr, 1.0 - 1e-6, 4001)
     err = np.abs(np.polynomial.polynomial.polyval((r - centre) / half, coef)
@@ -89,8 +90,8 @@ def subsonic_psi(r: float, gp) -> float:
     the closed form, the most expensive operation of the right-hand side, at a relative
     error < 2e-14 (the open-loop benchmark runs ~4 % faster, a closed-loop evaluation ~8 %).
     """
-    s = (r - gp[L.G_PSI_CENTRE]) * gp[L.G_PSI_INV_HALF]
-    c = L.G_PSI
+    s = (r - gp[plant_layout.G_PSI_CENTRE]) * gp[plant_layout.G_PSI_INV_HALF]
+    c = plant_layout.G_PSI
     s2 = s * s
     s4 = s2 * s2
     s8 = s4 * s4
@@ -108,13 +109,13 @@ def sanville_flow(p_up: float, p_dn: float, area: float, gp) -> float:
     ``gp`` holds the precomputed constants (C1, P_cr, 1/sqrt(T), 1/k, ...), see
     :func:`pneuma_gym.plant.pack.pack`.
     """
-    base = area * p_up * gp[L.G_INV_SQRT_T]
-    if p_dn <= gp[L.G_PCR] * p_up:  # choked; no division needed
-        return base * gp[L.G_C1]
+    base = area * p_up * gp[plant_layout.G_INV_SQRT_T]
+    if p_dn <= gp[plant_layout.G_PCR] * p_up:  # choked; no division needed
+        return base * gp[plant_layout.G_C1]
     r = p_dn / p_up
-    if r < gp[L.G_LAMINAR]:
-        return base * gp[L.G_SUBSONIC_COEF] * math.sqrt((1.0 - r) * subsonic_psi(r, gp))
-    return base * gp[L.G_LAMINAR_SLOPE] * (1.0 - r)
+    if r < gp[plant_layout.G_LAMINAR]:
+        return base * gp[plant_layout.G_SUBSONIC_COEF] * math.sqrt((1.0 - r) * subsonic_psi(r, gp))
+    return base * gp[plant_layout.G_LAMINAR_SLOPE] * (1.0 - r)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -126,14 +127,14 @@ def iso6358_flow(p_up: float, p_dn: float, conductance: float, gp) -> float:
     ``laminar_ratio``.
     """
     r = p_dn / p_up
-    base = conductance * RHO_ANR * math.sqrt(T_ANR) * p_up * gp[L.G_INV_SQRT_T]
-    b = gp[L.G_ISO_B]
+    base = conductance * RHO_ANR * math.sqrt(T_ANR) * p_up * gp[plant_layout.G_INV_SQRT_T]
+    b = gp[plant_layout.G_ISO_B]
     if r <= b:
         return base
-    if r < gp[L.G_LAMINAR]:
-        z = (r - b) * gp[L.G_ISO_INV_1MB]
+    if r < gp[plant_layout.G_LAMINAR]:
+        z = (r - b) * gp[plant_layout.G_ISO_INV_1MB]
         return base * math.sqrt(1.0 - z * z)
-    return base * gp[L.G_ISO_LAMINAR_SLOPE] * (1.0 - r)
+    return base * gp[plant_layout.G_ISO_LAMINAR_SLOPE] * (1.0 - r)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -149,9 +150,9 @@ def signed_flow(p_a: float, p_b: float, area: float, gp) -> float:
         up, dn, sign = p_a, p_b, 1.0
     else:
         up, dn, sign = p_b, p_a, -1.0
-    if gp[L.G_FLOW_MODEL] == 0.0:
+    if gp[plant_layout.G_FLOW_MODEL] == 0.0:
         return sign * sanville_flow(up, dn, area, gp)
-    return sign * iso6358_flow(up, dn, area * gp[L.G_ISO_C_PER_AREA], gp)
+    return sign * iso6358_flow(up, dn, area * gp[plant_layout.G_ISO_C_PER_AREA], gp)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
