@@ -12,22 +12,25 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import numba
 import numpy as np
 
-from pneuma_gym import scenarios as S
-from pneuma_gym.controllers.config import Options, check_demand, pack_controller
+from pneuma_gym import scenarios
+from pneuma_gym.controllers.config import Options, pack_controllers
 from pneuma_gym.controllers.gains import GainSet, layout_for
-from pneuma_gym.cost import N_ACC, CostWeights, cost_from_sums
+from pneuma_gym.cost import CostWeights, cost_from_sums
 from pneuma_gym.errors import ParameterError
+from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import Solver
-from pneuma_gym.plant.openloop import platform_seeds, stack_packed
-from pneuma_gym.plant.pack import pack
+from pneuma_gym.plant.pack import PlantBatch, pack, stack_packed
+from pneuma_gym.plant.sensors import platform_seeds
 from pneuma_gym.plant.state import InitialState, initial_state
 from pneuma_gym.randomization import DomainRandomization, randomized_plants
-from pneuma_gym.rollout_kernel import closed_loop_batch
+from pneuma_gym.rollout_kernel import closed_loop_batch, new_loop_state
+from pneuma_gym.run_inputs import sample_demand
 
+ScenarioLike = str | Path | scenarios.Scenario
 PARTS = ("tracking_mm", "sync_mm", "effort", "chatter", "end_stop_fraction")
 
 
@@ -52,7 +55,7 @@ def evaluate(
     controller: str,
     gains: np.ndarray | Sequence[float] | GainSet,
     *,
-    scenario: str | Path | S.Scenario | Sequence[str | Path | S.Scenario] = "paper-heave",
+    scenario: ScenarioLike | Sequence[ScenarioLike] = "paper-heave",
     plant: str | Path | PlantParams = "paper-rig",
     n_plants: int = 0,
     randomization: DomainRandomization | None = None,
@@ -70,64 +73,55 @@ def evaluate(
     ``normalized`` True reads the gains as the [-1, 1] vectors of
     :meth:`GainLayout.to_normalized`. ``n_plants`` = 0 evaluates the nominal plant only;
     K > 0 draws K plants around it from ``seed`` (:mod:`pneuma_gym.randomization`).
+    ``threads`` numba worker threads for the call (default: all cores).
     """
-    gl = layout_for(controller, layout)
+    gain_layout = layout_for(controller, layout)
     if isinstance(gains, GainSet):
-        gl = gains.gain_layout
-        g = np.array([gains.values])
+        gain_layout = gains.gain_layout
+        gain_values = np.array([gains.values])
     else:
-        g = np.atleast_2d(np.asarray(gains, dtype=float))
-        g = gl.from_normalized(g) if normalized else gl.check(g)
+        gain_values = np.atleast_2d(np.asarray(gains, dtype=float))
+        gain_values = (gain_layout.from_normalized(gain_values) if normalized
+                       else gain_layout.check(gain_values))
     solver = solver or Solver()
     weights = weights or CostWeights()
     base = resolve(plant)
     plants = randomized_plants(base, n_plants, seed, randomization)
-    scen_list = (list(scenario) if isinstance(scenario, (list, tuple)) else [scenario])
-    if not scen_list:
+    scenario_list = (list(scenario) if isinstance(scenario, (list, tuple)) else [scenario])
+    if not scenario_list:
         raise ParameterError("evaluate needs at least one scenario")
-    m, k = g.shape[0], len(plants)
+    m, k = gain_values.shape[0], len(plants)
     packed = [pack(p, solver.control_period) for p in plants]
-    cp, gp, mass, coupled = (np.ascontiguousarray(np.tile(a, (m,) + (1,) * (a.ndim - 1)))
-                             for a in stack_packed(packed))
+    plant_batch = PlantBatch(*(np.ascontiguousarray(np.tile(a, (m,) + (1,) * (a.ndim - 1)))
+                               for a in stack_packed(packed)))
     seeds = np.tile(platform_seeds(seed, k), m)
-    cfg = np.stack([pack_controller(GainSet(gl.controller, gl.layout, tuple(row)), options,
-                                    solver.control_period) for row in g])
-    cfg = np.repeat(cfg, k, axis=0)
+    configs = np.repeat(pack_controllers(gain_layout, gain_values, options,
+                                         solver.control_period), k, axis=0)
     total = np.zeros((m, k))
     parts = {p: np.zeros((m, k)) for p in PARTS}
     failed = np.zeros((m, k), dtype=bool)
-    old = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-    try:
-        for sc in scen_list:
-            scen = S.resolve(sc)
-            dem = scen.sample(solver.control_period, radius=base.geometry.radius,
-                              stroke_limit_m=base.cylinder.half_stroke)
-            demand = np.ascontiguousarray(dem.legs)
-            check_demand(options, demand, solver.control_period)
-            y = np.empty((m * k, len(initial_state(packed[0], initial)[0])))
+    with numba_threads(threads):
+        for sc in scenario_list:
+            demand = sample_demand(scenarios.resolve(sc), base, solver, options)
+            legs = demand.legs
+            y = np.empty((m * k, plant_layout.N_STATE))
             mode = np.empty((m * k, 3), dtype=np.int64)
             for j in range(m * k):
                 y[j], mode[j] = initial_state(packed[j % k], initial)
-            acc = np.zeros((m * k, N_ACC))
-            impact = np.zeros((m * k, 3))
-            fail = np.full(m * k, -1, dtype=np.int64)
-            closed_loop_batch(demand, np.zeros_like(demand), cfg, cp, gp, mass, coupled, y,
-                              mode, seeds, solver.physics_dt, solver.substeps,
-                              solver.method_id, solver.max_rate_dt, acc, impact, fail)
+            states = new_loop_state(y, mode)
+            fail_codes = np.full(m * k, -1, dtype=np.int64)
+            closed_loop_batch(legs, np.zeros_like(legs), configs, plant_batch,
+                              solver.stepping, states, seeds, fail_codes)
             for j in range(m * k):
-                c = cost_from_sums(acc[j], dem.duration_s, demand.shape[0], fail[j] >= 0,
-                                   weights)
+                c = cost_from_sums(states.cost_sums[j], demand.duration_s, demand.n_ticks,
+                                   fail_codes[j] >= 0, weights)
                 a, b = divmod(j, k)
-                total[a, b] += c.total / len(scen_list)
+                total[a, b] += c.total / len(scenario_list)
                 for p in PARTS:
-                    parts[p][a, b] += getattr(c, p) / len(scen_list)
+                    parts[p][a, b] += getattr(c, p) / len(scenario_list)
                 failed[a, b] |= c.failed
-    finally:
-        numba.set_num_threads(old)
-    return Evaluation(gains=g, cost=total.mean(axis=1), per_plant=total, parts=parts,
-                      failed=failed, plants=plants)
+    return Evaluation(gains=gain_values, cost=total.mean(axis=1), per_plant=total,
+                      parts=parts, failed=failed, plants=plants)
 
 
 __all__ = ["Evaluation", "evaluate"]

@@ -15,24 +15,29 @@ from typing import Any
 
 import numpy as np
 
-from pneuma_gym import kinematics, metrics
-from pneuma_gym import scenarios as S
-from pneuma_gym.controllers import kernel as K
-from pneuma_gym.controllers.config import Options, check_demand, pack_controller
+from pneuma_gym import kinematics, metrics, scenarios
+from pneuma_gym.controllers.config import Options, pack_controller
 from pneuma_gym.controllers.cooperative_errors import cooperative_errors
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.controllers.protocol import Controller
-from pneuma_gym.cost import N_ACC, CostBreakdown, CostWeights, accumulate, cost_from_sums
+from pneuma_gym.cost import CostBreakdown, CostWeights, accumulate, cost_from_sums
 from pneuma_gym.errors import ParameterError
-from pneuma_gym.params import PlantParams, resolve
-from pneuma_gym.plant import layout as L
+from pneuma_gym.params import PlantParams
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace
-from pneuma_gym.plant.openloop import platform_seeds, raise_failure
-from pneuma_gym.plant.pack import pack
-from pneuma_gym.plant.sensors import measure, record
+from pneuma_gym.plant.pack import PackedPlant
+from pneuma_gym.plant.sensors import measure, platform_seeds, record
 from pneuma_gym.plant.state import InitialState, initial_state
-from pneuma_gym.rollout_kernel import N_REC_CL, R_DEMAND, closed_loop
+from pneuma_gym.plant.status import (
+    NO_FAILURE,
+    decode_failure,
+    encode_failure,
+    failure_time,
+    raise_failure,
+)
+from pneuma_gym.rollout_kernel import N_REC_CL, R_DEMAND, closed_loop, new_loop_state
+from pneuma_gym.run_inputs import prepare_run
 
 GainsLike = GainSet | dict[str, float] | Sequence[float] | str | Path | None
 
@@ -159,16 +164,24 @@ class Rollout:
         return paper_figures(self, folder, compare=compare)
 
 
-def _python_loop(ctrl: Controller, demand: np.ndarray, packed, y, mode, seed, solver,
-                 acc) -> tuple[np.ndarray, np.ndarray, int]:
-    """The slow path for plug-in controllers: the same plant, sensors and cost sums."""
+def _python_loop(ctrl: Controller, demand: np.ndarray, packed: PackedPlant, y: np.ndarray,
+                 mode: np.ndarray, seed: np.uint64, solver: Solver, cost_sums: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
+    """The slow path for plug-in controllers: the same plant, sensors and cost sums.
+
+    Runs ``ctrl`` over ``demand`` (N, 3) m from state ``y`` (N_STATE,) and ``mode`` (3,)
+    (both updated in place), adding to ``cost_sums`` (N_ACC,). Returns the records
+    (n, N_REC_CL) of the ticks run, the impact speeds (3,) m/s and -1 or the failure code.
+    """
     n = demand.shape[0]
-    rec = np.zeros((n, N_REC_CL))
+    records = np.zeros((n, N_REC_CL))
     stages, small, work, spool_cache = make_workspace()
     impact = np.zeros(3)
     meas_x, meas_p = np.zeros(3), np.zeros(3)
     u_prev = np.zeros(3)
     dt = solver.control_period
+    stepping = solver.stepping
+    positions = [c * plant_layout.N_CYL_STATE + plant_layout.S_X for c in range(3)]
     ctrl.reset(dt)
     for k in range(n):
         measure(y, k, seed, packed.glob, meas_x, meas_p)
@@ -179,26 +192,27 @@ def _python_loop(ctrl: Controller, demand: np.ndarray, packed, y, mode, seed, so
                 f"plug-in controller returned {u!r} at t = {k * dt:.3f} s; it must return "
                 "3 finite valve commands")
         u = np.clip(u, -1.0, 1.0)
-        x = y[[c * L.N_CYL_STATE + L.S_X for c in range(3)]]
-        at_stop = bool(np.any((mode == L.MODE_UPPER_STOP) | (mode == L.MODE_LOWER_STOP)))
-        accumulate(acc, demand[k], x, u, u_prev, at_stop, dt)
-        record(rec[k], y, u, meas_x, meas_p)
-        rec[k, R_DEMAND:] = demand[k]
+        x = y[positions]
+        at_stop = bool(np.any((mode == plant_layout.MODE_UPPER_STOP)
+                              | (mode == plant_layout.MODE_LOWER_STOP)))
+        accumulate(cost_sums, demand[k], x, u, u_prev, at_stop, dt)
+        record(records[k], y, u, meas_x, meas_p)
+        records[k, R_DEMAND:] = demand[k]
         status = advance_tick(y, mode, u, packed.cyl, packed.glob, packed.mass,
-                              packed.coupled, solver.physics_dt, solver.substeps,
-                              solver.method_id, solver.max_rate_dt, stages, small, work,
+                              packed.coupled, stepping.physics_dt, stepping.substeps,
+                              stepping.method, stepping.max_rate_dt, stages, small, work,
                               impact, spool_cache)
         u_prev = u
-        if status != L.STATUS_OK:
-            return rec[: k + 1], impact, k * 16 + status
-    return rec, impact, -1
+        if status != plant_layout.STATUS_OK:
+            return records[: k + 1], impact, encode_failure(k, status)
+    return records, impact, NO_FAILURE
 
 
 def simulate(
     controller: str | GainSet | Controller = "cooperative",
     gains: GainsLike = None,
     *,
-    scenario: str | Path | S.Scenario = "paper-heave",
+    scenario: str | Path | scenarios.Scenario = "paper-heave",
     plant: str | Path | PlantParams = "paper-rig",
     seed: int = 0,
     layout: str = "shared",
@@ -234,19 +248,14 @@ def simulate(
     """
     solver = solver or Solver()
     weights = weights or CostWeights()
-    params = resolve(plant)
-    packed = pack(params, solver.control_period)
-    scen = S.resolve(scenario)
-    dem = scen.sample(solver.control_period, radius=params.geometry.radius,
-                      stroke_limit_m=params.cylinder.half_stroke)
-    demand = np.ascontiguousarray(dem.legs)
-    check_demand(options, demand, solver.control_period)
+    run = prepare_run(plant, scenario, solver, options)
+    demand = run.demand.legs
     n = demand.shape[0]
     if not isinstance(record_every, int) or record_every < 1:
         raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
-    y, mode = initial_state(packed, initial)
-    acc = np.zeros(N_ACC)
-    (pseed,) = platform_seeds(seed, 1)
+    y, mode = initial_state(run.packed, initial)
+    state = new_loop_state(y, mode)
+    (noise_seed,) = platform_seeds(seed, 1)
     gain_set: GainSet | None = None
     if isinstance(controller, GainSet) and gains is not None:
         raise ParameterError("give the gains either as the GainSet controller argument or "
@@ -256,37 +265,41 @@ def simulate(
         layout_for(name, layout)  # validates the names
         gain_set = controller if isinstance(controller, GainSet) else resolve_gains(
             name, gains, layout)
-        cfg = pack_controller(gain_set, options, solver.control_period)
-        rec = np.zeros(((n + record_every - 1) // record_every, N_REC_CL))
-        impact = np.zeros(3)
-        fail = closed_loop(demand, np.zeros_like(demand), cfg, packed.cyl, packed.glob,
-                           packed.mass, packed.coupled, y, mode, pseed, solver.physics_dt,
-                           solver.substeps, solver.method_id, solver.max_rate_dt,
-                           record_every, rec, acc, impact, np.zeros(K.N_CS))
-        if fail >= 0:
-            rec = rec[: fail // 16 // record_every + 1]
+        config = pack_controller(gain_set, options, solver.control_period)
+        records = np.zeros(((n + record_every - 1) // record_every, N_REC_CL))
+        fail_code = closed_loop(demand, np.zeros_like(demand), config, run.packed,
+                                solver.stepping, state, noise_seed, record_every, records)
+        impact = state.impact
+        if fail_code >= 0:
+            failed_tick, _ = decode_failure(fail_code)
+            records = records[: failed_tick // record_every + 1]
     elif isinstance(controller, Controller):
         name = type(controller).__name__
-        rec, impact, fail = _python_loop(controller, demand, packed, y, mode, pseed, solver,
-                                         acc)
-        rec = rec[::record_every]
+        records, impact, fail_code = _python_loop(controller, demand, run.packed, y, mode,
+                                                  noise_seed, solver, state.cost_sums)
+        records = records[::record_every]
     else:
         raise ParameterError(
             f"controller must be 'pid', 'cooperative', a GainSet or a plug-in object with "
             f"reset() and __call__(); got {controller!r}")
-    failed = fail >= 0
+    failed = fail_code >= 0
     if failed and raise_on_failure:
-        raise_failure(fail, 0, y, solver)
-    t = np.arange(rec.shape[0]) * record_every * solver.control_period
-    idx = np.arange(rec.shape[0]) * record_every
+        raise_failure(fail_code, 0, y, solver.control_period)
+    t = np.arange(records.shape[0]) * record_every * solver.control_period
+    idx = np.arange(records.shape[0]) * record_every
+
+    def channel(start: int) -> np.ndarray:
+        return records[:, start:start + 3]
+
     return Rollout(
-        t=t, demand=rec[:, R_DEMAND:R_DEMAND + 3], pose_demand=dem.pose[idx],
-        x=rec[:, L.R_X:L.R_X + 3], v=rec[:, L.R_V:L.R_V + 3],
-        x_meas=rec[:, L.R_X_MEAS:L.R_X_MEAS + 3], command=rec[:, L.R_COMMAND:L.R_COMMAND + 3],
-        spool=rec[:, L.R_SPOOL:L.R_SPOOL + 3], p_cap=rec[:, L.R_P_CAP:L.R_P_CAP + 3],
-        p_rod=rec[:, L.R_P_ROD:L.R_P_ROD + 3], p_line=rec[:, L.R_P_LINE],
-        cost=cost_from_sums(acc, dem.duration_s, n, failed, weights),
-        controller=name, gains=gain_set, scenario=scen.name, plant=params, seed=seed,
-        impact_speed=impact, info={"failed_at_s": (fail // 16 + 1) * solver.control_period
-                                   if failed else None},
+        t=t, demand=channel(R_DEMAND), pose_demand=run.demand.pose[idx],
+        x=channel(plant_layout.R_X), v=channel(plant_layout.R_V),
+        x_meas=channel(plant_layout.R_X_MEAS), command=channel(plant_layout.R_COMMAND),
+        spool=channel(plant_layout.R_SPOOL), p_cap=channel(plant_layout.R_P_CAP),
+        p_rod=channel(plant_layout.R_P_ROD), p_line=records[:, plant_layout.R_P_LINE],
+        cost=cost_from_sums(state.cost_sums, run.demand.duration_s, n, failed, weights),
+        controller=name, gains=gain_set, scenario=run.scenario.name, plant=run.params,
+        seed=seed, impact_speed=impact,
+        info={"failed_at_s": failure_time(fail_code, solver.control_period)
+              if failed else None},
     )

@@ -16,9 +16,10 @@ from pneuma_gym.controllers.config import (
     CooperativeOptions,
     PIDOptions,
     pack_controller,
+    pack_controllers,
 )
 from pneuma_gym.controllers.cooperative_errors import cooperative_errors
-from pneuma_gym.controllers.gains import GainSet
+from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.controllers.kernel import cooperative_step, pid_step
 from pneuma_gym.controllers.protocol import Controller, PythonPID
 from pneuma_gym.errors import ParameterError
@@ -358,6 +359,37 @@ def test_pack_controller_options_land_in_cfg() -> None:
     assert cfg[controller_kernel.K_KIND] == controller_kernel.KIND_COOPERATIVE
     assert (cfg[controller_kernel.K_COMBINE], cfg[controller_kernel.K_DIFF_FORM],
             cfg[controller_kernel.K_OFFSET]) == (1.0, 1.0, 0.07)
+
+
+@pytest.mark.parametrize(("controller", "layout", "options"), [
+    ("pid", "shared", None),
+    ("pid", "per-loop", PIDOptions(deriv_filter_s=0.01, derivative_on_measurement=False)),
+    ("cooperative", "shared", None),
+    ("cooperative", "per-loop", CooperativeOptions(combination="pinv", difference="ratio",
+                                                   ratio_offset_m=0.07)),
+])
+def test_pack_controllers_equals_stacked_pack_controller(controller: str, layout: str,
+                                                         options) -> None:
+    gain_layout = layout_for(controller, layout)
+    gains = gain_layout.from_normalized(
+        np.random.default_rng(4).uniform(-1.0, 1.0, (5, gain_layout.size)))
+    batch = pack_controllers(gain_layout, gains, options, 2e-3)
+    rows = np.stack([pack_controller(GainSet(controller, layout, tuple(g)), options, 2e-3)
+                     for g in gains])
+    assert batch.shape == (5, controller_kernel.N_CFG)
+    np.testing.assert_array_equal(batch, rows)
+
+
+def test_pack_controllers_rejects_bad_gains_and_options() -> None:
+    gain_layout = layout_for("pid", "shared")
+    with pytest.raises(ParameterError, match=r"shape \(M >= 1, 3\), got shape \(3,\)"):
+        pack_controllers(gain_layout, np.ones(3), None, DT)
+    with pytest.raises(ParameterError, match=r"got shape \(0, 3\)"):
+        pack_controllers(gain_layout, np.ones((0, 3)), None, DT)
+    with pytest.raises(ParameterError, match="must be finite and >= 0"):
+        pack_controllers(gain_layout, np.array([[1.0, -1.0, 1.0]]), None, DT)
+    with pytest.raises(ParameterError, match="pid controller takes PIDOptions"):
+        pack_controllers(gain_layout, np.ones((2, 3)), CooperativeOptions(), DT)
 
 
 # ============================================================================ plug-in

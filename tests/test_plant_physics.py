@@ -10,14 +10,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pneuma_gym import kinematics
 from pneuma_gym.errors import CommandError, SimulationError
 from pneuma_gym.params import PlantParams, preset
 from pneuma_gym.plant import InitialState, PlantTrajectory, Solver, pack, simulate_open_loop
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.dynamics import rhs
-from pneuma_gym.plant.openloop import platform_seeds
-from pneuma_gym.plant.pack import centred_equilibrium_pressure
-from pneuma_gym.plant.sensors import measure
+from pneuma_gym.plant.pack import (
+    PackedPlant,
+    PlantBatch,
+    centred_equilibrium_pressure,
+    leg_mass_matrix,
+    plant_row,
+    stack_packed,
+)
+from pneuma_gym.plant.sensors import measure, platform_seeds
 from pneuma_gym.plant.state import initial_state
 
 P_S = 7.013e5
@@ -63,10 +70,10 @@ def test_pressures_stay_between_atmosphere_and_supply(plant: str, start: str,
         u = np.full((2000, 3), command)
     tr = simulate_open_loop(u, _held(plant), initial=InitialState(pressures=start))
     assert np.all(tr.x == 0.0)
-    idx = np.arange(3) * L.N_CYL_STATE
+    idx = np.arange(3) * plant_layout.N_CYL_STATE
     final = tr.final_state[0]
-    p = np.concatenate([tr.p_cap.ravel(), tr.p_rod.ravel(), final[idx + L.S_P_CAP],
-                        final[idx + L.S_P_ROD]])
+    p = np.concatenate([tr.p_cap.ravel(), tr.p_rod.ravel(), final[idx + plant_layout.S_P_CAP],
+                        final[idx + plant_layout.S_P_ROD]])
     assert p.min() >= P_ATM * (1.0 - 1e-6)
     assert p.max() <= P_S * (1.0 + 1e-6)
 
@@ -118,14 +125,14 @@ def test_mass_conservation_isothermal(friction: dict, ticks: int) -> None:
                                 friction=friction)
     tr = simulate_open_loop(_mixed_commands(ticks), p)
     rt = p.gas.gas_constant * p.gas.temperature
-    idx = np.arange(3) * L.N_CYL_STATE
+    idx = np.arange(3) * plant_layout.N_CYL_STATE
     final = tr.final_state[0]
     vd0, vu0 = _volumes(p, tr.x[0])
-    vd1, vu1 = _volumes(p, final[idx + L.S_X])
-    dm_cap = (final[idx + L.S_P_CAP] * vd1 - tr.p_cap[0] * vd0) / rt
-    dm_rod = (final[idx + L.S_P_ROD] * vu1 - tr.p_rod[0] * vu0) / rt
-    flow_cap = final[idx + L.S_MASS_IN_CAP]
-    flow_rod = final[idx + L.S_MASS_IN_ROD]
+    vd1, vu1 = _volumes(p, final[idx + plant_layout.S_X])
+    dm_cap = (final[idx + plant_layout.S_P_CAP] * vd1 - tr.p_cap[0] * vd0) / rt
+    dm_rod = (final[idx + plant_layout.S_P_ROD] * vu1 - tr.p_rod[0] * vu0) / rt
+    flow_cap = final[idx + plant_layout.S_MASS_IN_CAP]
+    flow_rod = final[idx + plant_layout.S_MASS_IN_ROD]
     assert np.all(np.abs(flow_cap) > 1e-6) and np.all(np.abs(flow_rod) > 1e-6)  # kg
     assert np.ptp(tr.x[:, 0]) > 0.01
     np.testing.assert_allclose(dm_cap, flow_cap, rtol=1e-6)
@@ -161,8 +168,8 @@ def test_centred_spool_settles_near_0p8_supply(gas: dict, expected: float,
                                  rel=1e-9)
     tr = simulate_open_loop(np.zeros((5000, 3)), p, initial=InitialState(pressures=start),
                             record_every=100)
-    idx = np.arange(3) * L.N_CYL_STATE
-    for chamber in (L.S_P_CAP, L.S_P_ROD):
+    idx = np.arange(3) * plant_layout.N_CYL_STATE
+    for chamber in (plant_layout.S_P_CAP, plant_layout.S_P_ROD):
         final = tr.final_state[0, idx + chamber]
         assert np.all((final > 0.75 * P_S) & (final < 0.92 * P_S))
         np.testing.assert_allclose(final, p_eq, rtol=5e-3)
@@ -188,7 +195,7 @@ def test_stuck_piston_does_not_chatter() -> None:
     tr = simulate_open_loop(np.zeros((2000, 3)), "ideal")
     assert np.all(tr.x == 0.0)
     assert np.all(tr.v == 0.0)
-    assert np.all(tr.final_mode == L.MODE_STUCK)
+    assert np.all(tr.final_mode == plant_layout.MODE_STUCK)
 
 
 def test_piston_sticks_again_after_moving() -> None:
@@ -230,14 +237,14 @@ def test_end_stops_hold_exactly(plant: str, u: float) -> None:
     +-stroke/2, never beyond it (zero penetration), and hit it at a positive speed."""
     tr = simulate_open_loop(np.full((2000, 3), u), plant)
     hs = preset(plant).cylinder.half_stroke
-    idx = np.arange(3) * L.N_CYL_STATE
+    idx = np.arange(3) * plant_layout.N_CYL_STATE
     final = tr.final_state[0]
-    np.testing.assert_array_equal(final[idx + L.S_X], np.full(3, u * hs))
+    np.testing.assert_array_equal(final[idx + plant_layout.S_X], np.full(3, u * hs))
     np.testing.assert_array_equal(tr.x[-1], np.full(3, u * hs))
-    assert np.all(final[idx + L.S_V] == 0.0)
+    assert np.all(final[idx + plant_layout.S_V] == 0.0)
     assert tr.x.max() <= hs and tr.x.min() >= -hs
     assert np.all(tr.impact_speed > 0.0)
-    expected = L.MODE_UPPER_STOP if u > 0 else L.MODE_LOWER_STOP
+    expected = plant_layout.MODE_UPPER_STOP if u > 0 else plant_layout.MODE_LOWER_STOP
     assert np.all(tr.final_mode == expected)
 
 
@@ -336,13 +343,13 @@ def _reconstruct_measurements(tr: PlantTrajectory, b: int, seed: np.uint64, para
     """Sensor readings of platform ``b`` recomputed from its recorded state and the given
     per-platform noise seed (sensors.measure is a pure function of state, tick, seed)."""
     gp = pack(params).glob
-    y = np.zeros(L.N_STATE)
+    y = np.zeros(plant_layout.N_STATE)
     mx, mp = np.zeros(3), np.zeros(3)
     xs, ps = np.zeros((n, 3)), np.zeros((n, 3))
     for k in range(n):
         for c in range(3):
-            y[c * L.N_CYL_STATE + L.S_X] = tr.x[b, k, c]
-            y[c * L.N_CYL_STATE + L.S_P_CAP] = tr.p_cap[b, k, c]
+            y[c * plant_layout.N_CYL_STATE + plant_layout.S_X] = tr.x[b, k, c]
+            y[c * plant_layout.N_CYL_STATE + plant_layout.S_P_CAP] = tr.p_cap[b, k, c]
         measure(y, k, seed, gp, mx, mp)
         xs[k], ps[k] = mx, mp
     return xs, ps
@@ -430,7 +437,7 @@ def test_skipping_the_pressure_channel_leaves_positions_unchanged(position_rate)
     only_x, kept_p = np.zeros(3), np.full(3, -1.0)
     seed = np.uint64(7)
     for tick in range(400):
-        y[np.arange(3) * L.N_CYL_STATE + L.S_X] = rng.uniform(-0.04, 0.04, 3)
+        y[np.arange(3) * plant_layout.N_CYL_STATE + plant_layout.S_X] = rng.uniform(-0.04, 0.04, 3)
         measure(y, tick, seed, pk.glob, both_x, both_p, True)
         measure(y, tick, seed, pk.glob, only_x, kept_p, False)
         np.testing.assert_array_equal(only_x, both_x)
@@ -505,7 +512,7 @@ def test_ideal_supply_stays_exactly_at_supply_pressure() -> None:
     assert p.supply.line_volume == 0.0
     tr = simulate_open_loop(np.ones((500, 3)), p, initial=InitialState(pressures="atmospheric"))
     assert np.all(tr.p_line == P_S)
-    assert tr.final_state[0, L.S_P_LINE] == P_S
+    assert tr.final_state[0, plant_layout.S_P_LINE] == P_S
 
 
 # ----------------------------------------------------------------- plate
@@ -527,9 +534,46 @@ def test_plate_mass_matrix_and_weight_shares() -> None:
     np.testing.assert_allclose(pk.mass, pk.mass.T, rtol=0, atol=1e-15)
     assert np.all(np.linalg.eigvalsh(pk.mass) > 0.0)
     np.testing.assert_allclose(pk.mass @ np.ones(3), (m_p + m / 3.0) * np.ones(3), rtol=1e-12)
-    np.testing.assert_allclose(pk.cyl[:, L.C_WEIGHT], (m_p + m / 3.0) * p.cylinder.gravity,
-                               rtol=1e-15)
+    np.testing.assert_allclose(pk.cyl[:, plant_layout.C_WEIGHT],
+                               (m_p + m / 3.0) * p.cylinder.gravity, rtol=1e-15)
     assert np.ones(3) @ pk.mass @ np.ones(3) == pytest.approx(3 * m_p + m, rel=1e-12)
+
+
+def test_plate_mass_matrix_uses_the_kinematics_small_angle_map() -> None:
+    """The plate term is built from kinematics.A_matrix, bit for bit the explicit Eq. 9
+    matrix it replaced (rows (-2, 1, 1)/(3r), (0, sqrt 3, -sqrt 3)/(3r), (1, 1, 1)/3)."""
+    p = _plate()
+    r = p.geometry.radius
+    a = np.array([[-2.0, 1.0, 1.0], [0.0, np.sqrt(3.0), -np.sqrt(3.0)],
+                  [1.0, 1.0, 1.0]]) / np.array([[3.0 * r], [3.0 * r], [3.0]])
+    np.testing.assert_array_equal(kinematics.A_matrix(r), a)
+    d = np.diag([p.plate.inertia_yy, p.plate.inertia_xx, p.plate.mass])
+    legs = np.diag([p.cylinder.piston_mass + b.payload for b in p.branches])
+    np.testing.assert_array_equal(leg_mass_matrix(p), legs + a.T @ d @ a)
+
+
+def test_stack_packed_and_plant_row() -> None:
+    """A PlantBatch stacks the fields of its plants; plant_row gives plant j back."""
+    packed = [pack(preset("paper-rig")), pack(_plate())]
+    batch = stack_packed(packed)
+    assert isinstance(batch, PlantBatch) and batch.cyl.shape == (2, 3, plant_layout.N_CYL_PARAMS)
+    assert batch.glob.shape == (2, plant_layout.N_GLOBAL_PARAMS)
+    np.testing.assert_array_equal(batch.coupled, [False, True])
+    for j, one in enumerate(packed):
+        row = plant_row(*batch, j)
+        assert isinstance(row, PackedPlant)
+        for got, want in zip(row, one, strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_global_layout_indices_are_distinct_and_fill_the_vector() -> None:
+    """Every G_* slot of the packed global vector is used once and nothing is left over
+    (the unused gravity slot was removed and the later slots moved up)."""
+    slots = sorted(v for k, v in vars(plant_layout).items()
+                   if k.startswith("G_") and k != "G_PSI")
+    series = list(range(plant_layout.G_PSI, plant_layout.G_PSI + plant_layout.PSI_DEGREE + 1))
+    assert sorted(slots + series) == list(range(plant_layout.N_GLOBAL_PARAMS))
+    assert not hasattr(plant_layout, "G_GRAVITY")
 
 
 def _accelerations(params: PlantParams, dp_cap: np.ndarray, mode: np.ndarray) -> np.ndarray:
@@ -537,15 +581,15 @@ def _accelerations(params: PlantParams, dp_cap: np.ndarray, mode: np.ndarray) ->
     raised by ``dp_cap`` (Pa), friction off, in the given modes."""
     pk = pack(params)
     y, _ = initial_state(pk)
-    idx = np.arange(3) * L.N_CYL_STATE
-    y[idx + L.S_P_CAP] += dp_cap
-    dydt = np.zeros(L.N_STATE)
+    idx = np.arange(3) * plant_layout.N_CYL_STATE
+    y[idx + plant_layout.S_P_CAP] += dp_cap
+    dydt = np.zeros(plant_layout.N_STATE)
     rhs(y, mode, np.zeros(3), pk.cyl, pk.glob, pk.mass, pk.coupled, dydt, np.zeros(3),
         np.zeros(3), np.zeros(3), np.zeros((3, 4)))
-    return dydt[idx + L.S_V]
+    return dydt[idx + plant_layout.S_V]
 
 
-SLIDING = np.full(3, L.MODE_SLIDING_UP, dtype=np.int64)
+SLIDING = np.full(3, plant_layout.MODE_SLIDING_UP, dtype=np.int64)
 
 
 def test_plate_heave_equals_a_third_of_the_plate_on_each_leg() -> None:
@@ -573,7 +617,8 @@ def test_plate_couples_the_legs_through_its_inertia() -> None:
     np.testing.assert_allclose(acc, np.linalg.solve(pk.mass, force), rtol=1e-9, atol=1e-12)
     assert acc[0] > 0.0 and acc[1] < 0.0 and acc[2] < 0.0
     assert acc[1] == pytest.approx(acc[2], rel=1e-12)
-    held = np.array([L.MODE_SLIDING_UP, L.MODE_STUCK, L.MODE_STUCK], dtype=np.int64)
+    held = np.array([plant_layout.MODE_SLIDING_UP, plant_layout.MODE_STUCK,
+                     plant_layout.MODE_STUCK], dtype=np.int64)
     acc_held = _accelerations(p, dp, held)
     assert acc_held[1] == 0.0 and acc_held[2] == 0.0
     assert acc_held[0] == pytest.approx(force[0] / pk.mass[0, 0], rel=1e-12)

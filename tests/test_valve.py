@@ -12,14 +12,16 @@ import math
 import numpy as np
 import pytest
 
-from pneuma_gym.params import PlantParams, Valve, preset
+from pneuma_gym.params import Gas, PlantParams, Valve, critical_pressure_ratio, preset
 from pneuma_gym.plant import InitialState, initial_state, pack, simulate_open_loop
 from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.dynamics import rhs
+from pneuma_gym.plant.pack import sanville_constants
 from pneuma_gym.plant.valve import (
     RHO_ANR,
     edge_opening,
     iso6358_flow,
+    psi_coefficients,
     sanville_flow,
     sanville_phi,
     signed_flow,
@@ -37,7 +39,8 @@ def _glob(k: float = 1.4, **valve: object) -> np.ndarray:
 
 def _sanville_reference(p_up: float, p_dn: float, area: float, k: float = 1.4,
                         gas_constant: float = 287.0, temp: float = 293.15) -> float:
-    """The corrected Eq. 13 of DESIGN.md section 4, written out independently."""
+    """The corrected Eq. 13 (module docstring of pneuma_gym.plant.valve), written out
+    independently."""
     r = p_dn / p_up
     p_cr = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
     if r <= p_cr:
@@ -49,6 +52,18 @@ def _sanville_reference(p_up: float, p_dn: float, area: float, k: float = 1.4,
 
 
 # ----------------------------------------------------------------- Sanville law
+
+
+@pytest.mark.parametrize("k", [1.01, 1.3, 1.4, 1.67, 2.0])
+def test_one_critical_ratio_everywhere(k: float) -> None:
+    """Gas.critical_ratio, the packed P_cr, the Sanville constants and the subsonic series'
+    interval all use (2/(k+1))^(k/(k-1)), bit for bit (not the paper's rounded 0.528)."""
+    p_cr = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
+    assert critical_pressure_ratio(k) == p_cr == Gas(heat_capacity_ratio=k).critical_ratio
+    assert _glob(k)[plant_layout.G_PCR] == p_cr
+    assert sanville_constants(k, 287.0)[1] == p_cr
+    centre, inv_half, _ = psi_coefficients(k)
+    assert centre == 0.5 * (p_cr + 1.0) and inv_half == 1.0 / (0.5 * (1.0 - p_cr))
 
 
 def test_constants_of_air() -> None:

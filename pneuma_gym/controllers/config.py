@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneuma_gym.controllers import kernel as K
-from pneuma_gym.controllers.gains import GainSet
+from pneuma_gym.controllers import kernel as controller_kernel
+from pneuma_gym.controllers.gains import GainLayout, GainSet
 from pneuma_gym.errors import ParameterError, unknown_choice
 
 COMBINATIONS = ("mean", "pinv")
@@ -57,29 +57,87 @@ def default_options(controller: str) -> Options:
     return PIDOptions() if controller == "pid" else CooperativeOptions()
 
 
-def pack_controller(gains: GainSet, options: Options | None, control_period: float
+def _options_config(controller: str, options: Options | None, control_period: float
                     ) -> np.ndarray:
-    """(N_CFG,) configuration vector for the compiled controllers."""
-    options = options or default_options(gains.controller)
-    want = PIDOptions if gains.controller == "pid" else CooperativeOptions
+    """(N_CFG,) configuration vector with the options part filled and the gains zero."""
+    options = options or default_options(controller)
+    want = PIDOptions if controller == "pid" else CooperativeOptions
     if not isinstance(options, want):
         raise ParameterError(
-            f"{gains.controller} controller takes {want.__name__}, got {type(options).__name__}"
+            f"{controller} controller takes {want.__name__}, got {type(options).__name__}"
         )
-    cfg = np.zeros(K.N_CFG)
-    cfg[K.K_DT] = control_period
-    cfg[K.K_GAINS:] = gains.gain_layout.expand(gains.values)
+    cfg = np.zeros(controller_kernel.N_CFG)
+    cfg[controller_kernel.K_DT] = control_period
     if isinstance(options, PIDOptions):
-        cfg[K.K_KIND] = K.KIND_PID
-        cfg[K.K_DFILT] = options.deriv_filter_s
-        cfg[K.K_D_ON_MEAS] = float(options.derivative_on_measurement)
-        cfg[K.K_ANTIWINDUP] = float(options.anti_windup)
+        cfg[controller_kernel.K_KIND] = controller_kernel.KIND_PID
+        cfg[controller_kernel.K_DFILT] = options.deriv_filter_s
+        cfg[controller_kernel.K_D_ON_MEAS] = float(options.derivative_on_measurement)
+        cfg[controller_kernel.K_ANTIWINDUP] = float(options.anti_windup)
     else:
-        cfg[K.K_KIND] = K.KIND_COOPERATIVE
-        cfg[K.K_COMBINE] = float(COMBINATIONS.index(options.combination))
-        cfg[K.K_DIFF_FORM] = float(DIFFERENCE_FORMS.index(options.difference))
-        cfg[K.K_OFFSET] = options.ratio_offset_m
-        cfg[K.K_ANTIWINDUP] = float(options.anti_windup)
+        cfg[controller_kernel.K_KIND] = controller_kernel.KIND_COOPERATIVE
+        cfg[controller_kernel.K_COMBINE] = float(COMBINATIONS.index(options.combination))
+        cfg[controller_kernel.K_DIFF_FORM] = float(DIFFERENCE_FORMS.index(options.difference))
+        cfg[controller_kernel.K_OFFSET] = options.ratio_offset_m
+        cfg[controller_kernel.K_ANTIWINDUP] = float(options.anti_windup)
+    return cfg
+
+
+def pack_controller(gains: GainSet, options: Options | None, control_period: float
+                    ) -> np.ndarray:
+    """(N_CFG,) configuration vector for the compiled controllers.
+
+    Parameters
+    ----------
+    gains
+        Physical gains with their controller and layout.
+    options
+        :class:`PIDOptions` or :class:`CooperativeOptions` matching the controller (None:
+        the defaults).
+    control_period
+        Control period, s.
+
+    Raises
+    ------
+    ParameterError
+        Options of the other controller.
+    """
+    cfg = _options_config(gains.controller, options, control_period)
+    cfg[controller_kernel.K_GAINS:] = gains.gain_layout.expand(gains.values)
+    return cfg
+
+
+def pack_controllers(gain_layout: GainLayout, gains: np.ndarray, options: Options | None,
+                     control_period: float) -> np.ndarray:
+    """Configuration vectors of M gain vectors at once; row j equals
+    :func:`pack_controller` of ``GainSet(controller, layout, gains[j])`` bit for bit.
+
+    Parameters
+    ----------
+    gain_layout
+        Controller and gain layout of the gains.
+    gains
+        (M, G) physical gains, M >= 1, G = ``gain_layout.size``.
+    options, control_period
+        As for :func:`pack_controller` (s).
+
+    Returns
+    -------
+    np.ndarray
+        (M, N_CFG) configurations.
+
+    Raises
+    ------
+    ParameterError
+        Gains of the wrong shape, negative or not finite; options of the other controller.
+    """
+    values = gain_layout.check(gains)
+    if values.ndim != 2 or values.shape[0] == 0:
+        raise ParameterError(f"pack_controllers needs gains of shape (M >= 1, "
+                             f"{gain_layout.size}), got shape {values.shape}")
+    template = _options_config(gain_layout.controller, options, control_period)
+    cfg = np.empty((values.shape[0], controller_kernel.N_CFG))
+    cfg[:] = template
+    cfg[:, controller_kernel.K_GAINS:] = gain_layout.expand(values)
     return cfg
 
 

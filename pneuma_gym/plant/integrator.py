@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from pneuma_gym.errors import ParameterError, unknown_choice
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant import spool
 from pneuma_gym.plant.dynamics import (
     EVENT_NONE,
@@ -34,6 +36,17 @@ from pneuma_gym.plant.dynamics import (
 )
 
 METHODS = {"rk4": 0, "heun": 1, "rk3": 2}
+
+
+class Stepping(NamedTuple):
+    """How the compiled loops step a control tick (:attr:`Solver.stepping`): physics step
+    ``physics_dt`` (s), ``substeps`` physics steps per tick, ``method`` (a METHODS id)
+    and ``max_rate_dt`` (the split bound, see :class:`Solver`)."""
+
+    physics_dt: float
+    substeps: int
+    method: int
+    max_rate_dt: float
 
 
 @dataclass(frozen=True)
@@ -86,7 +99,14 @@ class Solver:
 
     @property
     def method_id(self) -> int:
+        """The kernels' id of :attr:`method` (a value of METHODS)."""
         return METHODS[self.method]
+
+    @cached_property
+    def stepping(self) -> Stepping:
+        """This solver as the compiled loops take it (built once per solver)."""
+        return Stepping(float(self.physics_dt), int(self.substeps), int(self.method_id),
+                        float(self.max_rate_dt))
 
     def halved(self, factor: int = 2) -> Solver:
         """The same solver with every step length divided by ``factor``: the physics step
@@ -99,7 +119,8 @@ class Solver:
 def make_workspace():
     """Scratch for :func:`advance_tick`: stages (7, N_STATE), small (7, 3), work (3, 4) and
     the spool transition cache; callable from Python and from compiled code."""
-    return np.zeros((7, L.N_STATE)), np.zeros((7, 3)), np.zeros((3, 4)), spool.make_cache()
+    return (np.zeros((7, plant_layout.N_STATE)), np.zeros((7, 3)), np.zeros((3, 4)),
+            spool.make_cache())
 
 
 #: Explicit Runge-Kutta schemes whose stage s uses only stage s - 1 (so one loop with a
@@ -168,7 +189,7 @@ def _stribeck_rate(y, mode, c: int, cp, speed: float, v: float, vs: float) -> fl
     down, those below; the slope peaks at v_s / sqrt(2). The direction comes from the
     current acceleration (without the plate's coupling, which only scales it).
     """
-    df = cp[c, L.C_STATIC] - cp[c, L.C_COULOMB]
+    df = cp[c, plant_layout.C_STATIC] - cp[c, plant_layout.C_COULOMB]
     peak = 0.5 * math.sqrt(2.0) * vs
     speeding_up = leg_force(y, mode, c, cp) * v >= 0.0
     if speeding_up == (speed < peak):  # the peak lies ahead
@@ -176,7 +197,7 @@ def _stribeck_rate(y, mode, c: int, cp, speed: float, v: float, vs: float) -> fl
     else:
         z = speed / vs
         slope = df * 2.0 * z / vs * math.exp(-z * z)
-    return slope - cp[c, L.C_VISCOUS]
+    return slope - cp[c, plant_layout.C_VISCOUS]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -193,24 +214,26 @@ def split_count(y, mode, cp, gp, dt: float, rate_dt: float) -> int:
     rate * part <= ``rate_dt``. A function of the state only: runs stay deterministic.
     """
     rate = 0.0
-    a_vol = gp[L.G_ALPHA_VOL]
+    a_vol = gp[plant_layout.G_ALPHA_VOL]
     for c in range(3):
         if is_held(mode[c]):
             continue  # a held leg has no mechanical dynamics
-        b = c * L.N_CYL_STATE
-        inv_m = 1.0 / cp[c, L.C_MASS]
-        vs = cp[c, L.C_STRIBECK_V]
-        v = y[b + L.S_V]
+        b = c * plant_layout.N_CYL_STATE
+        inv_m = 1.0 / cp[c, plant_layout.C_MASS]
+        vs = cp[c, plant_layout.C_STRIBECK_V]
+        v = y[b + plant_layout.S_V]
         speed = abs(v)
         if speed < 3.0 * vs:
             rate = max(rate, STRIBECK_WEIGHT * _stribeck_rate(y, mode, c, cp, speed, v, vs)
                        * inv_m)
-        x = y[b + L.S_X]
-        hs = cp[c, L.C_HALF_STROKE]
-        ad = cp[c, L.C_AREA_CAP]
-        au = cp[c, L.C_AREA_ROD_SIDE]
-        k = a_vol * (y[b + L.S_P_CAP] * ad * ad / (cp[c, L.C_V0_CAP] + ad * (hs + x))
-                     + y[b + L.S_P_ROD] * au * au / (cp[c, L.C_V0_ROD] + au * (hs - x)))
+        x = y[b + plant_layout.S_X]
+        hs = cp[c, plant_layout.C_HALF_STROKE]
+        ad = cp[c, plant_layout.C_AREA_CAP]
+        au = cp[c, plant_layout.C_AREA_ROD_SIDE]
+        k = a_vol * (y[b + plant_layout.S_P_CAP] * ad * ad
+                     / (cp[c, plant_layout.C_V0_CAP] + ad * (hs + x))
+                     + y[b + plant_layout.S_P_ROD] * au * au
+                     / (cp[c, plant_layout.C_V0_ROD] + au * (hs - x)))
         rate = max(rate, math.sqrt(k * inv_m))
     parts = rate * dt / rate_dt
     if not parts < MAX_SPLIT:  # also NaN (a non-finite state is caught after the tick)
@@ -295,20 +318,20 @@ def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int
 @njit(cache=True, error_model="numpy", inline="always")
 def check_state(y, cp, gp) -> int:
     """Status code (layout.STATUS_*) of a state: finite, pressures and positions in bounds."""
-    p_max = 10.0 * gp[L.G_P_SUPPLY]
+    p_max = 10.0 * gp[plant_layout.G_P_SUPPLY]
     for i in range(y.shape[0]):
         if not math.isfinite(y[i]):
-            return L.STATUS_NONFINITE
+            return plant_layout.STATUS_NONFINITE
     for c in range(3):
-        b = c * L.N_CYL_STATE
-        for k in (L.S_P_CAP, L.S_P_ROD):
+        b = c * plant_layout.N_CYL_STATE
+        for k in (plant_layout.S_P_CAP, plant_layout.S_P_ROD):
             if not 0.0 < y[b + k] < p_max:
-                return L.STATUS_PRESSURE
-        if abs(y[b + L.S_X]) > cp[c, L.C_HALF_STROKE] * (1.0 + 1e-9):
-            return L.STATUS_POSITION
-    if gp[L.G_LINE_VOLUME] > 0.0 and not 0.0 < y[L.S_P_LINE] < p_max:
-        return L.STATUS_PRESSURE
-    return L.STATUS_OK
+                return plant_layout.STATUS_PRESSURE
+        if abs(y[b + plant_layout.S_X]) > cp[c, plant_layout.C_HALF_STROKE] * (1.0 + 1e-9):
+            return plant_layout.STATUS_POSITION
+    if gp[plant_layout.G_LINE_VOLUME] > 0.0 and not 0.0 < y[plant_layout.S_P_LINE] < p_max:
+        return plant_layout.STATUS_PRESSURE
+    return plant_layout.STATUS_OK
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)

@@ -37,26 +37,25 @@ G_P_ATM = 6
 G_P_SUPPLY = 7          # source / regulator set pressure, Pa abs
 G_LINE_VOLUME = 8       # m^3; 0 = ideal supply
 G_FEED_AREA = 9         # m^2
-G_GRAVITY = 10          # m/s^2 (weights are in C_WEIGHT; kept for reference)
-G_FLOW_MODEL = 11       # 0 = Sanville, 1 = ISO 6358
-G_LAMINAR = 12
-G_ISO_C_PER_AREA = 13   # sonic conductance per m^2 of effective area, m/(s Pa)
-G_ISO_B = 14
-G_C1 = 15
-G_PCR = 16
-G_POS_NOISE = 17        # m
-G_POS_RES = 18          # m
-G_POS_DECIM = 19        # control ticks between position samples
-G_P_NOISE = 20          # Pa
-G_P_RES = 21            # Pa
-G_INV_SQRT_T = 22       # 1/sqrt(T), K^-1/2
-G_SUBSONIC_COEF = 23    # sqrt(2k/(R(k-1)))
-G_LAMINAR_SLOPE = 24    # Sanville flow function at laminar_ratio / (1 - laminar_ratio)
-G_ISO_LAMINAR_SLOPE = 25  # ISO 6358 phi at laminar_ratio / (1 - laminar_ratio)
-G_ISO_INV_1MB = 26      # 1/(1 - b)
-G_PSI_CENTRE = 27       # (P_cr + 1)/2: centre of the subsonic polynomial's interval
-G_PSI_INV_HALF = 28     # 2/(1 - P_cr)
-G_PSI = 29              # PSI_DEGREE + 1 power-series coefficients, see valve.subsonic_psi
+G_FLOW_MODEL = 10       # 0 = Sanville, 1 = ISO 6358
+G_LAMINAR = 11
+G_ISO_C_PER_AREA = 12   # sonic conductance per m^2 of effective area, m/(s Pa)
+G_ISO_B = 13
+G_C1 = 14
+G_PCR = 15
+G_POS_NOISE = 16        # m
+G_POS_RES = 17          # m
+G_POS_DECIM = 18        # control ticks between position samples
+G_P_NOISE = 19          # Pa
+G_P_RES = 20            # Pa
+G_INV_SQRT_T = 21       # 1/sqrt(T), K^-1/2
+G_SUBSONIC_COEF = 22    # sqrt(2k/(R(k-1)))
+G_LAMINAR_SLOPE = 23    # Sanville flow function at laminar_ratio / (1 - laminar_ratio)
+G_ISO_LAMINAR_SLOPE = 24  # ISO 6358 phi at laminar_ratio / (1 - laminar_ratio)
+G_ISO_INV_1MB = 25      # 1/(1 - b)
+G_PSI_CENTRE = 26       # (P_cr + 1)/2: centre of the subsonic polynomial's interval
+G_PSI_INV_HALF = 27     # 2/(1 - P_cr)
+G_PSI = 28              # PSI_DEGREE + 1 power-series coefficients, see valve.subsonic_psi
 PSI_DEGREE = 16
 N_GLOBAL_PARAMS = G_PSI + PSI_DEGREE + 1
 

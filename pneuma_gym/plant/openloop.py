@@ -16,63 +16,69 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from numba import njit, prange
 
-from pneuma_gym.errors import CommandError, ParameterError, SimulationError
+from pneuma_gym.errors import CommandError, ParameterError
+from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
-from pneuma_gym.plant import layout as L
-from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace
-from pneuma_gym.plant.pack import PackedPlant, pack
-from pneuma_gym.plant.sensors import measure, record
+from pneuma_gym.plant import layout as plant_layout
+from pneuma_gym.plant.integrator import Solver, Stepping, advance_tick, make_workspace
+from pneuma_gym.plant.pack import PackedPlant, pack, plant_row, stack_packed
+from pneuma_gym.plant.sensors import measure, platform_seeds, record
 from pneuma_gym.plant.state import InitialState, initial_state
-
-_STATUS_TEXT = {
-    L.STATUS_NONFINITE: "a state became NaN or infinite",
-    L.STATUS_PRESSURE: "a pressure left (0, 10 p_supply)",
-    L.STATUS_POSITION: "a piston left its stroke",
-}
+from pneuma_gym.plant.status import NO_FAILURE, encode_failure, raise_failure
 
 
 @njit(cache=True, error_model="numpy")
-def _run_one(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
-             rate_dt, record_every, rec, impact) -> int:
-    """Simulate one platform; returns the failing tick or -1. ``y``/``mode`` in/out."""
-    stages, small, work, spool_cache = make_workspace()
+def _run_one(commands, plant, stepping, seed, y, mode, impact, record_every, records) -> int:
+    """Simulate one platform under ``commands`` (N, 3): ``plant`` a PackedPlant,
+    ``stepping`` a Stepping (or the tuples of their fields), uint64 ``seed``; ``y``
+    (N_STATE,), ``mode`` (3,) and ``impact`` (3,) in/out; every ``record_every``-th tick
+    into ``records`` (ceil(N / record_every), N_REC). Returns -1 or the failure code."""
+    workspace = make_workspace()
     meas = np.zeros((2, 3))
-    return _run_ticks(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
-                      rate_dt, record_every, rec, impact, stages, small, work, spool_cache,
-                      meas)
+    return _run_ticks(commands, PackedPlant(*plant), Stepping(*stepping), seed, y, mode,
+                      impact, record_every, records, workspace, meas)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _run_ticks(commands, cp, gp, mass, coupled, y, mode, seed, dt, substeps, method,
-               rate_dt, record_every, rec, impact, stages, small, work, spool_cache,
-               meas) -> int:
-    """The tick loop of :func:`_run_one` given its scratch (``meas`` (2, 3): position and
-    pressure readings); allocates nothing, so it runs without reference counting."""
+def _run_ticks(commands, plant, stepping, seed, y, mode, impact, record_every, records,
+               workspace, meas) -> int:
+    """The tick loop of :func:`_run_one` given its scratch (``workspace`` of
+    make_workspace, ``meas`` (2, 3): position and pressure readings); allocates nothing,
+    so it runs without reference counting."""
+    stages, small, work, spool_cache = workspace
     meas_x = meas[0]
     meas_p = meas[1]
     n = commands.shape[0]
     for k in range(n):
         recording = k % record_every == 0
-        measure(y, k, seed, gp, meas_x, meas_p, recording)
+        measure(y, k, seed, plant.glob, meas_x, meas_p, recording)
         if recording:
-            record(rec[k // record_every], y, commands[k], meas_x, meas_p)
-        status = advance_tick(y, mode, commands[k], cp, gp, mass, coupled, dt, substeps,
-                              method, rate_dt, stages, small, work, impact, spool_cache)
-        if status != L.STATUS_OK:
-            return k * 16 + status
-    return -1
+            record(records[k // record_every], y, commands[k], meas_x, meas_p)
+        status = advance_tick(y, mode, commands[k], plant.cyl, plant.glob, plant.mass,
+                              plant.coupled, stepping.physics_dt, stepping.substeps,
+                              stepping.method, stepping.max_rate_dt, stages, small, work,
+                              impact, spool_cache)
+        if status != plant_layout.STATUS_OK:
+            return encode_failure(k, status)
+    return NO_FAILURE
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _run_batch(commands, cp, gp, mass, coupled, y, mode, seeds, dt, substeps, method,
-               rate_dt, record_every, rec, impact, fail):
+def _run_batch(commands, plants, stepping, seeds, y, mode, impact, record_every, records,
+               fail_codes) -> None:
+    """B platforms of :func:`_run_one` in parallel: ``commands`` (B, N, 3), ``plants`` a
+    PlantBatch, ``y``, ``mode``, ``impact``, ``records`` and ``fail_codes`` with a
+    leading axis B."""
+    cyl, glob, mass, coupled = plants
+    physics_dt, substeps, method, max_rate_dt = stepping  # scalars into the parallel loop
     for b in prange(commands.shape[0]):
-        fail[b] = _run_one(commands[b], cp[b], gp[b], mass[b], coupled[b], y[b], mode[b],
-                           seeds[b], dt, substeps, method, rate_dt, record_every, rec[b], impact[b])
+        fail_codes[b] = _run_one(commands[b], plant_row(cyl, glob, mass, coupled, b),
+                                 Stepping(physics_dt, substeps, method, max_rate_dt),
+                                 seeds[b], y[b], mode[b], impact[b], record_every,
+                                 records[b])
 
 
 @dataclass(frozen=True)
@@ -100,53 +106,47 @@ class PlantTrajectory:
     @property
     def x(self) -> np.ndarray:
         """Piston positions from mid-stroke, m (+ = extended)."""
-        return self._channel(L.R_X)
+        return self._channel(plant_layout.R_X)
 
     @property
     def v(self) -> np.ndarray:
         """Piston velocities, m/s."""
-        return self._channel(L.R_V)
+        return self._channel(plant_layout.R_V)
 
     @property
     def p_cap(self) -> np.ndarray:
         """Cap (lower) chamber pressures p_d, Pa abs."""
-        return self._channel(L.R_P_CAP)
+        return self._channel(plant_layout.R_P_CAP)
 
     @property
     def p_rod(self) -> np.ndarray:
         """Rod (upper) chamber pressures p_u, Pa abs."""
-        return self._channel(L.R_P_ROD)
+        return self._channel(plant_layout.R_P_ROD)
 
     @property
     def spool(self) -> np.ndarray:
         """Spool positions, fraction of travel (-1..1)."""
-        return self._channel(L.R_SPOOL)
+        return self._channel(plant_layout.R_SPOOL)
 
     @property
     def command(self) -> np.ndarray:
         """Applied (saturated) valve commands, -1..1 (0-10 V: u = (V - 5)/5)."""
-        return self._channel(L.R_COMMAND)
+        return self._channel(plant_layout.R_COMMAND)
 
     @property
     def x_meas(self) -> np.ndarray:
         """Position sensor readings, m."""
-        return self._channel(L.R_X_MEAS)
+        return self._channel(plant_layout.R_X_MEAS)
 
     @property
     def p_meas(self) -> np.ndarray:
         """Cap-chamber pressure sensor readings, Pa abs."""
-        return self._channel(L.R_P_MEAS)
+        return self._channel(plant_layout.R_P_MEAS)
 
     @property
     def p_line(self) -> np.ndarray:
         """Supply-line pressure, Pa abs (the supply pressure when the line is ideal)."""
-        return self._channel(L.R_P_LINE, 1)
-
-
-def platform_seeds(seed: int, n: int) -> np.ndarray:
-    """(n,) uint64 noise seeds, one per platform, derived from ``seed`` (deterministic)."""
-    ss = np.random.SeedSequence(int(seed))
-    return np.array([c.generate_state(1, np.uint64)[0] for c in ss.spawn(n)], dtype=np.uint64)
+        return self._channel(plant_layout.R_P_LINE, 1)
 
 
 def validate_commands(commands: np.ndarray) -> np.ndarray:
@@ -176,26 +176,6 @@ def pack_batch(plant: str | PlantParams | Sequence[str | PlantParams], n: int,
         raise ParameterError(f"got {len(plants)} plants for {n} platforms; give one or {n}")
     params = [resolve(p) for p in plants]
     return params, [pack(p, control_period) for p in params]
-
-
-def stack_packed(packed: Sequence[PackedPlant]) -> tuple[np.ndarray, ...]:
-    """Stack packed plants into the batch arrays the kernels take."""
-    return (np.stack([p.cyl for p in packed]), np.stack([p.glob for p in packed]),
-            np.stack([p.mass for p in packed]), np.array([p.coupled for p in packed]))
-
-
-def raise_failure(code: int, b: int, y: np.ndarray, solver: Solver) -> None:
-    """Raise :class:`SimulationError` naming the time and state of a failed platform."""
-    tick, status = divmod(int(code), 16)
-    t = (tick + 1) * solver.control_period
-    cyl = y[: 3 * L.N_CYL_STATE].reshape(3, L.N_CYL_STATE)
-    raise SimulationError(
-        f"platform {b}: {_STATUS_TEXT.get(status, 'unknown failure')} at t = {t:.4f} s; "
-        f"state x = {np.array2string(cyl[:, L.S_X], precision=5)} m, "
-        f"v = {np.array2string(cyl[:, L.S_V], precision=4)} m/s, "
-        f"p_cap = {np.array2string(cyl[:, L.S_P_CAP], precision=0)} Pa, "
-        f"p_rod = {np.array2string(cyl[:, L.S_P_ROD], precision=0)} Pa"
-    )
 
 
 def simulate_open_loop(
@@ -240,28 +220,22 @@ def simulate_open_loop(
     if not isinstance(record_every, int) or record_every < 1:
         raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
     _, packed = pack_batch(plant, n_plat, solver.control_period)
-    cp, gp, mass, coupled = stack_packed(packed)
-    y = np.empty((n_plat, L.N_STATE))
+    plants = stack_packed(packed)
+    y = np.empty((n_plat, plant_layout.N_STATE))
     mode = np.empty((n_plat, 3), dtype=np.int64)
     for b, p in enumerate(packed):
         y[b], mode[b] = initial_state(p, initial)
     n_rec = (n_ticks + record_every - 1) // record_every
-    rec = np.zeros((n_plat, n_rec, L.N_REC))
+    records = np.zeros((n_plat, n_rec, plant_layout.N_REC))
     impact = np.zeros((n_plat, 3))
-    fail = np.full(n_plat, -1, dtype=np.int64)
+    fail_codes = np.full(n_plat, NO_FAILURE, dtype=np.int64)
     seeds = platform_seeds(seed, n_plat)
-    old_threads = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-    try:
-        _run_batch(u, cp, gp, mass, coupled, y, mode, seeds, solver.physics_dt,
-                   solver.substeps, solver.method_id, solver.max_rate_dt, record_every, rec,
-                   impact, fail)
-    finally:
-        numba.set_num_threads(old_threads)
+    with numba_threads(threads):
+        _run_batch(u, plants, solver.stepping, seeds, y, mode, impact, record_every, records,
+                   fail_codes)
     for b in range(n_plat):
-        if fail[b] >= 0:
-            raise_failure(fail[b], b, y[b], solver)
+        if fail_codes[b] >= 0:
+            raise_failure(fail_codes[b], b, y[b], solver.control_period)
     t = np.arange(n_rec) * record_every * solver.control_period
-    return PlantTrajectory(t=t, records=rec, final_state=y, final_mode=mode,
+    return PlantTrajectory(t=t, records=records, final_state=y, final_mode=mode,
                            impact_speed=impact, batched=u.shape[0] > 1 or np.ndim(commands) == 3)

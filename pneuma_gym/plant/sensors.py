@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from pneuma_gym.plant import layout as L
+from pneuma_gym.plant import layout as plant_layout
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -81,33 +81,57 @@ def measure(y, tick: int, seed, gp, meas_x, meas_p, pressure: bool = True) -> No
     tick: the built-in controllers only read positions); the positions are the same
     either way, as each reading is a function of (seed, tick, channel) alone.
     """
-    decim = int(gp[L.G_POS_DECIM])
+    decim = int(gp[plant_layout.G_POS_DECIM])
     sample_x = tick % decim == 0
-    noisy = gp[L.G_POS_NOISE] > 0.0 or gp[L.G_P_NOISE] > 0.0
+    noisy = gp[plant_layout.G_POS_NOISE] > 0.0 or gp[plant_layout.G_P_NOISE] > 0.0
     for c in range(3):
-        b = c * L.N_CYL_STATE
+        b = c * plant_layout.N_CYL_STATE
         if pressure:
             n_x, n_p = normal_pair(seed, tick, c) if noisy else (0.0, 0.0)
-            meas_p[c] = quantize(y[b + L.S_P_CAP] + gp[L.G_P_NOISE] * n_p, gp[L.G_P_RES])
+            meas_p[c] = quantize(y[b + plant_layout.S_P_CAP] + gp[plant_layout.G_P_NOISE] * n_p,
+                                 gp[plant_layout.G_P_RES])
         elif sample_x:
             n_x = normal_first(seed, tick, c) if noisy else 0.0
         else:
             continue
         if sample_x:
-            meas_x[c] = quantize(y[b + L.S_X] + gp[L.G_POS_NOISE] * n_x, gp[L.G_POS_RES])
+            meas_x[c] = quantize(y[b + plant_layout.S_X] + gp[plant_layout.G_POS_NOISE] * n_x,
+                                 gp[plant_layout.G_POS_RES])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def record(row, y, u, meas_x, meas_p) -> None:
     """Write one sample of the recorded channels (layout.R_*) into ``row`` (N_REC,)."""
     for c in range(3):
-        b = c * L.N_CYL_STATE
-        row[L.R_X + c] = y[b + L.S_X]
-        row[L.R_V + c] = y[b + L.S_V]
-        row[L.R_P_CAP + c] = y[b + L.S_P_CAP]
-        row[L.R_P_ROD + c] = y[b + L.S_P_ROD]
-        row[L.R_SPOOL + c] = y[b + L.S_SPOOL]
-        row[L.R_COMMAND + c] = min(1.0, max(-1.0, u[c]))
-        row[L.R_X_MEAS + c] = meas_x[c]
-        row[L.R_P_MEAS + c] = meas_p[c]
-    row[L.R_P_LINE] = y[L.S_P_LINE]
+        b = c * plant_layout.N_CYL_STATE
+        row[plant_layout.R_X + c] = y[b + plant_layout.S_X]
+        row[plant_layout.R_V + c] = y[b + plant_layout.S_V]
+        row[plant_layout.R_P_CAP + c] = y[b + plant_layout.S_P_CAP]
+        row[plant_layout.R_P_ROD + c] = y[b + plant_layout.S_P_ROD]
+        row[plant_layout.R_SPOOL + c] = y[b + plant_layout.S_SPOOL]
+        row[plant_layout.R_COMMAND + c] = min(1.0, max(-1.0, u[c]))
+        row[plant_layout.R_X_MEAS + c] = meas_x[c]
+        row[plant_layout.R_P_MEAS + c] = meas_p[c]
+    row[plant_layout.R_P_LINE] = y[plant_layout.S_P_LINE]
+
+
+def platform_seeds(seed: int, n: int) -> np.ndarray:
+    """Noise seeds of ``n`` platforms derived from ``seed`` (deterministic).
+
+    Platform b gets the first word of ``SeedSequence(seed).spawn(n)[b]``, so its noise
+    does not depend on n (a longer batch extends a shorter one).
+
+    Parameters
+    ----------
+    seed
+        The run's sensor-noise seed (a whole number >= 0).
+    n
+        Number of platforms.
+
+    Returns
+    -------
+    np.ndarray
+        (n,) uint64 seeds for :func:`measure`.
+    """
+    ss = np.random.SeedSequence(int(seed))
+    return np.array([c.generate_state(1, np.uint64)[0] for c in ss.spawn(n)], dtype=np.uint64)
