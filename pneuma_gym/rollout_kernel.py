@@ -55,9 +55,22 @@ class LoopState(NamedTuple):
 
 
 def new_loop_state(y: np.ndarray, mode: np.ndarray) -> LoopState:
-    """A :class:`LoopState` starting from plant state ``y`` (..., N_STATE) and ``mode``
-    (..., 3), with zero cost sums, impact speeds and controller state (a leading batch
-    axis of ``y`` carries over to every field). ``y`` and ``mode`` are used, not copied."""
+    """The state of a run that has not started yet.
+
+    Parameters
+    ----------
+    y
+        (N_STATE,) or (J, N_STATE) initial plant state
+        (:func:`~pneuma_gym.plant.state.initial_state`); used, not copied.
+    mode
+        (3,) or (J, 3) int64 initial contact modes; used, not copied.
+
+    Returns
+    -------
+    LoopState
+        With zero cost sums, impact speeds and controller state (with the leading axis J
+        of ``y`` if it has one).
+    """
     lead = y.shape[:-1]
     return LoopState(y, mode, np.zeros((*lead, N_ACC)), np.zeros((*lead, 3)),
                      np.zeros((*lead, controller_kernel.N_CS)))

@@ -184,15 +184,16 @@ def centred_equilibrium_pressure(packed: PackedPlant, c: int = 0) -> float:
     the balance a_in m_in = a_out m_out lies at 0.81 p_s for air with a_in = a_out and at
     0.89 p_s with the default exponents (a_in = 1.4 > a_out = 1 favours filling).
     """
-    g, cp = packed.glob, packed.cyl
-    w = cp[c, plant_layout.C_UNDERLAP]
-    area = cp[c, plant_layout.C_VALVE_AREA] * edge_opening(0.0, w)
-    p_s, p_atm = g[plant_layout.G_P_SUPPLY], g[plant_layout.G_P_ATM]
+    global_params, cyl_params = packed.glob, packed.cyl
+    underlap = cyl_params[c, plant_layout.C_UNDERLAP]
+    area = cyl_params[c, plant_layout.C_VALVE_AREA] * edge_opening(0.0, underlap)
+    p_s, p_atm = global_params[plant_layout.G_P_SUPPLY], global_params[plant_layout.G_P_ATM]
     if area <= 0.0:
         return 0.5 * (p_s + p_atm)
 
     def net(p: float) -> float:
-        return (g[plant_layout.G_ALPHA_IN] * signed_flow(p_s, p, area, g)
-                - g[plant_layout.G_ALPHA_OUT] * signed_flow(p, p_atm, area, g))
+        return (global_params[plant_layout.G_ALPHA_IN] * signed_flow(p_s, p, area, global_params)
+                - global_params[plant_layout.G_ALPHA_OUT]
+                * signed_flow(p, p_atm, area, global_params))
 
     return float(brentq(net, p_atm * (1 + 1e-9), p_s * (1 - 1e-9), xtol=1e-6))
