@@ -86,7 +86,7 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return kw
 
 
-def make_model(algo: str, venv: Any, seed: int, n_steps: int | None = None) -> Any:
+def make_model(algo: str, venv: Any, seed: int) -> Any:
     """A stable-baselines3 model with an MLP policy on the CPU.
 
     Parameters
@@ -97,8 +97,6 @@ def make_model(algo: str, venv: Any, seed: int, n_steps: int | None = None) -> A
         The training environments.
     seed : int
         Seed of the model.
-    n_steps : int, optional
-        PPO rollout length per environment (default 256).
 
     Returns
     -------
@@ -108,7 +106,7 @@ def make_model(algo: str, venv: Any, seed: int, n_steps: int | None = None) -> A
     import stable_baselines3 as sb3
 
     if algo == "ppo":
-        return sb3.PPO("MlpPolicy", venv, seed=seed, n_steps=n_steps or 256, batch_size=64,
+        return sb3.PPO("MlpPolicy", venv, seed=seed, n_steps=256, batch_size=64,
                        verbose=0, device="cpu")
     if algo == "a2c":
         return sb3.A2C("MlpPolicy", venv, seed=seed, verbose=0, device="cpu")

@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from pneuma_gym.controllers import kernel as controller_kernel
-from pneuma_gym.controllers.config import Options, pack_controller
-from pneuma_gym.controllers.gains import GainLayout, GainSet
+from pneuma_gym.controllers.config import Options, pack_controllers
+from pneuma_gym.controllers.gains import GainLayout
 
 
 class ConfigPacker:
     """Configuration vectors for physical gains of one layout, options and period.
 
-    The options part is packed once, at construction (so a wrong options type raises
-    there); :meth:`pack` writes the gains of each row into a copy of it.
+    A wrong options type raises at construction, not at the first step.
 
     Parameters
     ----------
@@ -32,15 +30,11 @@ class ConfigPacker:
     def __init__(self, gain_layout: GainLayout, options: Options | None,
                  control_period: float) -> None:
         self.gain_layout = gain_layout
-        mid = gain_layout.from_normalized(np.zeros(gain_layout.size))
-        self._template = pack_controller(
-            GainSet(gain_layout.controller, gain_layout.layout, tuple(mid)), options,
-            control_period)
+        self.options = options
+        self.control_period = control_period
+        self.pack(gain_layout.from_normalized(np.zeros((1, gain_layout.size))))  # checks
 
     def pack(self, gains: np.ndarray) -> np.ndarray:
-        """Configuration vectors (M, N_CFG) for physical gains (M, G); row j equals
-        :func:`~pneuma_gym.controllers.config.pack_controller` of ``gains[j]``."""
-        cfg = np.empty((gains.shape[0], controller_kernel.N_CFG))
-        cfg[:] = self._template
-        cfg[:, controller_kernel.K_GAINS:] = self.gain_layout.expand(gains)
-        return cfg
+        """Configuration vectors (M, N_CFG) for physical gains (M, G):
+        :func:`~pneuma_gym.controllers.config.pack_controllers`."""
+        return pack_controllers(self.gain_layout, gains, self.options, self.control_period)

@@ -11,17 +11,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from pneuma_gym import scenarios
-from pneuma_gym.controllers.config import Options, check_demand
+from pneuma_gym.controllers.config import Options
 from pneuma_gym.envs.config import ScenarioLike
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.plant.pack import PackedPlant, pack
 from pneuma_gym.randomization import DomainRandomization
+from pneuma_gym.run_inputs import SampledDemand, sample_demand
 
 #: noise seeds are drawn from [0, NOISE_SEED_END)
 NOISE_SEED_END = 2**63
@@ -86,38 +86,6 @@ class EpisodeCase:
             raise ValueError(f"sensor_seed = {self.sensor_seed} must be in [0, 2**63)")
 
 
-def sample_demand(scenario: scenarios.Scenario, base: PlantParams, solver: Solver,
-                  options: Options | None) -> Any:
-    """Sample ``scenario`` at the control period and check the controller can run it.
-
-    Parameters
-    ----------
-    scenario : Scenario
-    base : PlantParams
-        Gives the platform radius and stroke limit.
-    solver : Solver
-        Gives the control period, s.
-    options : PIDOptions, CooperativeOptions or None
-        Checked against the demand (:func:`~pneuma_gym.controllers.config.check_demand`).
-
-    Returns
-    -------
-    Demand
-        ``legs`` (N, 3) m and ``pose`` (N, 3).
-
-    Raises
-    ------
-    ScenarioError
-        The demand leaves the workspace.
-    ParameterError
-        The controller options cannot run this demand.
-    """
-    demand = scenario.sample(solver.control_period, radius=base.geometry.radius,
-                             stroke_limit_m=base.cylinder.half_stroke)
-    check_demand(options, demand.legs, solver.control_period)
-    return demand
-
-
 class EpisodeSource:
     """Draws episodes: one of the scenarios (``random-smooth`` with a seed drawn per
     episode) and the nominal or a randomised plant.
@@ -150,7 +118,7 @@ class EpisodeSource:
         self.randomization = randomization
         self.solver = solver
         self.options = options
-        self._cache: dict[int, Any] = {}
+        self._cache: dict[int, SampledDemand] = {}
 
     def draw(self, rng: np.random.Generator) -> Episode:
         """A new episode from ``rng``.
@@ -193,8 +161,8 @@ class EpisodeSource:
         demand = sample_demand(scen, self.base, self.solver, self.options)
         return self._episode(scen.name, demand, params, np.uint64(case.sensor_seed))
 
-    def _episode(self, name: str, demand: Any, params: PlantParams,
+    def _episode(self, name: str, demand: SampledDemand, params: PlantParams,
                  noise_seed: np.uint64) -> Episode:
         return Episode(params=params, packed=pack(params, self.solver.control_period),
-                       demand=np.ascontiguousarray(demand.legs), pose_demand=demand.pose,
+                       demand=demand.legs, pose_demand=demand.pose,
                        scenario=name, noise_seed=noise_seed)

@@ -215,18 +215,19 @@ def run_closed_loop(rows: KernelRows, solver: Solver) -> None:
     rows : KernelRows
     solver : Solver
     """
+    stepping = tuple(solver.stepping)  # plain tuples: numba types them fastest
     if rows.b == 1:
         demand, feedforward, cfg = rows.inputs(0)
         rows.fail_code[0] = closed_loop(
-            demand, feedforward, cfg, rows.cyl_params[0], rows.global_params[0],
-            rows.mass[0], bool(rows.coupled[0]), rows.y[0], rows.mode[0],
-            rows.noise_seeds[0], solver.physics_dt, solver.substeps, solver.method_id,
-            solver.max_rate_dt, 0, _NO_RECORD, rows.cost_sums[0], rows.impact[0],
-            rows.ctrl_state[0])
+            demand, feedforward, cfg,
+            (rows.cyl_params[0], rows.global_params[0], rows.mass[0], bool(rows.coupled[0])),
+            stepping,
+            (rows.y[0], rows.mode[0], rows.cost_sums[0], rows.impact[0], rows.ctrl_state[0]),
+            rows.noise_seeds[0], 0, _NO_RECORD)
         return
     demand, feedforward = rows.batch_inputs()
     closed_loop_batch_continue(
-        demand, rows.lengths, feedforward, rows.cfg, rows.cyl_params, rows.global_params,
-        rows.mass, rows.coupled, rows.y, rows.mode, rows.noise_seeds, solver.physics_dt,
-        solver.substeps, solver.method_id, solver.max_rate_dt, rows.cost_sums, rows.impact,
-        rows.ctrl_state, rows.fail_code)
+        demand, rows.lengths, feedforward, rows.cfg,
+        (rows.cyl_params, rows.global_params, rows.mass, rows.coupled), stepping,
+        (rows.y, rows.mode, rows.cost_sums, rows.impact, rows.ctrl_state), rows.noise_seeds,
+        rows.fail_code)
