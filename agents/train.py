@@ -51,7 +51,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         "controller (ValveControl residual)")
     p.add_argument("--mode", default=None, help="ValveControl: direct | residual")
     p.add_argument("--fast-solver", action="store_true",
-                   help="1 ms physics step (about twice as fast, ~1 um less accurate)")
+                   help="the solver of pneuma-tune --fast (1 ms steps never split: about "
+                        "10 %% faster, up to ~9 um off instead of 0.3 um)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     if args.timesteps < 1 or args.n_envs < 1:
@@ -82,7 +83,7 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     if args.mode:
         kw["mode"] = args.mode
     if args.fast_solver:
-        kw["solver"] = Solver(physics_dt=1e-3)
+        kw["solver"] = Solver.fast()
     return kw
 
 

@@ -636,3 +636,27 @@ def resolve(plant: str | Path | PlantParams) -> PlantParams:
     raise ParameterError(
         f"plant must be a preset name, a .toml path or PlantParams, got {plant!r}"
     )
+
+
+def plant_label(plant: str | Path | PlantParams) -> str:
+    """A short name of a plant as a user gave it (for titles and tables).
+
+    Parameters
+    ----------
+    plant : str, pathlib.Path or PlantParams
+        As :func:`resolve` takes it.
+
+    Returns
+    -------
+    str
+        The preset name, the file name without ``.toml`` for a TOML path, or
+        ``"custom"`` for a parameter set.
+
+    Examples
+    --------
+    >>> plant_label("paper-rig"), plant_label("rigs/mine.toml"), plant_label(PlantParams())
+    ('paper-rig', 'mine', 'custom')
+    """
+    if isinstance(plant, PlantParams):
+        return "custom"
+    return Path(plant).stem if str(plant).endswith(".toml") else str(plant)

@@ -134,7 +134,12 @@ class RolloutLike(Protocol):
 
     @property
     def plant(self) -> PlantParams:
-        """Plant parameters (the preset's name is shown in the title)."""
+        """Plant parameters."""
+        ...
+
+    @property
+    def plant_name(self) -> str:
+        """Preset or file name of the plant (shown in the titles)."""
         ...
 
     @property
@@ -226,23 +231,11 @@ def _grid(t: np.ndarray) -> str:
     return f"{t.size} samples over {t[0]:g}..{t[-1]:g} s (dt {dt:g} s)"
 
 
-def _plant_name(ro: RolloutLike) -> str:
-    from pneuma_gym.params import PRESETS
-
-    for name, make in PRESETS.items():
-        try:
-            if ro.plant == make():
-                return name
-        except Exception:  # a plant that cannot be compared is simply "custom"
-            continue
-    return "custom"
-
-
 def _title(what: str, runs: list[_Run]) -> str:
     ctrl = " vs ".join(r.label for r in runs)
     scen = sorted({r.ro.scenario for r in runs}, key=[r.ro.scenario for r in runs].index)
-    plant = sorted({_plant_name(r.ro) for r in runs},
-                   key=[_plant_name(r.ro) for r in runs].index)
+    plant = sorted({r.ro.plant_name for r in runs},
+                   key=[r.ro.plant_name for r in runs].index)
     title = f"{what}: {ctrl}  |  scenario {' / '.join(scen)}  |  plant {' / '.join(plant)}"
     failed = [f"{r.label} FAILED (state out of bounds) at {_failed_at(r.ro)}"
               for r in runs if r.ro.cost.failed]

@@ -28,7 +28,7 @@ from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.controllers.protocol import Controller
 from pneuma_gym.cost import CostBreakdown, CostWeights, accumulate, cost_from_sums
 from pneuma_gym.errors import ParameterError
-from pneuma_gym.params import PlantParams
+from pneuma_gym.params import PlantParams, plant_label
 from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace
 from pneuma_gym.plant.pack import PackedPlant
@@ -90,6 +90,7 @@ class Rollout:
     plant: PlantParams
     seed: int
     impact_speed: np.ndarray      #: (3,) largest end-stop impact speed, m/s
+    plant_name: str = "custom"    #: preset or file name of the plant, "custom" otherwise
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -304,7 +305,7 @@ def simulate(
         p_rod=channel(plant_layout.R_P_ROD), p_line=records[:, plant_layout.R_P_LINE],
         cost=cost_from_sums(state.cost_sums, run.demand.duration_s, n, failed, weights),
         controller=name, gains=gain_set, scenario=run.scenario.name, plant=run.params,
-        seed=seed, impact_speed=impact,
+        seed=seed, impact_speed=impact, plant_name=plant_label(plant),
         info={"failed_at_s": failure_time(fail_code, solver.control_period)
               if failed else None},
     )

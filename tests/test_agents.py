@@ -146,3 +146,12 @@ def test_scripts_reject_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture)
     with pytest.raises(SystemExit) as exc:
         train.main(["--algo", "dqn"])
     assert exc.value.code == 2
+
+
+def test_fast_solver_flag_selects_the_tuners_fast_solver() -> None:
+    from agents.train import env_kwargs, parse_args
+    from pneuma_gym.plant import Solver
+
+    assert "solver" not in env_kwargs(parse_args([]))
+    assert env_kwargs(parse_args(["--fast-solver"]))["solver"] == Solver.fast()
+    assert Solver.fast() != Solver()

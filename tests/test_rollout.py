@@ -354,3 +354,16 @@ def test_unknown_layout_and_option_values() -> None:
     with pytest.raises(ParameterError, match="did you mean 'pinv'"):
         simulate("cooperative", options=CooperativeOptions(combination="pinvv"),
                  scenario=SHORT)
+
+
+def test_rollout_names_the_plant_as_it_was_given(tmp_path) -> None:
+    """The plant's name comes from what simulate() was given (shown in figure titles): a
+    parameter set equal to a preset is still "custom", a TOML file is named by its stem."""
+    from pneuma_gym.params import save
+
+    scen = scenarios.get_scenario("paper-heave", duration_s=0.05)
+    assert simulate("pid", scenario=scen, plant="paper-rig").plant_name == "paper-rig"
+    assert simulate("pid", scenario=scen, plant=preset("ideal")).plant_name == "custom"
+    save(preset("ideal"), tmp_path / "bench-rig.toml")
+    ro = simulate("pid", scenario=scen, plant=tmp_path / "bench-rig.toml")
+    assert ro.plant_name == "bench-rig"

@@ -12,8 +12,11 @@ a new version name.
 
 >>> from pneuma_gym import protocol
 >>> case = protocol.get_suite("train-v0").realize(0)   # scenario, plant, sensor seed
+>>> case.scenario.name, case.sensor_seed
+('paper-heave', 5000)
 >>> ev = protocol.evaluate_suite("cooperative", [40, 20, 40, 10], "train-v0-quick")
->>> ev.cost, ev.per_case.shape                          # (1,), (1, 3)
+>>> ev.case_ids, ev.per_case.shape                      # one gain vector, three cases
+(('heave-square', 'roll-heave', 'random-smooth'), (1, 3))
 
 Modules
     :mod:`~pneuma_gym.protocol.tables` (splits, seed ranges, families, randomisation),
