@@ -101,7 +101,8 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
         seed : int or None
             Seeds ``np_random`` (Gymnasium's convention).
         options : dict or None
-            ``{"case": EpisodeCase(...)}`` plays that episode instead of a draw from
+            ``{"case": EpisodeCase(...)}`` plays that episode, ``{"suite_case": i}`` case
+            ``i`` of the env's ``suite``, instead of a draw from
             ``np_random``; None or ``{}`` draws.
 
         Returns

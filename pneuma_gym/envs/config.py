@@ -37,6 +37,7 @@ class SharedArgs(TypedDict, total=False):
     solver: Solver | None
     decision_interval_s: float
     render_mode: str | None
+    suite: str | None
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,12 @@ class EnvConfig:
         Time between decisions, s, a whole number (>= 1) of control periods; None for an
         env that decides once per episode.
     render_mode : {"rgb_array", "human"} or None
+    suite : str or None
+        A benchmark suite (:func:`pneuma_gym.protocol.list_suites`, e.g. ``"train-v0"``):
+        every episode is one of its cases (scenario, plant and sensor seed as the
+        protocol fixes them), drawn uniformly, so training and evaluation envs built on
+        different suites never share a seed. Replaces ``scenario``, ``plant`` and
+        ``randomization``, which must then keep their defaults.
 
     Raises
     ------
@@ -81,6 +88,7 @@ class EnvConfig:
     solver: Solver = field(default_factory=Solver)
     decision_interval_s: float | None = None
     render_mode: str | None = None
+    suite: str | None = None
 
     def __post_init__(self) -> None:
         if self.weights is None:
@@ -103,6 +111,21 @@ class EnvConfig:
                              f"{list(RENDER_MODES)}")
         if self.decision_interval_s is not None:
             self.decision_ticks  # noqa: B018  (raises for a bad interval)
+        if self.suite is not None:
+            self._check_suite()
+
+    def _check_suite(self) -> None:
+        """A registered suite, and no other source of episodes beside it."""
+        from pneuma_gym.protocol import get_suite
+
+        _check_type("suite", self.suite, (str,))
+        get_suite(self.suite)  # ParameterError with a suggestion for an unknown name
+        given = [name for name, default in (("scenario", "paper-heave"),
+                                             ("plant", "paper-rig"), ("randomization", None))
+                 if getattr(self, name) != default]
+        if given:
+            raise ValueError(f"suite={self.suite!r} brings its own scenarios and plants; "
+                             f"drop {', '.join(given)}")
 
     @property
     def scenario_list(self) -> tuple[ScenarioLike, ...]:

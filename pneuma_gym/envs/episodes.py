@@ -20,6 +20,7 @@ from pneuma_gym.envs.config import ScenarioLike
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.plant.pack import PackedPlant, pack
+from pneuma_gym.protocol import RealizedCase, get_suite
 from pneuma_gym.randomization import DomainRandomization
 from pneuma_gym.run_inputs import SampledDemand, sample_demand
 
@@ -112,13 +113,17 @@ class EpisodeSource:
 
     def __init__(self, scenario: Sequence[ScenarioLike], plant: str | Path | PlantParams,
                  randomization: DomainRandomization | None, solver: Solver,
-                 options: Options | None = None) -> None:
+                 options: Options | None = None, suite: str | None = None) -> None:
         self.scenarios = [scenarios.resolve(s) for s in scenario]
         self.base = resolve(plant)
         self.randomization = randomization
         self.solver = solver
         self.options = options
         self._cache: dict[int, SampledDemand] = {}
+        self.suite_cases: tuple[RealizedCase, ...] = ()
+        if suite is not None:
+            self.suite_cases = tuple(get_suite(suite).realize_all())
+        self._suite_episodes: dict[int, Episode] = {}
 
     def draw(self, rng: np.random.Generator) -> Episode:
         """A new episode from ``rng``.
@@ -127,6 +132,9 @@ class EpisodeSource:
         ``random-smooth`` seed (only for that scenario), the plant (only with
         randomisation), the noise seed.
         """
+        if self.suite_cases:
+            n = len(self.suite_cases)
+            return self.suite_episode(int(rng.integers(n)) if n > 1 else 0)
         i = int(rng.integers(len(self.scenarios))) if len(self.scenarios) > 1 else 0
         scen = self.scenarios[i]
         if scen.name == "random-smooth":
@@ -140,6 +148,29 @@ class EpisodeSource:
                   else self.base)
         noise_seed = np.uint64(rng.integers(0, NOISE_SEED_END, dtype=np.int64))
         return self._episode(scen.name, demand, params, noise_seed)
+
+    def suite_episode(self, i: int) -> Episode:
+        """Case ``i`` of the suite: its scenario, plant and sensor-noise seed exactly as
+        :func:`pneuma_gym.protocol.evaluate_suite` runs them (the episode's cost is the
+        case's J).
+
+        Raises
+        ------
+        ValueError
+            No suite, or ``i`` outside 0 .. n_cases - 1.
+        """
+        n = len(self.suite_cases)
+        if not n:
+            raise ValueError("reset option 'suite_case' needs an env made with suite=...")
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < n:
+            raise ValueError(f"suite_case = {i!r} must be a case index in 0..{n - 1}")
+        i = int(i)
+        if i not in self._suite_episodes:
+            case = self.suite_cases[i]
+            demand = sample_demand(case.scenario, case.plant, self.solver, self.options)
+            self._suite_episodes[i] = self._episode(case.scenario.name, demand, case.plant,
+                                                    np.uint64(case.noise_seed))
+        return self._suite_episodes[i]
 
     def from_case(self, case: EpisodeCase) -> Episode:
         """The episode ``case`` names (no generator involved).

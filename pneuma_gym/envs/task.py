@@ -24,7 +24,7 @@ from pneuma_gym.envs.episodes import Episode, EpisodeCase, EpisodeSource
 from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch
 
 #: the keys ``reset(options=...)`` accepts
-RESET_OPTION_KEYS = ("case",)
+RESET_OPTION_KEYS = ("case", "suite_case")
 
 
 class Task(ABC):
@@ -56,7 +56,7 @@ class Task(ABC):
         self.solver = config.solver
         self.weights = config.weights
         self.source = EpisodeSource(config.scenario_list, config.plant, config.randomization,
-                                    config.solver, demand_options)
+                                    config.solver, demand_options, config.suite)
 
     @abstractmethod
     def make_rows(self, b: int) -> KernelRows:
@@ -75,8 +75,9 @@ class Task(ABC):
     # --- reset ----------------------------------------------------------------------
     def episode(self, rng: np.random.Generator, options: Mapping[str, Any] | None
                 ) -> Episode:
-        """The episode a reset plays: ``options["case"]`` if given, else a draw from
-        ``rng``.
+        """The episode a reset plays: ``options["case"]`` (an :class:`EpisodeCase`) or
+        ``options["suite_case"]`` (a case index of the env's suite) if given, else a draw
+        from ``rng``.
 
         Raises
         ------
@@ -86,7 +87,11 @@ class Task(ABC):
             ``options`` not a mapping, or a case that is not an EpisodeCase.
         """
         case = reset_case(options)
-        return self.source.draw(rng) if case is None else self.source.from_case(case)
+        if case is not None:
+            return self.source.from_case(case)
+        if options and options.get("suite_case") is not None:
+            return self.source.suite_episode(options["suite_case"])
+        return self.source.draw(rng)
 
     def reset_rows(self, rows: KernelRows, idx: np.ndarray,
                    rngs: Sequence[np.random.Generator],
