@@ -47,6 +47,15 @@ NON_DEFAULT: dict[str, Any] = {
     "out": "runs/elsewhere",
     "progress": False,
 }
+#: ``suite`` replaces scenarios, plant and n_plants, so it has its own whole-config sample
+SUITE_NON_DEFAULT: dict[str, Any] = {
+    **{k: v for k, v in NON_DEFAULT.items() if k not in ("scenarios", "plant", "n_plants")},
+    "suite": "train-v0-quick",
+}
+#: a non-default value of every field, each valid on its own
+SAMPLE = {**NON_DEFAULT, **SUITE_NON_DEFAULT}
+WHOLE_CONFIGS = pytest.mark.parametrize("values", [NON_DEFAULT, SUITE_NON_DEFAULT],
+                                        ids=["scenarios", "suite"])
 
 
 def _flag(name: str) -> str:
@@ -102,9 +111,9 @@ def _cli_config(monkeypatch: pytest.MonkeyPatch, argv: list[str]) -> TuneConfig:
 
 
 def test_the_sample_values_cover_every_field_and_differ_from_the_defaults() -> None:
-    assert set(NON_DEFAULT) == set(FIELDS)
+    assert set(SAMPLE) == set(FIELDS)
     default = TuneConfig()
-    for k, v in NON_DEFAULT.items():
+    for k, v in SAMPLE.items():
         assert getattr(default, k) != v, k
 
 
@@ -114,28 +123,32 @@ def test_every_field_has_a_flag_and_a_toml_key(tmp_path: Path) -> None:
     for name in FIELDS:
         assert dests.get(_flag(name)) == name, f"no flag {_flag(name)}"
         # each key alone is accepted from TOML and lands in that field
-        loaded = load_toml(_write_toml(tmp_path / f"{name}.toml", {name: NON_DEFAULT[name]}))
-        assert loaded == {name: NON_DEFAULT[name]}
+        loaded = load_toml(_write_toml(tmp_path / f"{name}.toml", {name: SAMPLE[name]}))
+        assert loaded == {name: SAMPLE[name]}
         cfg = resolve_config(parser.parse_args(["--config", str(tmp_path / f"{name}.toml")]))
-        assert getattr(cfg, name) == NON_DEFAULT[name]
+        assert getattr(cfg, name) == SAMPLE[name]
         # and each flag alone lands in that field
-        cfg = _resolve(_argv({name: NON_DEFAULT[name]}))
-        assert getattr(cfg, name) == NON_DEFAULT[name], name
+        cfg = _resolve(_argv({name: SAMPLE[name]}))
+        assert getattr(cfg, name) == SAMPLE[name], name
 
 
-def test_toml_file_and_equivalent_flags_give_equal_configs(tmp_path: Path) -> None:
-    path = _write_toml(tmp_path / "run.toml", NON_DEFAULT)
+@WHOLE_CONFIGS
+def test_toml_file_and_equivalent_flags_give_equal_configs(tmp_path: Path,
+                                                          values: dict[str, Any]) -> None:
+    path = _write_toml(tmp_path / "run.toml", values)
     from_file = _resolve(["--config", str(path)])
-    from_flags = _resolve(_argv(NON_DEFAULT))
-    assert from_file == from_flags == TuneConfig(**NON_DEFAULT)
+    from_flags = _resolve(_argv(values))
+    assert from_file == from_flags == TuneConfig(**values)
     assert from_file != TuneConfig()
 
 
+@WHOLE_CONFIGS
 def test_real_cli_parser_resolves_the_same_config(tmp_path: Path,
-                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    path = _write_toml(tmp_path / "run.toml", NON_DEFAULT)
-    assert _cli_config(monkeypatch, _argv(NON_DEFAULT)) == TuneConfig(**NON_DEFAULT)
-    assert _cli_config(monkeypatch, ["--config", str(path)]) == TuneConfig(**NON_DEFAULT)
+                                                  monkeypatch: pytest.MonkeyPatch,
+                                                  values: dict[str, Any]) -> None:
+    path = _write_toml(tmp_path / "run.toml", values)
+    assert _cli_config(monkeypatch, _argv(values)) == TuneConfig(**values)
+    assert _cli_config(monkeypatch, ["--config", str(path)]) == TuneConfig(**values)
 
 
 def test_flags_override_the_file(tmp_path: Path) -> None:
@@ -301,3 +314,12 @@ def test_fast_flag_selects_the_unsplit_solver() -> None:
     assert fast == Solver.fast() == Solver(max_rate_dt=1e3)
     assert Solver.fast(0.002) == Solver(control_period=0.002, physics_dt=0.002,
                                         max_rate_dt=1e3)
+
+
+def test_suite_is_checked_and_excludes_other_case_sources() -> None:
+    with pytest.raises(ConfigError, match=r"--suite: .*train-v0"):
+        TuneConfig(suite="train-v9")
+    with pytest.raises(ConfigError, match="drop --scenarios, --n-plants"):
+        TuneConfig(suite="train-v0", scenarios=["steps"], n_plants=2)
+    cfg = TuneConfig(suite="train-v0", controller="pid", optimizer="de", seed=3)
+    assert cfg.name == "pid-shared-train-v0-de-s3"

@@ -27,17 +27,17 @@ def _summary(res: RunResult) -> str:
     """The printed summary of a run: the hand-tuned and best gains on the nominal plant
     and first scenario (what :func:`tuning.run.tune` already simulated), and the study's
     own best cost, labelled with what each figure is."""
+    from tuning.run import cases_label, reference_label
+
     cfg = res.config
-    where = f"nominal plant {cfg.plant}, scenario {cfg.scenarios[0]}, seed {cfg.seed}"
-    lines = [f"on the {where}:",
+    lines = [f"on the {reference_label(cfg)}:",
              f"{'gains':12} {'J':>8} {'tracking_mm':>12} {'sync_mm':>9} {'chatter':>8}"]
     for name, ro in (("hand-tuned", res.hand_tuned_rollout), ("best", res.best_rollout)):
         c = ro.cost
         lines.append(f"{name:12} {c.total:8.4f} {c.tracking_mm:12.4f} {c.sync_mm:9.4f} "
                      f"{c.chatter:8.4f}")
-    over = (f"{len(cfg.scenarios)} scenario(s)"
-            + (f" x {cfg.n_plants} randomised plants" if cfg.n_plants else ", nominal plant"))
-    lines.append(f"study best J (the tuning objective, over {over}): {res.best_cost:.4f}")
+    lines.append(f"study best J (the tuning objective, over {cases_label(cfg)}): "
+                 f"{res.best_cost:.4f}")
     lines.append(f"best gains: {res.best.as_dict()}")
     lines.append(f"{res.n_evaluations} evaluations in the study; this session "
                  f"{res.wall_s:.1f} s; outputs in {res.run_dir}")

@@ -42,6 +42,9 @@ class TuneConfig:
     layout: str = _opt("shared", "gain layout", LAYOUTS)
     scenarios: list[str] = _opt(["paper-heave"], "scenario names or files (costs averaged)")  # noqa: RUF009
     plant: str = _opt("paper-rig", "plant preset or TOML file")
+    suite: str = _opt("", "tune on the cases of a benchmark suite (e.g. train-v0; see "
+                          "docs/benchmark-protocol.md) instead of --scenarios, --plant and "
+                          "--n-plants")
     n_plants: int = _opt(0, "robust tuning over this many randomised plants (0: nominal)",
                          minimum=0)
     optimizer: str = _opt("cmaes", "search method", OPTIMIZERS)
@@ -84,13 +87,34 @@ class TuneConfig:
                 raise ConfigError(f"--{_flag(f.name)} = {v} must be >= {lo}")
         if not self.scenarios:
             raise ConfigError("--scenarios needs at least one scenario")
+        if self.suite:
+            self._check_suite()
+
+    def _check_suite(self) -> None:
+        """A known suite, and no other source of cases beside it."""
+        from pneuma_gym.errors import ParameterError
+        from pneuma_gym.protocol import get_suite
+
+        try:
+            get_suite(self.suite)
+        except ParameterError as exc:
+            raise ConfigError(f"--suite: {exc}") from None
+        given = [f"--{_flag(name)}" for name, default in
+                 (("scenarios", ["paper-heave"]), ("plant", "paper-rig"), ("n_plants", 0))
+                 if getattr(self, name) != default]
+        if given:
+            raise ConfigError(f"--suite {self.suite} brings its own scenarios and plants; "
+                              f"drop {', '.join(given)}")
 
     @property
     def name(self) -> str:
         """A study name from the settings that define the objective."""
-        return self.study_name or (
-            f"{self.controller}-{self.layout}-{'+'.join(Path(s).stem for s in self.scenarios)}"
-            f"-{Path(self.plant).stem}-k{self.n_plants}-{self.optimizer}-s{self.seed}")
+        if self.study_name:
+            return self.study_name
+        cases = (self.suite if self.suite else
+                 f"{'+'.join(Path(s).stem for s in self.scenarios)}-{Path(self.plant).stem}"
+                 f"-k{self.n_plants}")
+        return f"{self.controller}-{self.layout}-{cases}-{self.optimizer}-s{self.seed}"
 
     @property
     def solver(self) -> Solver:

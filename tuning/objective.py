@@ -45,6 +45,9 @@ class Objective:
     randomization: DomainRandomization | None = None
     threads: int | None = None
     dask_scheduler: str | None = None
+    #: a benchmark suite (pneuma_gym.protocol) whose cases replace scenarios, plant and
+    #: n_plants: J is the mean over its cases
+    suite: str = ""
     _client: Any = field(default=None, init=False, repr=False)
 
     @property
@@ -52,17 +55,19 @@ class Objective:
         return layout_for(self.controller, self.layout)
 
     def _kwargs(self) -> dict[str, Any]:
+        common = {"layout": self.layout, "normalized": True, "weights": self.weights,
+                  "solver": self.solver, "options": self.options}
+        if self.suite:
+            return {"suite": self.suite, **common}
         return {"scenario": list(self.scenarios), "plant": self.plant,
-                "n_plants": self.n_plants, "seed": self.seed, "layout": self.layout,
-                "normalized": True, "weights": self.weights, "solver": self.solver,
-                "options": self.options, "randomization": self.randomization}
+                "n_plants": self.n_plants, "seed": self.seed,
+                "randomization": self.randomization, **common}
 
     def __call__(self, z: np.ndarray) -> BatchResult:
         z = np.atleast_2d(np.asarray(z, dtype=float))
         if self.dask_scheduler:
             return self._dask(z)
-        ev = evaluate(self.controller, z, threads=self.threads, **self._kwargs())
-        return _result(ev)
+        return _evaluate_chunk(self.controller, z, self._kwargs(), self.threads)
 
     def _dask(self, z: np.ndarray) -> BatchResult:
         from distributed import Client
@@ -86,11 +91,16 @@ class Objective:
             self._client = None
 
 
-def _result(ev) -> BatchResult:
+def _evaluate_chunk(controller: str, z: np.ndarray, kwargs: dict[str, Any],
+                    threads: int | None = None) -> BatchResult:
+    """Costs of the normalised gains ``z`` (B, G): J averaged over the plants (or the
+    suite's cases) and scenarios, the parts likewise, failed if any rollout failed. Runs
+    locally and on Dask workers alike."""
+    if "suite" in kwargs:
+        from pneuma_gym.protocol import evaluate_suite
+
+        ev = evaluate_suite(controller, z, threads=threads, **kwargs)
+    else:
+        ev = evaluate(controller, z, threads=threads, **kwargs)
     return BatchResult(cost=ev.cost, parts={k: v.mean(axis=1) for k, v in ev.parts.items()},
                        failed=ev.failed.any(axis=1))
-
-
-def _evaluate_chunk(controller: str, z: np.ndarray, kwargs: dict[str, Any]) -> BatchResult:
-    """Runs on a Dask worker."""
-    return _result(evaluate(controller, z, **kwargs))

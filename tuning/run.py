@@ -10,16 +10,21 @@ from __future__ import annotations
 
 import csv
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pneuma_gym import scenarios
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.cost import CostWeights
+from pneuma_gym.params import PlantParams
+from pneuma_gym.params import resolve as resolve_plant
 from pneuma_gym.randomization import DomainRandomization
 from pneuma_gym.rollout import Rollout, simulate
+from pneuma_gym.scenarios import Scenario
 from tuning.config import ConfigError, TuneConfig
 from tuning.objective import Objective
 from tuning.search import Record, Search, open_study, records
@@ -32,7 +37,8 @@ class RunResult:
     ``best_cost`` is the study's objective (averaged over the scenarios and, with
     ``n_plants`` > 0, over the randomised plants); ``best_rollout`` and
     ``hand_tuned_rollout`` run the best and the hand-tuned gains on the nominal plant and
-    the first scenario, with the run's seed and solver.
+    the first scenario (or the first case of the suite), with the run's seed and solver;
+    they are None for a run made with ``figures=False``.
     """
 
     run_dir: Path
@@ -42,8 +48,8 @@ class RunResult:
     n_evaluations: int
     wall_s: float
     history: list[Record]
-    best_rollout: Rollout
-    hand_tuned_rollout: Rollout
+    best_rollout: Rollout | None = None
+    hand_tuned_rollout: Rollout | None = None
 
 
 def make_objective(cfg: TuneConfig) -> Objective:
@@ -54,7 +60,8 @@ def make_objective(cfg: TuneConfig) -> Objective:
                             chatter=cfg.w_chatter, end_stop=cfg.w_end_stop),
         solver=cfg.solver,
         randomization=DomainRandomization() if cfg.n_plants else None,
-        threads=cfg.workers or None, dask_scheduler=cfg.dask_scheduler or None)
+        threads=cfg.workers or None, dask_scheduler=cfg.dask_scheduler or None,
+        suite=cfg.suite)
 
 
 def warm_start(cfg: TuneConfig) -> np.ndarray | None:
@@ -77,8 +84,26 @@ def warm_start(cfg: TuneConfig) -> np.ndarray | None:
     return layout.to_normalized(gs.values)
 
 
-def tune(cfg: TuneConfig) -> RunResult:
-    """Run (or resume) the study of ``cfg``; write the outputs; return the result."""
+def tune(cfg: TuneConfig, *, figures: bool = True,
+         progress: Callable[[int, float], None] | None = None) -> RunResult:
+    """Run (or resume) the study of ``cfg``; write the outputs; return the result.
+
+    Parameters
+    ----------
+    cfg
+        The resolved run configuration.
+    figures
+        Write ``convergence.png``, ``best_rollout/`` (and the Pareto files of nsga2) and
+        simulate the best and hand-tuned gains on the reference case; False writes only
+        ``config.toml``, ``best_gains.json`` and ``history.csv`` (the benchmark's many
+        runs).
+    progress
+        Called after every evaluated batch with (evaluations in it, best J so far).
+
+    Returns
+    -------
+    RunResult
+    """
     z0 = warm_start(cfg)  # a bad --warm-start fails before anything is written
     run_dir = Path(cfg.out)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -92,6 +117,8 @@ def tune(cfg: TuneConfig) -> RunResult:
         if bar is not None:
             bar.update(n)
             bar.set_postfix(best=f"{best:.4f}", refresh=False)
+        if progress is not None:
+            progress(n, best)
 
     search = Search(cfg, objective, study, z0, on_batch)
     done = search.n_complete()
@@ -116,16 +143,47 @@ def tune(cfg: TuneConfig) -> RunResult:
                          tuple(float(v) for v in layout.from_normalized(best.z)))
     best_gains.save(run_dir / "best_gains.json")
     write_history(run_dir / "history.csv", hist, layout)
+    if not figures:
+        return RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist)
     plot_convergence(run_dir / "convergence.png", hist, cfg)
     if cfg.optimizer == "nsga2":
         write_pareto(run_dir, hist)
-    best_ro, hand_ro = (simulate(gains, scenario=cfg.scenarios[0], plant=cfg.plant,
-                                 seed=cfg.seed, solver=objective.solver)
+    scenario, plant, seed = reference_case(cfg)
+    best_ro, hand_ro = (simulate(gains, scenario=scenario, plant=plant, seed=seed,
+                                 solver=objective.solver)
                         for gains in (best_gains, hand_tuned(cfg.controller)
                                       .with_layout(cfg.layout)))
     best_ro.plot(run_dir / "best_rollout")
     return RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist, best_ro,
                      hand_ro)
+
+
+def reference_case(cfg: TuneConfig) -> tuple[Scenario, PlantParams, int]:
+    """The case on which a run shows its best gains: the first scenario on the nominal
+    plant with the run's seed, or the first case of ``cfg.suite``."""
+    if cfg.suite:
+        from pneuma_gym.protocol import get_suite
+
+        case = get_suite(cfg.suite).realize(0)
+        return case.scenario, case.plant, case.sensor_seed
+    return scenarios.resolve(cfg.scenarios[0]), resolve_plant(cfg.plant), cfg.seed
+
+
+def reference_label(cfg: TuneConfig) -> str:
+    """What :func:`reference_case` is, in words (for summaries and titles)."""
+    if cfg.suite:
+        from pneuma_gym.protocol import get_suite
+
+        return f"case {get_suite(cfg.suite).case_ids[0]} of suite {cfg.suite}"
+    return f"nominal plant {cfg.plant}, scenario {cfg.scenarios[0]}, seed {cfg.seed}"
+
+
+def cases_label(cfg: TuneConfig) -> str:
+    """What the tuning objective averages over, in words."""
+    if cfg.suite:
+        return f"the cases of suite {cfg.suite}"
+    return (f"{len(cfg.scenarios)} scenario(s)"
+            + (f" x {cfg.n_plants} randomised plants" if cfg.n_plants else ", nominal plant"))
 
 
 def write_history(path: Path, hist: list[Record], layout) -> None:
@@ -156,7 +214,7 @@ def plot_convergence(path: Path, hist: list[Record], cfg: TuneConfig) -> None:
     ax.set_xlabel("evaluations")
     ax.set_ylabel("cost J")
     ax.set_title(f"{cfg.optimizer}: {cfg.controller}/{cfg.layout} on "
-                 f"{', '.join(cfg.scenarios)}, {cfg.plant}")
+                 + (cfg.suite if cfg.suite else f"{', '.join(cfg.scenarios)}, {cfg.plant}"))
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

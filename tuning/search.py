@@ -44,6 +44,8 @@ class Record:
     cost: float
     parts: dict[str, float]
     failed: bool
+    #: when the study stored it (POSIX time, s); None for a record not read from a study
+    completed_at: float | None = None
 
     @classmethod
     def from_batch(cls, number: int, z: np.ndarray, res: BatchResult, i: int) -> Record:
@@ -152,9 +154,10 @@ def records(study: optuna.Study, size: int) -> list[Record]:
     out = []
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
         z = np.array([t.params[f"z{i}"] for i in range(size)])
+        done = t.datetime_complete.timestamp() if t.datetime_complete else None
         out.append(Record(number=t.number, z=z, cost=float(t.user_attrs["cost"]),
                           parts={k: float(v) for k, v in t.user_attrs["parts"].items()},
-                          failed=bool(t.user_attrs["failed"])))
+                          failed=bool(t.user_attrs["failed"]), completed_at=done))
     return out
 
 
