@@ -53,6 +53,19 @@ class RunResult:
 
 
 def make_objective(cfg: TuneConfig) -> Objective:
+    """The :class:`Objective` a run's configuration describes.
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+
+    Returns
+    -------
+    Objective
+        Scenarios, plant, randomised plants, cost weights, solver, threads or Dask cluster
+        of ``cfg``.
+    """
     return Objective(
         controller=cfg.controller, layout=cfg.layout, scenarios=tuple(cfg.scenarios),
         plant=cfg.plant, n_plants=cfg.n_plants, seed=cfg.seed,
@@ -65,7 +78,24 @@ def make_objective(cfg: TuneConfig) -> Objective:
 
 
 def warm_start(cfg: TuneConfig) -> np.ndarray | None:
-    """Normalised warm-start vector, or None."""
+    """Normalised warm-start vector, or None.
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        (G,) normalised gains in [-1, 1] of the hand-tuned gains or of a gains JSON file
+        (converted to ``cfg.layout``); None for ``--warm-start none``.
+
+    Raises
+    ------
+    ConfigError
+        If the JSON file does not exist or holds gains of another controller.
+    """
     layout = layout_for(cfg.controller, cfg.layout)
     if cfg.warm_start == "none":
         return None
@@ -90,19 +120,27 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
 
     Parameters
     ----------
-    cfg
+    cfg : TuneConfig
         The resolved run configuration.
-    figures
+    figures : bool
         Write ``convergence.png``, ``best_rollout/`` (and the Pareto files of nsga2) and
         simulate the best and hand-tuned gains on the reference case; False writes only
         ``config.toml``, ``best_gains.json`` and ``history.csv`` (the benchmark's many
         runs).
-    progress
+    progress : callable, optional
         Called after every evaluated batch with (evaluations in it, best J so far).
 
     Returns
     -------
     RunResult
+        Run folder, configuration, best gains (physical units) and their study cost,
+        the number of evaluations in the study, this session's wall time, the history
+        and, with ``figures``, the reference rollouts.
+
+    Raises
+    ------
+    ConfigError
+        For a bad warm start (before anything is written).
     """
     z0 = warm_start(cfg)  # a bad --warm-start fails before anything is written
     run_dir = Path(cfg.out)
@@ -187,6 +225,17 @@ def cases_label(cfg: TuneConfig) -> str:
 
 
 def write_history(path: Path, hist: list[Record], layout) -> None:
+    """Write every evaluation as one CSV row: trial, cost, failed, cost parts, physical gains.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The CSV file (``history.csv``).
+    hist : list of Record
+        The evaluations, in trial order (not empty).
+    layout : GainLayout
+        Maps the normalised gains back to physical units (column names = gain names).
+    """
     parts = sorted(hist[0].parts)
     with path.open("w", newline="") as f:
         w = csv.writer(f)
@@ -198,6 +247,17 @@ def write_history(path: Path, hist: list[Record], layout) -> None:
 
 
 def plot_convergence(path: Path, hist: list[Record], cfg: TuneConfig) -> None:
+    """Plot every evaluation's J and the best so far against the number of evaluations.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        PNG to write (``convergence.png``).
+    hist : list of Record
+        The evaluations, in trial order.
+    cfg : TuneConfig
+        The resolved run configuration.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -222,6 +282,16 @@ def plot_convergence(path: Path, hist: list[Record], cfg: TuneConfig) -> None:
 
 
 def write_pareto(run_dir: Path, hist: list[Record]) -> None:
+    """Write the tracking/synchronisation Pareto front of a two-objective run.
+
+    Parameters
+    ----------
+    run_dir : pathlib.Path
+        Folder that gets ``pareto.csv`` (the non-dominated finished evaluations) and
+        ``pareto.png``.
+    hist : list of Record
+        The evaluations; failed ones are left out.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -88,9 +88,21 @@ def from_toml(path: str | Path) -> Scenario:
     (relative to the TOML file) and the keys of :func:`from_csv`; ``type = "named"`` takes
     ``scenario = "<registry name>"`` plus overrides.
 
-    Raises:
-        ScenarioError: missing file, invalid TOML, unknown type or key (with the valid
-            choices), missing keys or invalid values.
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The TOML file.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
+
+    Raises
+    ------
+    ScenarioError
+        missing file, invalid TOML, unknown type or key (with the valid
+        choices), missing keys or invalid values.
     """
     path = Path(path)
     table = read_toml(path, "scenario file", ScenarioError)
@@ -130,7 +142,25 @@ def from_toml(path: str | Path) -> Scenario:
 
 
 def resolve(spec: str | Path | Scenario, **overrides: Any) -> Scenario:
-    """Accept a :class:`Scenario`, a registry name, or a ``.toml`` / ``.csv`` path."""
+    """Accept a :class:`Scenario`, a registry name, or a ``.toml`` / ``.csv`` path.
+
+    Parameters
+    ----------
+    spec : str, pathlib.Path or Scenario
+        A scenario, a name of :data:`SCENARIOS`, or a ``.toml`` / ``.csv`` file.
+    **overrides
+        ``duration_s`` (s) and/or generator parameters, applied to the result.
+
+    Returns
+    -------
+    Scenario
+        The scenario (metadata plus generator); ``sample(dt)`` gives the demand.
+
+    Raises
+    ------
+    ScenarioError
+        For anything else, an unknown name or an invalid override.
+    """
     if isinstance(spec, Scenario):
         scenario = spec
     elif isinstance(spec, Path) or (isinstance(spec, str) and spec.endswith((".toml", ".csv"))):
