@@ -36,6 +36,8 @@ bench: $(FULL)
 	$(PY) benchmarks/bench_eval.py
 	$(PY) benchmarks/bench_envs.py
 	$(PY) benchmarks/bench_tune.py
+	$(PY) benchmarks/bench_protocol.py
+	$(PY) benchmarks/bench_quick.py
 
 lint: $(FULL)
 	$(VENV)/bin/ruff check .

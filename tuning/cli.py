@@ -44,6 +44,30 @@ def _summary(res: RunResult) -> str:
     return "\n".join(lines)
 
 
+def _bench(args: argparse.Namespace, command: str) -> str:
+    """Run ``pneuma-tune bench``; returns what it prints."""
+    from tuning.bench import run_bench, total_evaluations
+    from tuning.bench_plan import get_plan
+    from tuning.bench_report import write_report
+
+    plan = get_plan(args.suite)
+    bar = None
+    if args.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total_evaluations(plan), unit="eval", dynamic_ncols=True,
+                   desc=f"bench {plan.name} (finished studies are reused)")
+    try:
+        res = run_bench(plan, args.out, args.dask_scheduler,
+                        progress=bar.update if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    path = write_report(res, args.results or args.out, command)
+    return (f"benchmark {plan.name}: {len(res.runs)} studies, {res.wall_s:.0f} s; tables in "
+            f"{path}, figures in {path.parent / 'benchmark'}, studies in {args.out}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """The ``pneuma-tune`` command: ``run`` one study or ``compare`` both controllers.
 
@@ -70,9 +94,25 @@ def main(argv: list[str] | None = None) -> int:
                        help="randomised plants for the comparison (default 5)")
     p_cmp.add_argument("--results", type=Path, default=None,
                        help="also write compare.md/.csv here (e.g. results)")
+    p_bench = sub.add_parser("bench", help="every tuner and both controllers on the frozen "
+                                           "benchmark protocol (tables and figures)")
+    p_bench.add_argument("--suite", default="quick", metavar="{quick,full}",
+                         help="benchmark plan: quick (~1 min, run by the tests) or full "
+                              "(results/benchmark.md, about an hour on 2 cores) "
+                              "(default: quick)")
+    p_bench.add_argument("--out", type=Path, default=Path("runs/bench"),
+                         help="folder of the studies; a killed benchmark resumes from it "
+                              "(default: runs/bench)")
+    p_bench.add_argument("--results", type=Path, default=None,
+                         help="write benchmark.md/.csv and figures here (default: --out)")
+    p_bench.add_argument("--dask-scheduler", default="",
+                         help="evaluate every study's batches on this Dask scheduler "
+                              "(host:port); results identical to a local run")
+    p_bench.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
+                         help="show a progress bar (default: on)")
     args, extra = parser.parse_known_args(argv)
     if extra:
-        sub_parser = p_run if args.command == "run" else p_cmp
+        sub_parser = {"run": p_run, "compare": p_cmp, "bench": p_bench}[args.command]
         flags = [o for a in sub_parser._actions for o in a.option_strings]
         bad = next((e for e in extra if e.startswith("-")), extra[0])
         print(f"pneuma-tune {args.command}: error: unknown argument {bad!r}"
@@ -80,6 +120,10 @@ def main(argv: list[str] | None = None) -> int:
               "--help", file=sys.stderr)
         return 2
     try:
+        if args.command == "bench":
+            shown = argv if argv is not None else sys.argv[1:]
+            print(_bench(args, "pneuma-tune " + " ".join(shown)))
+            return 0
         cfg = resolve_config(args)
         if args.command == "run":
             from tuning.run import tune
