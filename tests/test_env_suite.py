@@ -75,3 +75,17 @@ def test_suite_case_option_is_checked() -> None:
     plain = gym.make("PneumaGym/GainTuning-v0")
     with pytest.raises(ValueError, match="needs an env made with suite"):
         plain.reset(options={"suite_case": 0})
+
+
+def test_episode_case_sensor_seed_means_what_simulate_takes() -> None:
+    """``EpisodeCase(..., sensor_seed=s)`` has the sensor noise of ``simulate(seed=s)``."""
+    from pneuma_gym import simulate
+    from pneuma_gym.envs.episodes import EpisodeCase
+
+    short = "paper-single-0.5"
+    env = gym.make("PneumaGym/GainTuning-v0", scenario=short)
+    for s in (0, 7):
+        env.reset(options={"case": EpisodeCase(short, None, s)})
+        _, reward, *_ = env.step(_hand_action())
+        j = simulate(hand_tuned("cooperative"), scenario=short, plant="paper-rig", seed=s)
+        assert reward == pytest.approx(-j.cost.total, rel=1e-12, abs=0.0)

@@ -131,7 +131,8 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
         ValueError
             NaN/inf in ``action`` or a wrong shape (out-of-range values are clipped).
         RuntimeError
-            Before the first reset, or after the episode ended.
+            Before the first reset, or (GainScheduling, ValveControl) after the episode
+            ended; GainTuning's one-step episode replays with the new gains instead.
         """
         rows = self._rows
         if rows is None:

@@ -20,6 +20,7 @@ from pneuma_gym.envs.config import ScenarioLike
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.plant.pack import PackedPlant, pack
+from pneuma_gym.plant.sensors import platform_seeds
 from pneuma_gym.protocol import RealizedCase, get_suite
 from pneuma_gym.randomization import DomainRandomization
 from pneuma_gym.run_inputs import SampledDemand, sample_demand
@@ -68,7 +69,9 @@ class EpisodeCase:
         None plays the nominal plant; an int seeds ``numpy.random.default_rng`` for one
         draw of the env's ``randomization`` (which must then be set).
     sensor_seed : int
-        Seed of the sensor noise, in [0, 2**63).
+        Seed of the sensor noise, in [0, 2**63), as ``pneuma_gym.simulate(seed=...)``
+        takes it (the kernel's noise seed is derived from it the same way, so the
+        episode's sensor noise is that of ``simulate`` with this seed).
 
     Raises
     ------
@@ -190,7 +193,8 @@ class EpisodeSource:
             params = self.randomization.sample(
                 self.base, np.random.default_rng(int(case.plant_seed)))
         demand = sample_demand(scen, self.base, self.solver, self.options)
-        return self._episode(scen.name, demand, params, np.uint64(case.sensor_seed))
+        noise_seed = platform_seeds(int(case.sensor_seed), 1)[0]  # as simulate(seed=...)
+        return self._episode(scen.name, demand, params, noise_seed)
 
     def _episode(self, name: str, demand: SampledDemand, params: PlantParams,
                  noise_seed: np.uint64) -> Episode:
