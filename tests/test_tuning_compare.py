@@ -17,7 +17,10 @@ def test_compare_writes_the_tables(tmp_path: Path, capsys: pytest.CaptureFixture
                "--out", str(tmp_path / "cmp"), "--results", str(tmp_path / "res")])
     assert rc == 0
     md = (tmp_path / "res" / "compare.md").read_text()
-    assert md in capsys.readouterr().out  # the report is printed too
+    out = capsys.readouterr().out
+    assert md in out  # the report is printed too, and where it went
+    assert f"tables in {tmp_path / 'res' / 'compare.md'}" in out
+    assert str(tmp_path / "cmp" / "pid") in out
     for col in ("pid (hand-tuned)", "pid (tuned)", "cooperative (tuned)",
                 "cooperative (tuned) (paper)", "max pairwise difference error"):
         assert col in md

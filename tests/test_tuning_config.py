@@ -289,6 +289,18 @@ def test_cli_missing_warm_start_file_exits_2(tmp_path: Path) -> None:
     assert not (tmp_path / "r" / "study.journal").exists()
 
 
+@pytest.mark.parametrize(("flag", "value", "named"), [
+    ("--scenarios", "nonexistent", "nonexistent"),
+    ("--plant", "paper-rgi", "paper-rgi"),
+])
+def test_cli_bad_scenario_or_plant_exits_2_before_writing_anything(
+        tmp_path: Path, flag: str, value: str, named: str) -> None:
+    line = _one_error_line(_cli("run", flag, value, "--budget", "2", "--no-progress",
+                                "--out", str(tmp_path / "typo"), cwd=tmp_path))
+    assert named in line
+    assert not (tmp_path / "typo").exists()  # no folder, no config.toml, no study
+
+
 def test_cli_bad_toml_config_exits_2(tmp_path: Path) -> None:
     _write_toml(tmp_path / "bad.toml", {"optimiser": "cmaes"})
     line = _one_error_line(_cli("run", "--config", str(tmp_path / "bad.toml"), cwd=tmp_path))

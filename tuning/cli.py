@@ -136,9 +136,13 @@ def main(argv: list[str] | None = None) -> int:
             if args.eval_plants < 1:
                 raise ConfigError("--eval-plants must be >= 1")
             shown = argv if argv is not None else sys.argv[1:]
-            report = compare(cfg, args.eval_plants, args.results or Path(cfg.out),
+            results = args.results or Path(cfg.out)
+            report = compare(cfg, args.eval_plants, results,
                              command="pneuma-tune " + " ".join(shown))
             print(report)
+            print(f"\ntables in {results / 'compare.md'} and {results / 'compare.csv'}; "
+                  f"the two studies in {Path(cfg.out) / 'pid'} and "
+                  f"{Path(cfg.out) / 'cooperative'}")
     except (ConfigError, ParameterError, ScenarioError, FileNotFoundError) as exc:
         print(f"pneuma-tune: error: {exc}", file=sys.stderr)
         return 2

@@ -141,8 +141,13 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     ------
     ConfigError
         For a bad warm start (before anything is written).
+    ScenarioError, ParameterError
+        For an unknown scenario or plant (before anything is written).
     """
-    z0 = warm_start(cfg)  # a bad --warm-start fails before anything is written
+    z0 = warm_start(cfg)  # a bad input fails before anything is written:
+    reference_case(cfg)   # the scenarios and the plant resolve (or raise)
+    for scenario in cfg.scenarios[1:]:
+        scenarios.resolve(scenario)
     run_dir = Path(cfg.out)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.toml").write_text(cfg.to_toml())
