@@ -10,7 +10,7 @@ Main entry points::
 Importing the package is cheap: the public names of :data:`__all__` and the subpackages
 (``pneuma_gym.plant``, ``pneuma_gym.envs``, ...) are imported on first attribute access
 (PEP 562), and the Gymnasium environments are registered without importing Gymnasium
-(:mod:`pneuma_gym.gym_registration`): ``import pneuma_gym`` and ``import
+(:mod:`pneuma_gym.envs.registration`): ``import pneuma_gym`` and ``import
 pneuma_gym.plant`` load no Gymnasium. The physics is documented in ``docs/model.md``.
 
 >>> import pneuma_gym
@@ -25,7 +25,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from pneuma_gym.gym_registration import register_when_gymnasium_loads
+from pneuma_gym.envs.registration import register_when_gymnasium_loads
 
 __version__ = "0.1.0"
 

@@ -22,7 +22,7 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 
 #: third-party top-level package -> predicate on the importing module's name
 THIRD_PARTY_RULES = {
-    "gymnasium": lambda m: (m.startswith("pneuma_gym.envs") or m == "pneuma_gym.gym_registration"
+    "gymnasium": lambda m: (m.startswith("pneuma_gym.envs")
                             or unit_of(m) == "agents"),
     "gym": lambda m: False,  # the old OpenAI gym: never
     "torch": lambda m: unit_of(m) == "agents",

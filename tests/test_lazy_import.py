@@ -92,9 +92,9 @@ def test_make_with_the_module_prefix_in_a_fresh_process() -> None:
 
 def test_the_import_hook_leaves_no_trace_after_gymnasium_loaded() -> None:
     code = ("import sys, pneuma_gym\n"
-            "from pneuma_gym.gym_registration import _GymnasiumImportHook as H\n"
+            "from pneuma_gym.envs.registration import _GymnasiumImportHook as H\n"
             "before = sum(isinstance(f, H) for f in sys.meta_path)\n"
-            "pneuma_gym.gym_registration.register_when_gymnasium_loads()  # idempotent\n"
+            "pneuma_gym.envs.registration.register_when_gymnasium_loads()  # idempotent\n"
             "again = sum(isinstance(f, H) for f in sys.meta_path)\n"
             "import gymnasium\n"
             "after = sum(isinstance(f, H) for f in sys.meta_path)\n"

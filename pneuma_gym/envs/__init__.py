@@ -1,7 +1,7 @@
 """Gymnasium environments of pneuma-gym, registered under the namespace ``PneumaGym``.
 
 ``import pneuma_gym`` registers them without importing Gymnasium: at once if Gymnasium is
-already imported, else as soon as it is (:mod:`pneuma_gym.gym_registration`).
+already imported, else as soon as it is (:mod:`pneuma_gym.envs.registration`).
 ``gym.make("pneuma_gym:PneumaGym/GainTuning-v0")`` also works without the import
 (Gymnasium imports the module named before the colon). The package also declares the
 ``gymnasium.envs`` plugin entry point (:func:`register_envs`), which Gymnasium versions
@@ -32,6 +32,6 @@ How the package is built (one responsibility per module):
 
 from __future__ import annotations
 
-from pneuma_gym.gym_registration import ENV_IDS, register_envs
+from pneuma_gym.envs.registration import ENV_IDS, register_envs
 
 __all__ = ["ENV_IDS", "register_envs"]
