@@ -163,3 +163,26 @@ def test_bench_on_a_dask_cluster_gives_the_local_result(tmp_path: Path) -> None:
     assert np.array_equal(remote.tests[("pid", "shared")].tuned[("tpe", 8)],
                           local.tests[("pid", "shared")].tuned[("tpe", 8)])
     assert [p.tuned_cost for p in remote.sweep] == [p.tuned_cost for p in local.sweep]
+
+
+@pytest.mark.slow
+def test_report_names_studies_that_stopped_early(quick: tuple, tmp_path: Path) -> None:
+    """Nelder-Mead stops by itself once its simplex has collapsed: the budgets read off
+    such a study take its best so far, and the report says which studies stopped."""
+    import types
+
+    from tuning.bench import _tuned_run
+    from tuning.bench_report import early_stops
+
+    plan, res, _, _ = quick
+    key = RunKey("pid", "shared", "nelder-mead", plan.seeds[0])
+    full = res.runs[key]
+    stopped = _tuned_run(key, types.SimpleNamespace(history=full.history[:10]), plan.budgets)
+    assert stopped.n_evaluations == 10
+    assert stopped.best_train[plan.max_budget] == min(r.cost for r in full.history[:10])
+    runs = {**res.runs, key: stopped}
+    short = dataclasses.replace(res, runs=runs)
+    assert "nelder-mead (shared: 10 evaluations)" in early_stops(short, "pid")
+    assert early_stops(short, "cooperative").startswith("Every study used")
+    path = write_report(short, tmp_path, "pneuma-tune bench --suite quick")
+    assert "stopped by themselves" in path.read_text()

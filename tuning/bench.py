@@ -74,6 +74,9 @@ class TunedRun:
     wall_s : dict of int to float
         Budget -> wall time until that evaluation was stored, s (from the study's trial
         timestamps; a resumed study's pause counts too).
+
+    A study may hold fewer evaluations than the budget: an optimiser that converged
+    (Nelder-Mead's simplex collapsing) stops by itself; its best then stays what it was.
     """
 
     key: RunKey
@@ -86,6 +89,11 @@ class TunedRun:
         """(n,) best train J after each evaluation."""
         return np.minimum.accumulate([r.cost for r in self.history])
 
+    @property
+    def n_evaluations(self) -> int:
+        """Evaluations the study holds (the budget, unless the optimiser stopped early)."""
+        return len(self.history)
+
     def evals_to(self, target: float) -> int | None:
         """Evaluations until the best train J is <= ``target`` (None: never)."""
         hit = np.flatnonzero(self.best_so_far() <= target)
@@ -94,18 +102,14 @@ class TunedRun:
 
 def _tuned_run(key: RunKey, res: RunResult, budgets: tuple[int, ...]) -> TunedRun:
     hist = sorted(res.history, key=lambda r: r.number)
-    if len(hist) < max(budgets):
-        raise RuntimeError(f"study {key.folder} holds {len(hist)} evaluations, fewer than "
-                           f"its budget {max(budgets)}")
     stamps = np.array([r.completed_at or 0.0 for r in hist])
     best_z, best_train, wall = {}, {}, {}
     for b in budgets:
-        first = hist[:b]
-        best = min(first, key=lambda r: r.cost)
+        n = min(b, len(hist))  # an optimiser that converged (Nelder-Mead) stops early
+        best = min(hist[:n], key=lambda r: r.cost)
         best_z[b], best_train[b] = best.z, best.cost
-        # the first batch's own time is not stamped: scale the stamped span up by b/(b-1)
-        span = stamps[b - 1] - stamps[0]
-        wall[b] = float(span * b / max(b - 1, 1))
+        # the first batch's own time is not stamped: scale the stamped span up by n/(n-1)
+        wall[b] = float((stamps[n - 1] - stamps[0]) * n / max(n - 1, 1))
     return TunedRun(key, hist, best_z, best_train, wall)
 
 

@@ -80,6 +80,20 @@ def tuner_rows(res: BenchResult, controller: str) -> list[dict[str, object]]:
     return rows
 
 
+def early_stops(res: BenchResult, controller: str) -> str:
+    """A sentence naming the runs of ``controller`` that stopped before the budget."""
+    short = {}
+    for k, r in res.runs.items():
+        if k.controller == controller and r.n_evaluations < res.plan.max_budget:
+            short.setdefault((k.layout, k.optimizer), []).append(r.n_evaluations)
+    if not short:
+        return f"Every study used its {res.plan.max_budget} evaluations."
+    parts = [f"{opt} ({layout}: {', '.join(map(str, sorted(n)))} evaluations)"
+             for (layout, opt), n in sorted(short.items())]
+    return ("Studies that stopped by themselves before the budget (their optimiser "
+            "converged; a larger budget finds nothing more): " + "; ".join(parts) + ".")
+
+
 def tuner_table(res: BenchResult, controller: str) -> str:
     """Markdown table 1 for one controller."""
     lines = [
@@ -228,11 +242,13 @@ def plot_convergence(res: BenchResult, path: Path) -> None:
     fig, axes = _figure((6.0 * len(plan.controllers), 4.2), len(plan.controllers))
     for ax, controller in zip(axes, plan.controllers, strict=True):
         for opt in plan.optimizers:
-            curves = np.array([res.runs[RunKey(controller, "shared", opt, s)]
-                               .best_so_far()[:plan.max_budget] for s in plan.seeds])
-            x = np.arange(1, curves.shape[1] + 1)
-            (line,) = ax.plot(x, np.median(curves, axis=0), label=opt)
-            ax.fill_between(x, curves.min(axis=0), curves.max(axis=0),
+            curves = np.full((len(plan.seeds), plan.max_budget), np.nan)
+            for i, s in enumerate(plan.seeds):  # a run that stopped early ends early
+                best = res.runs[RunKey(controller, "shared", opt, s)].best_so_far()
+                curves[i, :min(best.size, plan.max_budget)] = best[:plan.max_budget]
+            x = np.arange(1, plan.max_budget + 1)
+            (line,) = ax.plot(x, np.nanmedian(curves, axis=0), label=opt)
+            ax.fill_between(x, np.nanmin(curves, axis=0), np.nanmax(curves, axis=0),
                             color=line.get_color(), alpha=0.12)
         ax.axhline(res.tests[(controller, "shared")].hand_train, color="black", ls=":",
                    lw=1, label="hand-tuned")
@@ -335,6 +351,7 @@ def write_report(res: BenchResult, results: Path, command: str) -> Path:
     ]
     for controller in plan.controllers:
         lines += [f"## 1. Tuners: {controller}", "", tuner_table(res, controller), "",
+                  early_stops(res, controller), "",
                   "How to read it: the J columns are over every (seed, test case); below 1 in "
                   "the normalised column is better than the hand-tuned gains. "
                   "'Evaluations to within 5 %' counts, per seed, the evaluations until the "
