@@ -12,6 +12,7 @@ hand-tuned, lower is better), which puts short and long, easy and hard cases on 
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -216,7 +217,7 @@ def plot_profiles(res: BenchResult, path: Path) -> None:
     """Performance profiles: fraction of (seed, test case) runs with J / hand-tuned J at
     or below tau, per method at the largest budget (shared layout), with 95 % bands."""
     plan = res.plan
-    taus = np.linspace(0.4, 1.4, 101)
+    taus = np.linspace(0.0, 1.2, 121)
     fig, axes = _figure((6.0 * len(plan.controllers), 4.2), len(plan.controllers))
     for ax, controller in zip(axes, plan.controllers, strict=True):
         scores: TestScores = res.tests[(controller, "shared")]
@@ -247,9 +248,11 @@ def plot_convergence(res: BenchResult, path: Path) -> None:
                 best = res.runs[RunKey(controller, "shared", opt, s)].best_so_far()
                 curves[i, :min(best.size, plan.max_budget)] = best[:plan.max_budget]
             x = np.arange(1, plan.max_budget + 1)
-            (line,) = ax.plot(x, np.nanmedian(curves, axis=0), label=opt)
-            ax.fill_between(x, np.nanmin(curves, axis=0), np.nanmax(curves, axis=0),
-                            color=line.get_color(), alpha=0.12)
+            with warnings.catch_warnings():  # columns after every seed stopped are NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                mid, lo, hi = (f(curves, axis=0) for f in (np.nanmedian, np.nanmin, np.nanmax))
+            (line,) = ax.plot(x, mid, label=opt)
+            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.12)
         ax.axhline(res.tests[(controller, "shared")].hand_train, color="black", ls=":",
                    lw=1, label="hand-tuned")
         ax.set_xscale("log")
