@@ -120,8 +120,9 @@ def test_valve_control_direct_commands_reach_the_valves() -> None:
 
 def test_interval_reward_and_observation_follow_their_formulas() -> None:
     """The compiled interval math is, bit for bit, cost_from_sums of the interval's sums
-    and the observation table of GainScheduling-v0 written in numpy."""
-    env = gym.make("PneumaGym/GainScheduling-v0", scenario=SHORT,
+    (weighted by the interval's share of the episode) and the observation table of
+    GainScheduling-v0, demand preview included, written in numpy."""
+    env = gym.make("PneumaGym/GainScheduling-v0", scenario=SHORT, preview_intervals=2,
                    randomization=DomainRandomization()).unwrapped
     env.reset(seed=3)
     st, ep, dt = env.kernel_state, env.episode, env.solver.control_period
@@ -130,14 +131,14 @@ def test_interval_reward_and_observation_follow_their_formulas() -> None:
     rng, integ, n = np.random.default_rng(1), np.zeros(3), ep.demand.shape[0]
     for _ in range(13):  # to the end of the 0.6 s episode
         a = rng.uniform(-1.5, 1.5, 4).astype(np.float32)
-        before = st.cost_sums.copy()
+        before, k_before = st.cost_sums.copy(), st.tick
         obs, r, _term, trunc, info = env.step(a)
         delta, k = st.cost_sums - before, st.tick
         c = cost_from_sums(delta, delta[A_TIME], env.ticks, False, env.weights)
         assert (r, info["cost"], info["tracking_mm"], info["sync_mm"], info["chatter"],
-                info["end_stop_fraction"], info["t"]) == (
-            -c.total, c.total, c.tracking_mm, c.sync_mm, c.chatter, c.end_stop_fraction,
-            k * dt)
+                info["end_stop_fraction"], info["action_rate"], info["t"]) == (
+            -c.total * (k - k_before) / n, c.total, c.tracking_mm, c.sync_mm, c.chatter,
+            c.end_stop_fraction, 0.0, k * dt)
         cyl = st.y[: 3 * layout.N_CYL_STATE].reshape(3, layout.N_CYL_STATE)
         x, v = cyl[:, layout.S_X], cyl[:, layout.S_V]
         integ += (ep.demand[k - 1] - x) * delta[A_TIME]
@@ -147,7 +148,9 @@ def test_interval_reward_and_observation_follow_their_formulas() -> None:
         ref = np.concatenate([
             e / 0.03, 0.5 * (e + e[j]) / 0.01, (e - e[j]) / 0.01, integ / 0.03, d / 0.05,
             v / 0.3, (cyl[:, layout.S_P_CAP] - p_atm) / span,
-            (cyl[:, layout.S_P_ROD] - p_atm) / span, (d_next - d) / 0.03, gains])
+            (cyl[:, layout.S_P_ROD] - p_atm) / span, (d_next - d) / 0.03,
+            (ep.demand[min(k + env.ticks, n - 1)] - d) / 0.03,
+            (ep.demand[min(k + 2 * env.ticks, n - 1)] - d) / 0.03, gains])
         np.testing.assert_array_equal(obs, np.clip(ref, -10.0, 10.0).astype(np.float32))
         if trunc:
             break

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, TypedDict
 
+import numpy as np
+
 from pneuma_gym import scenarios
 from pneuma_gym.controllers.config import CooperativeOptions, Options, PIDOptions
 from pneuma_gym.cost import CostWeights
@@ -24,6 +26,10 @@ from pneuma_gym.randomization import DomainRandomization
 
 ScenarioLike = str | Path | scenarios.Scenario
 RENDER_MODES = ("rgb_array", "human")
+#: the longest demand preview of the interval envs, decision intervals
+MAX_PREVIEW = 40
+#: the arguments only the envs that decide every interval take
+INTERVAL_ONLY = ("decision_interval_s", "preview_intervals", "action_rate_penalty")
 
 
 class SharedArgs(TypedDict, total=False):
@@ -36,6 +42,9 @@ class SharedArgs(TypedDict, total=False):
     options: Options | None
     solver: Solver | None
     decision_interval_s: float
+    preview_intervals: int
+    action_rate_penalty: float
+    reward_scale: float
     render_mode: str | None
     suite: str | None
 
@@ -63,6 +72,17 @@ class EnvConfig:
     decision_interval_s : float or None
         Time between decisions, s, a whole number (>= 1) of control periods; None for an
         env that decides once per episode.
+    preview_intervals : int
+        Interval envs: the observation previews the demand over the next this many
+        decision intervals (3 channels each, :func:`~pneuma_gym.envs.features.preview_names`);
+        0 (default) for none. The demand is known in advance in every scenario (a planned
+        trajectory), so a controller may look ahead.
+    action_rate_penalty : float
+        Interval envs: >= 0, adds ``action_rate_penalty * mean((a - a_previous)**2)`` to
+        the cost of each interval (0, default: none), to discourage gain chatter.
+    reward_scale : float
+        > 0: the return of an episode is ``-reward_scale * J`` (default 1: minus the
+        episode's cost as the tuners score it).
     render_mode : {"rgb_array", "human"} or None
     suite : str or None
         A benchmark suite (:func:`pneuma_gym.protocol.list_suites`, e.g. ``"train-v0"``):
@@ -87,6 +107,9 @@ class EnvConfig:
     options: Options | None = None
     solver: Solver = field(default_factory=Solver)
     decision_interval_s: float | None = None
+    preview_intervals: int = 0
+    action_rate_penalty: float = 0.0
+    reward_scale: float = 1.0
     render_mode: str | None = None
     suite: str | None = None
 
@@ -111,6 +134,22 @@ class EnvConfig:
                              f"{list(RENDER_MODES)}")
         if self.decision_interval_s is not None:
             self.decision_ticks  # noqa: B018  (raises for a bad interval)
+        if isinstance(self.preview_intervals, bool) or not isinstance(
+                self.preview_intervals, int | np.integer) or not (
+                0 <= self.preview_intervals <= MAX_PREVIEW):
+            raise ValueError(f"preview_intervals = {self.preview_intervals!r} must be a whole "
+                             f"number in [0, {MAX_PREVIEW}]")
+        object.__setattr__(self, "preview_intervals", int(self.preview_intervals))
+        for name, lo_ok in (("action_rate_penalty", True), ("reward_scale", False)):
+            value = getattr(self, name)
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise TypeError(f"{name} must be a number, got {value!r}") from None
+            if not (math.isfinite(v) and (v >= 0.0 if lo_ok else v > 0.0)):
+                raise ValueError(f"{name} = {value!r} must be a finite number "
+                                 f"{'>= 0' if lo_ok else '> 0'}")
+            object.__setattr__(self, name, v)
         if self.suite is not None:
             self._check_suite()
 
@@ -172,7 +211,7 @@ class EnvConfig:
             The constructor's own argument names (listed as valid in errors).
         decision_interval_s : float or None
             The env's default decision interval, s; None for an env without one (then
-            ``decision_interval_s`` is an unknown argument).
+            the arguments of :data:`INTERVAL_ONLY` are unknown).
 
         Raises
         ------
@@ -181,7 +220,7 @@ class EnvConfig:
         """
         valid = {f.name for f in fields(cls)}
         if decision_interval_s is None:
-            valid.discard("decision_interval_s")
+            valid.difference_update(INTERVAL_ONLY)
         for key in kwargs:
             if key not in valid:
                 raise TypeError(unknown_choice(f"argument of {owner}", key, [*own, *valid]))

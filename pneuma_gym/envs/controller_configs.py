@@ -1,11 +1,17 @@
-"""Controller configuration vectors of the envs: the one place the envs pack them."""
+"""Controller configuration vectors of the envs (the one place the envs pack them) and the
+envs' base gains."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from pneuma_gym.controllers.config import Options, pack_controllers
-from pneuma_gym.controllers.gains import GainLayout
+from pneuma_gym.controllers.defaults import hand_tuned
+from pneuma_gym.controllers.gains import GainLayout, GainSet
+from pneuma_gym.errors import ParameterError
 
 
 class ConfigPacker:
@@ -38,3 +44,35 @@ class ConfigPacker:
         """Configuration vectors (M, N_CFG) for physical gains (M, G):
         :func:`~pneuma_gym.controllers.config.pack_controllers`."""
         return pack_controllers(self.gain_layout, gains, self.options, self.control_period)
+
+
+GainsLike = Sequence[float] | np.ndarray | str | Path
+
+
+def resolve_base_gains(base_gains: GainsLike | None, gain_layout: GainLayout) -> np.ndarray:
+    """The physical base gains (G,) of an env from its ``base_gains`` argument.
+
+    Parameters
+    ----------
+    base_gains : sequence of float, str, Path or None
+        Gains in the order of ``gain_layout.names``; the path of a ``best_gains.json``
+        (as ``pneuma-tune`` writes it; a shared-layout file is repeated for a per-loop
+        layout); None for the hand-tuned gains.
+    gain_layout : GainLayout
+
+    Raises
+    ------
+    ParameterError
+        A missing or malformed file, a file of another controller, gains out of range.
+    """
+    if base_gains is None:
+        gains = hand_tuned(gain_layout.controller)
+    elif isinstance(base_gains, str | Path):
+        gains = GainSet.load(base_gains)
+        if gains.controller != gain_layout.controller:
+            raise ParameterError(
+                f"base_gains file {str(base_gains)!r} holds {gains.controller} gains; this env "
+                f"runs the {gain_layout.controller} controller")
+    else:
+        return gain_layout.check(np.asarray(base_gains, dtype=float))
+    return np.asarray(gains.with_layout(gain_layout.layout).values, dtype=float)

@@ -46,6 +46,15 @@ INTERVAL_BASE_NAMES: tuple[str, ...] = (
     *(f"demand_step_{leg}_mm/30" for leg in LEGS),
 )
 
+
+
+def preview_names(intervals: int) -> tuple[str, ...]:
+    """Names of the demand-preview channels of the interval envs: for each of the next
+    ``intervals`` decision intervals j = 1..k, the leg demands at its end minus the current
+    ones, ``"preview{j}_leg{c}_mm/30"``."""
+    return tuple(f"preview{j}_{leg}_mm/30" for j in range(1, intervals + 1) for leg in LEGS)
+
+
 _X = np.array([c * plant_layout.N_CYL_STATE + plant_layout.S_X for c in range(3)])
 
 

@@ -13,7 +13,7 @@ the normalised gain vector itself. Out-of-range actions are clipped; NaN/inf or 
 shape raise ValueError.
 
 ## Observation Space
-``Box(-10, 10, (27 + G,), float32)``:
+``Box(-10, 10, (27 + 3 P + G,), float32)`` (P = ``preview_intervals``, default 0):
 
 | index | observation | scale |
 |---|---|---|
@@ -26,14 +26,20 @@ shape raise ValueError.
 | 18-20 | cap pressures | (p - p_atm)/(p_s - p_atm) |
 | 21-23 | rod pressures | (p - p_atm)/(p_s - p_atm) |
 | 24-26 | demand change over the next tick | /30 mm |
-| 27- | current normalised gains | [-1, 1] |
+| 27-(26+3P) | preview: leg demands at the end of each next interval, minus now | /30 mm |
+| 27+3P- | current normalised gains | [-1, 1] |
 
 ``observation_names`` gives each channel a readable name (``"err_leg1_mm/30"``, ...,
 ``"gain_Kp_a_norm"``; scheme in :mod:`pneuma_gym.envs.features`).
 
 ## Rewards
-``-J`` of the interval (same terms as the episode cost of :mod:`pneuma_gym.cost`); when the
-state diverges, ``-failure_penalty`` and the episode terminates.
+Each step earns minus the interval's cost J (same terms as the episode cost of
+:mod:`pneuma_gym.cost`), plus an optional action-rate cost, weighted by the interval's share
+of the episode and times ``reward_scale`` (default 1), so that the return of a whole episode
+is ``-reward_scale * J`` of the rollout, the figure the tuners minimise. When the state
+diverges, the episode terminates and the last reward takes the return to
+``-reward_scale * failure_penalty * (2 - fraction completed)``, more than any finished
+episode costs.
 
 ## Starting State
 As GainTuning-v0: plant and scenario drawn at reset from ``self.np_random``; at rest,
@@ -44,8 +50,10 @@ Truncated at the end of the scenario (20 s = 400 steps for ``paper-heave``); ter
 on failure (a state leaving its physical bounds).
 
 ## Arguments
-As GainTuning-v0, plus ``decision_interval_s``, ``action_mode`` (``"scale"`` |
-``"absolute"``), ``base_gains`` (physical gains, default hand-tuned) and ``max_scale``.
+As GainTuning-v0, plus ``decision_interval_s``, ``preview_intervals``,
+``action_rate_penalty``, ``action_mode`` (``"scale"`` | ``"absolute"``), ``base_gains``
+(physical gains, or the path of a ``best_gains.json`` written by ``pneuma-tune``; default
+hand-tuned) and ``max_scale``.
 
 ## Reset options
 As GainTuning-v0: ``{"case": EpisodeCase(...)}`` plays that episode; None and ``{}`` draw.
@@ -63,16 +71,14 @@ independent envs.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Unpack
 
 import numpy as np
 from gymnasium import spaces
 
-from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainLayout, layout_for
 from pneuma_gym.envs.config import EnvConfig, SharedArgs
-from pneuma_gym.envs.controller_configs import ConfigPacker
+from pneuma_gym.envs.controller_configs import ConfigPacker, GainsLike, resolve_base_gains
 from pneuma_gym.envs.interval import IntervalEnv, IntervalRows, IntervalTask
 from pneuma_gym.envs.rows import Rows
 from pneuma_gym.errors import unknown_choice
@@ -129,6 +135,13 @@ class GainScheduling(IntervalTask):
     def reset_features(self) -> np.ndarray:
         return self.layout.to_normalized(self.base_gains)
 
+    def reset_action(self) -> np.ndarray:
+        """The action of the base gains: zeros in scale mode, their normalised values in
+        absolute mode."""
+        if self.action_mode == "scale":
+            return np.zeros(self.layout.size)
+        return self.layout.to_normalized(self.base_gains)
+
     def configure(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
         gains = self.gains_for(actions)
         rows.features[idx] = self.layout.to_normalized(gains)
@@ -175,8 +188,10 @@ class GainSchedulingEnv(IntervalEnv):
     controller : {"cooperative", "pid"}
     gain_layout : {"shared", "per-loop"}
     action_mode : {"scale", "absolute"}
-    base_gains : sequence of float or None
-        Physical gains of action 0 in scale mode; None for the hand-tuned ones.
+    base_gains : sequence of float, str, Path or None
+        Physical gains of action 0 in scale mode, or the path of a ``best_gains.json``
+        (of this controller; a shared-layout file serves a per-loop env); None for the
+        hand-tuned ones.
     max_scale : float
     **shared
         The shared arguments of :class:`~pneuma_gym.envs.config.EnvConfig`
@@ -191,13 +206,12 @@ class GainSchedulingEnv(IntervalEnv):
     """
 
     def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
-                 action_mode: str = "scale", base_gains: Sequence[float] | None = None,
+                 action_mode: str = "scale", base_gains: GainsLike | None = None,
                  max_scale: float = 4.0, **shared: Unpack[SharedArgs]) -> None:
         config = EnvConfig.from_kwargs(type(self).__name__, dict(shared), _OWN_ARGS,
                                        decision_interval_s=0.05)
         layout = layout_for(controller, gain_layout)
-        base = (hand_tuned(controller).with_layout(gain_layout).values
-                if base_gains is None else base_gains)
+        base = resolve_base_gains(base_gains, layout)
         super().__init__(GainScheduling(config, layout, action_mode, np.asarray(base),
                                         max_scale))
 

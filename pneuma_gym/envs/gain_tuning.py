@@ -30,9 +30,9 @@ ValueError.
 Without randomisation the plant part is zero.
 
 ## Rewards
-``-J`` of the rollout (:mod:`pneuma_gym.cost`): mean absolute tracking and pairwise
-synchronisation error in mm plus chatter and end-stop terms; a diverged rollout gets
-``-failure_penalty * (2 - fraction completed)``.
+``-reward_scale * J`` of the rollout (:mod:`pneuma_gym.cost`; ``reward_scale`` default 1):
+mean absolute tracking and pairwise synchronisation error in mm plus chatter and end-stop
+terms; a diverged rollout has ``J = failure_penalty * (2 - fraction completed)``.
 
 ## Starting State
 Each reset draws the plant (nominal, or randomised with ``randomization`` from
@@ -181,7 +181,8 @@ class GainTuning(Task):
         for key, field in _COST_INFO:
             info[key] = np.array([getattr(c, field) for c in costs])
         info["scenario"] = rows.scenario_names(sel)
-        return StepBatch(rows.obs[sel], -info["cost"], np.ones(m, dtype=bool),
+        return StepBatch(rows.obs[sel], -self.config.reward_scale * info["cost"],
+                         np.ones(m, dtype=bool),
                          np.zeros(m, dtype=bool), info)
 
     def view(self, rows: TuningRows, i: int) -> tuple[np.ndarray, np.ndarray, str]:

@@ -12,8 +12,8 @@ from pneuma_gym.controllers.config import Options
 from pneuma_gym.cost import N_ACC
 from pneuma_gym.envs.base import PneumaEnv
 from pneuma_gym.envs.config import EnvConfig
-from pneuma_gym.envs.features import INTERVAL_BASE_NAMES, positions
-from pneuma_gym.envs.interval_math import INFO_KEYS, N_BASE_OBS, finish_rows, observe_rows
+from pneuma_gym.envs.features import INTERVAL_BASE_NAMES, positions, preview_names
+from pneuma_gym.envs.interval_math import INFO_KEYS, finish_rows, observe_rows
 from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch
 from pneuma_gym.envs.task import Task, check_actions
 
@@ -22,16 +22,21 @@ class IntervalRows(KernelRows):
     """:class:`~pneuma_gym.envs.rows.KernelRows` of the interval envs, plus per row: the
     error integrals ``err_integral`` (b, 3) m s, the action features of the observation
     ``features`` (b, F), the cost sums before the running interval ``sums_before``
-    (b, N_ACC), and the kernel's inputs for one interval: ``window`` (b, ticks, 3) leg
-    demands, m, gathered from ``demand`` for the batched call, and ``feedforward`` (b, ticks, 3)
-    feed-forward commands."""
+    (b, N_ACC), the sum of the episode's rewards so far ``returned`` (b,), the last
+    (clipped) action ``last_action`` (b, A) and the running interval's action-rate cost
+    ``action_cost`` (b,), and the kernel's inputs for one interval: ``window`` (b, ticks, 3)
+    leg demands, m, gathered from ``demand`` for the batched call, and ``feedforward``
+    (b, ticks, 3) feed-forward commands."""
 
-    def __init__(self, b: int, ticks: int, n_features: int) -> None:
+    def __init__(self, b: int, ticks: int, n_features: int, n_actions: int) -> None:
         super().__init__(b)
         self.ticks = ticks
         self.err_integral = np.zeros((b, 3))
         self.features = np.zeros((b, n_features))
         self.sums_before = np.zeros((b, N_ACC))
+        self.returned = np.zeros(b)
+        self.last_action = np.zeros((b, n_actions))
+        self.action_cost = np.zeros(b)
         self.window = np.zeros((b, ticks, 3))
         self.feedforward = np.zeros((b, ticks, 3))
         self._offsets = np.arange(ticks)
@@ -76,9 +81,13 @@ class IntervalTask(Task):
                  demand_options: Options | None) -> None:
         super().__init__(config, demand_options)
         self.ticks = config.decision_ticks
+        self.preview = config.preview_intervals
+        self.reward_scale = config.reward_scale
+        self.action_rate_penalty = config.action_rate_penalty
         self._n_features = len(feature_names)
-        self.observation_names = INTERVAL_BASE_NAMES + feature_names
-        self.observation_space = spaces.Box(-10.0, 10.0, (N_BASE_OBS + self._n_features,),
+        self.observation_names = (INTERVAL_BASE_NAMES + preview_names(self.preview)
+                                  + feature_names)
+        self.observation_space = spaces.Box(-10.0, 10.0, (len(self.observation_names),),
                                             dtype=np.float32)
         w = self.weights
         self._weights = (float(w.tracking), float(w.sync), float(w.effort),
@@ -94,26 +103,39 @@ class IntervalTask(Task):
     def reset_features(self) -> np.ndarray:
         """The action features (F,) at the start of an episode."""
 
+    def reset_action(self) -> np.ndarray:
+        """The action (A,) the episode starts from, for the action-rate cost: zeros, unless
+        a subclass says otherwise."""
+        return np.zeros(self.action_space.shape)
+
     # --- rows -----------------------------------------------------------------------
     def make_rows(self, b: int) -> IntervalRows:
-        return IntervalRows(b, self.ticks, self._n_features)
+        return IntervalRows(b, self.ticks, self._n_features, int(np.prod(self.action_space.shape)))
 
     def start(self, rows: IntervalRows, idx: np.ndarray) -> None:
         rows.err_integral[idx] = 0.0
         rows.features[idx] = self.reset_features()
+        rows.returned[idx] = 0.0
+        rows.last_action[idx] = self.reset_action()
 
     def observe(self, rows: IntervalRows, idx: Rows) -> np.ndarray:
         """Observations (m, O) of rows ``idx`` at their current tick."""
         sel = rows.index[idx]
         obs = np.empty((sel.shape[0], *self.observation_space.shape), dtype=np.float32)
         observe_rows(sel, rows.tick, rows.n_ticks, rows.y, rows.demand, rows.err_integral,
-                     rows.global_params, rows.features, obs)
+                     rows.global_params, rows.features, self.preview, self.ticks, obs)
         return obs
 
     def prepare(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
         if (rows.failed[idx] | (rows.tick[idx] >= rows.n_ticks[idx])).any():
             raise RuntimeError("the episode has ended; call reset()")
-        self.configure(rows, idx, check_actions(actions, self.action_space.shape))
+        clipped = check_actions(actions, self.action_space.shape)
+        if self.action_rate_penalty > 0.0:
+            flat = clipped.reshape(clipped.shape[0], -1)
+            rows.action_cost[idx] = self.action_rate_penalty * np.mean(
+                (flat - rows.last_action[idx]) ** 2, axis=1)
+            rows.last_action[idx] = flat
+        self.configure(rows, idx, clipped)
         rows.lengths[:] = 0
         rows.lengths[idx] = rows.interval_end(idx) - rows.tick[idx]
         rows.sums_before[idx] = rows.cost_sums[idx]
@@ -125,8 +147,8 @@ class IntervalTask(Task):
         terminated, truncated = np.empty(m, dtype=bool), np.empty(m, dtype=bool)
         finish_rows(sel, self.ticks, rows.tick, rows.n_ticks, rows.fail_code, rows.failed,
                     rows.cost_sums, rows.sums_before, rows.y, rows.demand, rows.err_integral,
-                    self._weights, float(self.solver.control_period), reward, terminated,
-                    truncated, info)
+                    self._weights, float(self.solver.control_period), self.reward_scale,
+                    rows.action_cost, rows.returned, reward, terminated, truncated, info)
         cols = dict(zip(INFO_KEYS, info, strict=True))
         t = cols.pop("t")
         return StepBatch(self.observe(rows, idx), reward, terminated, truncated,

@@ -22,7 +22,10 @@ from pneuma_gym.plant import layout as plant_layout
 
 N_BASE_OBS = 27
 #: rows of the ``info`` array of :func:`finish_rows`
-INFO_KEYS = ("cost", "tracking_mm", "sync_mm", "chatter", "end_stop_fraction", "t")
+INFO_KEYS = ("cost", "tracking_mm", "sync_mm", "chatter", "end_stop_fraction", "action_rate",
+             "t")
+#: scale of the demand preview channels, m
+PREVIEW_SCALE_M = 0.03
 
 
 @njit(cache=True, error_model="numpy")
@@ -37,8 +40,9 @@ def _clip10(v: float) -> float:
 
 @njit(cache=True, error_model="numpy")
 def _observe_row(i, tick, n_ticks, y, demand, err_integral, global_params, features,
-                 out) -> None:
-    """Observation (27 + F,) of row ``i`` at its tick into ``out`` (see observe_rows)."""
+                 preview, ticks, out) -> None:
+    """Observation (27 + 3 preview + F,) of row ``i`` at its tick into ``out`` (see
+    observe_rows)."""
     last = n_ticks[i] - 1
     k = min(tick[i], last)
     k_next = min(tick[i] + 1, last)
@@ -60,40 +64,60 @@ def _observe_row(i, tick, n_ticks, y, demand, err_integral, global_params, featu
         out[18 + c] = _clip10((y[i, b + plant_layout.S_P_CAP] - p_atm) / span)
         out[21 + c] = _clip10((y[i, b + plant_layout.S_P_ROD] - p_atm) / span)
         out[24 + c] = _clip10((demand[i, k_next, c] - r) / 0.03)
+    for j in range(preview):
+        k_ahead = min(tick[i] + (j + 1) * ticks, last)
+        for c in range(3):
+            out[N_BASE_OBS + 3 * j + c] = _clip10(
+                (demand[i, k_ahead, c] - demand[i, k, c]) / PREVIEW_SCALE_M)
+    first = N_BASE_OBS + 3 * preview
     for f in range(features.shape[1]):
-        out[N_BASE_OBS + f] = _clip10(features[i, f])
+        out[first + f] = _clip10(features[i, f])
 
 
 @njit(cache=True, error_model="numpy")
 def observe_rows(sel, tick, n_ticks, y, demand, err_integral, global_params, features,
-                 obs) -> None:
-    """Observations ``obs`` (m, 27 + F) float32 of rows ``sel`` (m,) at their tick.
+                 preview, ticks, obs) -> None:
+    """Observations ``obs`` (m, 27 + 3 preview + F) float32 of rows ``sel`` (m,) at their
+    tick.
 
     Per row i: state ``y[i]`` (N_STATE,), leg demands ``demand[i]`` (capacity, 3) m of
     which ``n_ticks[i]`` are valid, error integrals ``err_integral[i]`` (3,) m s, global plant
     parameters ``global_params[i]``, action features ``features[i]`` (F,). Leg errors (/30 mm),
     pair average and difference errors (/10 mm), error integrals (/30 mm s), demands
     (/50 mm), velocities (/0.3 m/s), cap and rod pressures ((p - p_atm)/(p_s - p_atm)),
-    demand change to the next tick (/30 mm), action features; all clipped to [-10, 10].
+    demand change to the next tick (/30 mm), then for each of the next ``preview``
+    decision intervals of ``ticks`` control ticks the leg demands at its end minus the
+    current ones (/30 mm; the last tick of the episode beyond its end), then the action
+    features; all clipped to [-10, 10].
     """
     for j in range(sel.shape[0]):
         _observe_row(sel[j], tick, n_ticks, y, demand, err_integral, global_params, features,
-                     obs[j])
+                     preview, ticks, obs[j])
 
 
 @njit(cache=True, error_model="numpy")
 def finish_rows(sel, ticks, tick, n_ticks, fail_code, failed, cost_sums, sums_before, y,
-                demand, err_integral, weights, dt, reward, terminated, truncated, info) -> None:
+                demand, err_integral, weights, dt, reward_scale, action_cost, returned, reward,
+                terminated, truncated, info) -> None:
     """Close the interval the kernel just ran in rows ``sel`` (m,).
 
     Updates per row i: ``tick[i]`` to the end of the interval (at most ``ticks`` control
     ticks of ``dt`` s, up to ``n_ticks[i]``), the error integrals ``err_integral[i]`` (3,) m s
     (demand at the last tick minus position, times the interval's time), ``failed[i]``
-    (kernel ``fail_code[i]`` >= 0). Writes per row j: ``reward[j]`` (-J of the interval, or
-    -failure_penalty), ``terminated[j]`` (failed), ``truncated[j]`` (scenario ended) and
-    ``info[:, j]`` (:data:`INFO_KEYS`: J and its parts as in cost_from_sums of the sums
-    ``cost_sums[i] - sums_before[i]``, and the time, s). ``weights``: (tracking, sync, effort,
-    chatter, end_stop, failure_penalty) of :class:`~pneuma_gym.cost.CostWeights`.
+    (kernel ``fail_code[i]`` >= 0) and ``returned[i]``, the sum of the episode's rewards.
+    Writes per row j: ``reward[j]``, ``terminated[j]`` (failed), ``truncated[j]`` (scenario
+    ended) and ``info[:, j]`` (:data:`INFO_KEYS`: the interval's J and its parts as
+    cost_from_sums gives them for the sums ``cost_sums[i] - sums_before[i]``, the
+    action-rate cost ``action_cost[i]`` and the time, s). ``weights``: (tracking, sync,
+    effort, chatter, end_stop, failure_penalty) of :class:`~pneuma_gym.cost.CostWeights`.
+
+    The reward makes the return of an episode minus ``reward_scale`` times its cost J as
+    :func:`pneuma_gym.cost.cost_from_sums` gives it for the whole rollout: an interval of
+    ``n`` of the episode's ``n_ticks`` ticks earns ``-reward_scale * (J_interval +
+    action_cost) * n / n_ticks`` (J is a time average, so these add up to the episode's
+    J); a failure earns what takes the return to ``-reward_scale * failure_penalty * (2 -
+    fraction completed)``, so failing always costs more than finishing (a finished episode's
+    J stays below ``failure_penalty`` while its errors are below a metre).
     """
     w_track, w_sync, w_effort, w_chatter, w_stop, penalty = weights
     for j in range(sel.shape[0]):
@@ -116,8 +140,14 @@ def finish_rows(sel, ticks, tick, n_ticks, fail_code, failed, cost_sums, sums_be
             err_integral[i, c] += (demand[i, k1 - 1, c] - x) * dt_int
         term = fail_code[i] >= 0
         failed[i] = failed[i] or term
-        reward[j] = -penalty if term else -total
+        if term:
+            done = min(1.0, cost_sums[i, A_TIME] / (n_ticks[i] * dt))
+            reward[j] = -reward_scale * penalty * (2.0 - done) - returned[i]
+        else:
+            reward[j] = -reward_scale * (total + action_cost[i]) * n_done / n_ticks[i]
+        returned[i] += reward[j]
         terminated[j] = term
         truncated[j] = not term and k1 >= n_ticks[i]
         info[0, j], info[1, j], info[2, j] = total, tracking, sync
-        info[3, j], info[4, j], info[5, j] = chatter, stop, k1 * dt
+        info[3, j], info[4, j], info[5, j] = chatter, stop, action_cost[i]
+        info[6, j] = k1 * dt

@@ -14,11 +14,18 @@ u > 0 extends) or residuals. Out-of-range actions are clipped; NaN/inf or a wron
 raise ValueError.
 
 ## Observation Space
-``Box(-10, 10, (30,), float32)``: indices 0-26 as GainScheduling-v0, then the last action
-(3), named in ``observation_names`` (``"action_valve1"`` .. ``"action_valve3"``).
+``Box(-10, 10, (30 + 3 P,), float32)``: indices 0-(26 + 3 P) as GainScheduling-v0 (P =
+``preview_intervals``, default 0), then the last action (3), named in ``observation_names``
+(``"action_valve1"`` .. ``"action_valve3"``).
 
 ## Rewards
-``-J`` of the interval (:mod:`pneuma_gym.cost`); ``-failure_penalty`` on failure.
+Each step earns minus the interval's cost J (same terms as the episode cost of
+:mod:`pneuma_gym.cost`), plus an optional action-rate cost, weighted by the interval's share
+of the episode and times ``reward_scale`` (default 1), so that the return of a whole episode
+is ``-reward_scale * J`` of the rollout, the figure the tuners minimise. When the state
+diverges, the episode terminates and the last reward takes the return to
+``-reward_scale * failure_penalty * (2 - fraction completed)``, more than any finished
+episode costs.
 
 ## Starting State
 As GainTuning-v0.
@@ -28,8 +35,9 @@ Truncated at the end of the scenario (2000 steps for ``paper-heave`` at 10 ms);
 terminated on failure.
 
 ## Arguments
-``mode`` (``"direct"`` | ``"residual"``), ``base_controller``, ``base_gains``,
-``residual_scale``, ``decision_interval_s``, and ``scenario``, ``plant``,
+``mode`` (``"direct"`` | ``"residual"``), ``base_controller``, ``base_gains`` (gains or a
+``best_gains.json``), ``residual_scale``, ``decision_interval_s``, ``preview_intervals``,
+``action_rate_penalty``, and ``scenario``, ``plant``,
 ``randomization``, ``weights``, ``options``, ``solver``, ``render_mode`` as GainTuning-v0
 (``options`` are those of the base controller; unused in direct mode).
 
@@ -49,17 +57,15 @@ envs.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Unpack
 
 import numpy as np
 from gymnasium import spaces
 
 from pneuma_gym.controllers import kernel as controller_kernel
-from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import layout_for
 from pneuma_gym.envs.config import EnvConfig, SharedArgs
-from pneuma_gym.envs.controller_configs import ConfigPacker
+from pneuma_gym.envs.controller_configs import ConfigPacker, GainsLike, resolve_base_gains
 from pneuma_gym.envs.interval import IntervalEnv, IntervalRows, IntervalTask
 from pneuma_gym.envs.rows import Rows
 from pneuma_gym.errors import unknown_choice
@@ -78,8 +84,9 @@ class ValveControl(IntervalTask):
     mode : {"direct", "residual"}
     base_controller : {"cooperative", "pid"}
         Residual mode: the controller under the residuals.
-    base_gains : sequence of float or None
-        Residual mode: its physical gains (shared layout); None for the hand-tuned ones.
+    base_gains : sequence of float, str, Path or None
+        Residual mode: its physical gains (shared layout) or the path of a
+        ``best_gains.json``; None for the hand-tuned ones.
     residual_scale : float
         In (0, 2]: residual mode adds ``residual_scale * action`` to the base commands.
 
@@ -93,7 +100,7 @@ class ValveControl(IntervalTask):
     title = "ValveControlEnv"
 
     def __init__(self, config: EnvConfig, mode: str, base_controller: str,
-                 base_gains: Sequence[float] | None, residual_scale: float) -> None:
+                 base_gains: GainsLike | None, residual_scale: float) -> None:
         if mode not in MODES:
             raise ValueError(unknown_choice("mode", mode, MODES))
         if not (np.isfinite(residual_scale) and 0.0 < residual_scale <= 2.0):
@@ -106,8 +113,7 @@ class ValveControl(IntervalTask):
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
         if mode == "residual":
             layout = layout_for(base_controller, "shared")
-            gains = (hand_tuned(base_controller).values if base_gains is None
-                     else layout.check(np.asarray(base_gains, dtype=float)))
+            gains = resolve_base_gains(base_gains, layout)
             packer = ConfigPacker(layout, config.options, self.solver.control_period)
             self._cfg = packer.pack(np.asarray(gains, dtype=float)[None])[0]
         else:
@@ -179,7 +185,7 @@ class ValveControlEnv(IntervalEnv):
     """
 
     def __init__(self, mode: str = "direct", base_controller: str = "cooperative",
-                 base_gains: Sequence[float] | None = None, residual_scale: float = 0.3,
+                 base_gains: GainsLike | None = None, residual_scale: float = 0.3,
                  **shared: Unpack[SharedArgs]) -> None:
         config = EnvConfig.from_kwargs(type(self).__name__, dict(shared), _OWN_ARGS,
                                        decision_interval_s=0.01)
