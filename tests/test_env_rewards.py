@@ -157,3 +157,16 @@ def test_the_per_episode_tuner_takes_reward_scale_but_no_interval_arguments() ->
     for name in ("preview_intervals", "action_rate_penalty"):
         with pytest.raises(TypeError, match=name):
             gym.make("PneumaGym/GainTuning-v0", **{name: 1})
+
+
+def test_the_per_episode_tuner_in_scale_mode_corrects_given_gains() -> None:
+    env = gym.make("PneumaGym/GainTuning-v0", scenario=SHORT, action_mode="scale",
+                   base_gains=GAINS, max_scale=2.0)
+    ret, _ = _episode(env, np.zeros(4, np.float32))
+    assert ret == pytest.approx(-simulate("cooperative", GAINS, scenario=SHORT).cost.total,
+                                rel=1e-9)
+    _, infos = _episode(env, np.array([1.0, -1.0, 0.0, 0.5], np.float32))
+    assert list(infos[-1]["gains"].values()) == pytest.approx(
+        [300.0, 15.0, 250.0, 20.0 * 2 ** 0.5])
+    with pytest.raises(ValueError, match="unknown action_mode 'relative'; valid choices"):
+        gym.make("PneumaGym/GainTuning-v0", action_mode="relative")

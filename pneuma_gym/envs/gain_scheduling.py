@@ -79,11 +79,10 @@ from gymnasium import spaces
 from pneuma_gym.controllers.gains import GainLayout, layout_for
 from pneuma_gym.envs.config import EnvConfig, SharedArgs
 from pneuma_gym.envs.controller_configs import ConfigPacker, GainsLike, resolve_base_gains
+from pneuma_gym.envs.gain_actions import GainActions
 from pneuma_gym.envs.interval import IntervalEnv, IntervalRows, IntervalTask
 from pneuma_gym.envs.rows import Rows
-from pneuma_gym.errors import unknown_choice
 
-ACTION_MODES = ("scale", "absolute")
 _OWN_ARGS = ("controller", "gain_layout", "action_mode", "base_gains", "max_scale")
 
 
@@ -94,53 +93,34 @@ class GainScheduling(IntervalTask):
     Parameters
     ----------
     config : EnvConfig
-    gain_layout : GainLayout
-    action_mode : {"scale", "absolute"}
-    base_gains : ndarray, shape (G,)
-        Physical gains of action 0 in scale mode.
-    max_scale : float
-        > 1: gains range over ``base_gains * max_scale ** [-1, 1]`` in scale mode.
-
-    Raises
-    ------
-    ValueError
-        An unknown action mode, ``max_scale`` <= 1 or not finite, base gains out of
-        range.
+    actions : GainActions
+        The map from actions to gains (mode, base gains, max scale).
     """
 
     title = "GainSchedulingEnv"
 
-    def __init__(self, config: EnvConfig, gain_layout: GainLayout, action_mode: str,
-                 base_gains: np.ndarray, max_scale: float) -> None:
-        if action_mode not in ACTION_MODES:
-            raise ValueError(unknown_choice("action_mode", action_mode, ACTION_MODES))
-        if not (np.isfinite(max_scale) and max_scale > 1.0):
-            raise ValueError(f"max_scale = {max_scale} must be a finite number > 1")
-        self.layout = gain_layout
-        self.action_mode = action_mode
-        self.max_scale = float(max_scale)
-        self.base_gains = gain_layout.check(np.asarray(base_gains, dtype=float))
-        super().__init__(config, tuple(f"gain_{n}_norm" for n in gain_layout.names),
+    def __init__(self, config: EnvConfig, actions: GainActions) -> None:
+        self.actions = actions
+        self.layout = actions.layout
+        super().__init__(config, tuple(f"gain_{n}_norm" for n in self.layout.names),
                          config.options)
-        self.action_space = spaces.Box(-1.0, 1.0, (gain_layout.size,), dtype=np.float32)
-        self.packer = ConfigPacker(gain_layout, config.options, self.solver.control_period)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.layout.size,), dtype=np.float32)
+        self.packer = ConfigPacker(self.layout, config.options, self.solver.control_period)
+
+    @property
+    def base_gains(self) -> np.ndarray:
+        """Physical gains (G,) of the base action."""
+        return self.actions.base_gains
 
     def gains_for(self, action: np.ndarray) -> np.ndarray:
         """Physical gains (..., G) for (clipped) actions (..., G)."""
-        if self.action_mode == "scale":
-            return np.clip(self.base_gains * self.max_scale ** action, self.layout.lower,
-                           self.layout.upper)
-        return self.layout.from_normalized(action)
+        return self.actions.gains_for(action)
 
     def reset_features(self) -> np.ndarray:
         return self.layout.to_normalized(self.base_gains)
 
     def reset_action(self) -> np.ndarray:
-        """The action of the base gains: zeros in scale mode, their normalised values in
-        absolute mode."""
-        if self.action_mode == "scale":
-            return np.zeros(self.layout.size)
-        return self.layout.to_normalized(self.base_gains)
+        return self.actions.base_action()
 
     def configure(self, rows: IntervalRows, idx: Rows, actions: np.ndarray) -> None:
         gains = self.gains_for(actions)
@@ -211,9 +191,9 @@ class GainSchedulingEnv(IntervalEnv):
         config = EnvConfig.from_kwargs(type(self).__name__, dict(shared), _OWN_ARGS,
                                        decision_interval_s=0.05)
         layout = layout_for(controller, gain_layout)
-        base = resolve_base_gains(base_gains, layout)
-        super().__init__(GainScheduling(config, layout, action_mode, np.asarray(base),
-                                        max_scale))
+        actions = GainActions(layout, action_mode, resolve_base_gains(base_gains, layout),
+                              max_scale)
+        super().__init__(GainScheduling(config, actions))
 
     @property
     def layout(self) -> GainLayout:

@@ -10,8 +10,9 @@ policies (the observation describes the plant and the scenario of this episode).
 ``Box(-1, 1, (G,), float32)``: the normalised gains of the chosen controller and layout
 (G = 3 PID shared, 9 PID per-loop, 4 cooperative shared, 12 cooperative per-loop), mapped
 to physical gains on a log scale by :meth:`~pneuma_gym.controllers.gains.GainLayout.
-from_normalized`. Out-of-range actions are clipped; NaN/inf or a wrong shape raise
-ValueError.
+from_normalized`; with ``action_mode="scale"`` the gains are ``base_gains * max_scale **
+action`` instead (:mod:`pneuma_gym.envs.gain_actions`). Out-of-range actions are
+clipped; NaN/inf or a wrong shape raise ValueError.
 
 ## Observation Space
 ``Box(-10, 10, (20,), float32)``:
@@ -78,7 +79,7 @@ from pneuma_gym.controllers.gains import GainLayout, layout_for
 from pneuma_gym.cost import cost_from_sums
 from pneuma_gym.envs.base import PneumaEnv
 from pneuma_gym.envs.config import EnvConfig, SharedArgs
-from pneuma_gym.envs.controller_configs import ConfigPacker
+from pneuma_gym.envs.controller_configs import ConfigPacker, GainsLike, resolve_base_gains
 from pneuma_gym.envs.features import (
     PLANT_FEATURE_NAMES,
     SCENARIO_FEATURE_NAMES,
@@ -86,6 +87,7 @@ from pneuma_gym.envs.features import (
     positions,
     scenario_features,
 )
+from pneuma_gym.envs.gain_actions import GainActions
 from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch, object_array
 from pneuma_gym.envs.task import Task, check_actions
 
@@ -93,7 +95,7 @@ from pneuma_gym.envs.task import Task, check_actions
 _COST_INFO = (("cost", "total"), ("tracking_mm", "tracking_mm"), ("sync_mm", "sync_mm"),
               ("effort", "effort"), ("chatter", "chatter"),
               ("end_stop_fraction", "end_stop_fraction"), ("failed", "failed"))
-_OWN_ARGS = ("controller", "gain_layout")
+_OWN_ARGS = ("controller", "gain_layout", "action_mode", "base_gains", "max_scale")
 
 
 class TuningRows(KernelRows):
@@ -121,8 +123,9 @@ class GainTuning(Task):
     Parameters
     ----------
     config : EnvConfig
-    gain_layout : GainLayout
-        The controller and gain layout the actions set.
+    actions : GainActions
+        The map from actions to gains (its layout: the controller and gain layout the
+        actions set).
 
     Raises
     ------
@@ -133,9 +136,10 @@ class GainTuning(Task):
     title = "GainTuning-v0"
     observation_names = PLANT_FEATURE_NAMES + SCENARIO_FEATURE_NAMES
 
-    def __init__(self, config: EnvConfig, gain_layout: GainLayout) -> None:
+    def __init__(self, config: EnvConfig, actions: GainActions) -> None:
         super().__init__(config, config.options)
-        self.layout = gain_layout
+        self.actions = actions
+        self.layout = gain_layout = actions.layout
         self.action_space = spaces.Box(-1.0, 1.0, (gain_layout.size,), dtype=np.float32)
         self.observation_space = spaces.Box(-10.0, 10.0, (20,), dtype=np.float32)
         self.packer = ConfigPacker(gain_layout, config.options, self.solver.control_period)
@@ -161,7 +165,7 @@ class GainTuning(Task):
         """The whole rollout of rows ``idx`` with the gains of ``actions``, from the
         initial state."""
         z = check_actions(actions, self.action_space.shape)
-        gains = self.layout.from_normalized(z)
+        gains = self.actions.gains_for(z)
         rows.gains[idx] = gains
         rows.restart(idx)
         rows.cfg[idx] = self.packer.pack(gains)
@@ -231,9 +235,19 @@ class GainTuningEnv(PneumaEnv):
     ----------
     controller : {"cooperative", "pid"}
     gain_layout : {"shared", "per-loop"}
+    action_mode : {"absolute", "scale"}
+        ``"absolute"`` (default): the action is the normalised gain vector; ``"scale"``:
+        the gains are ``base_gains * max_scale ** action`` (a contextual correction of
+        given gains, e.g. tuned ones).
+    base_gains : sequence of float, str, Path or None
+        Scale mode: the gains of action 0, or the path of a ``best_gains.json``; None for
+        the hand-tuned ones.
+    max_scale : float
+        > 1, scale mode.
     **shared
         The shared arguments of :class:`~pneuma_gym.envs.config.EnvConfig` (all but
-        ``decision_interval_s``).
+        the interval envs' ``decision_interval_s``, ``preview_intervals`` and
+        ``action_rate_penalty``).
 
     Raises
     ------
@@ -244,9 +258,13 @@ class GainTuningEnv(PneumaEnv):
     """
 
     def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
-                 **shared: Unpack[SharedArgs]) -> None:
+                 action_mode: str = "absolute", base_gains: GainsLike | None = None,
+                 max_scale: float = 4.0, **shared: Unpack[SharedArgs]) -> None:
         config = EnvConfig.from_kwargs(type(self).__name__, dict(shared), _OWN_ARGS)
-        super().__init__(GainTuning(config, layout_for(controller, gain_layout)))
+        layout = layout_for(controller, gain_layout)
+        actions = GainActions(layout, action_mode, resolve_base_gains(base_gains, layout),
+                              max_scale)
+        super().__init__(GainTuning(config, actions))
 
     @property
     def layout(self) -> GainLayout:
