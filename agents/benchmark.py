@@ -1,0 +1,252 @@
+"""Agents beside the tuners on the benchmark protocol.
+
+    python -m agents.benchmark --suite full --out runs/agents-bench --results results
+
+Trains every (task, algorithm, seed) of the plan (:mod:`agents.benchmark_plan`) on the
+training suite, selects each training's checkpoint on the validation suite
+(EvalCallback's best model), and reports it on the test suite, in the statistics of the
+tuner benchmark (IQM over (seed, case) with stratified-bootstrap intervals; Agarwal et al.
+2021), beside the strongest fixed-gain baseline: the CMA-ES-tuned gains every agent works
+around. Writes ``agents.md``, ``agents.csv`` and the learning-curve figures to
+``--results``.
+
+Resumable: a finished training (its ``test_scores.json``) is read back, an interrupted one
+resumes from its last checkpoint, the CMA-ES studies of the fixed gains resume from their
+journals. ``--fixed-from DIR`` reuses the fixed-gain studies of a tuner benchmark
+(``DIR/cmaes-s<seed>/best_gains.json``, e.g. ``runs/bench/runs/cooperative-shared``).
+User errors exit with status 2 and a one-line message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from agents.benchmark_plan import TASKS, AgentPlan, get_plan
+from pneuma_gym import protocol
+from pneuma_gym.controllers.gains import GainSet
+
+FIXED_CONTROLLER, FIXED_LAYOUT = "cooperative", "shared"
+
+
+@dataclass(frozen=True)
+class FixedBaseline:
+    """The CMA-ES-tuned fixed gains of the plan.
+
+    Attributes
+    ----------
+    gains : tuple of GainSet
+        One per CMA-ES seed.
+    val_j : ndarray, shape (seeds, val cases)
+    test_j : ndarray, shape (seeds, test cases)
+    selected : int
+        Index of the seed with the lowest mean validation J: the agents' base gains.
+    path : Path
+        ``best_gains.json`` of the selected seed.
+    hand_test_j : ndarray, shape (test cases,)
+        The hand-tuned gains on the test suite.
+    """
+
+    gains: tuple[GainSet, ...]
+    val_j: np.ndarray
+    test_j: np.ndarray
+    selected: int
+    path: Path
+    hand_test_j: np.ndarray
+
+
+@dataclass(frozen=True)
+class AgentRun:
+    """One finished training, scored on the test suite."""
+
+    task: str
+    algo: str
+    seed: int
+    run_dir: Path
+    test_j: np.ndarray          # (test cases,)
+    timesteps: int
+    wall_s: float
+    curve: np.ndarray           # (points, 1 + val cases): timesteps, per-case val J
+
+
+def _fixed_paths(plan: AgentPlan, out: Path, fixed_from: Path | None,
+                 progress: bool) -> list[Path]:
+    """``best_gains.json`` of every fixed-gain seed: reused, or tuned now (resumable)."""
+    if fixed_from is not None:
+        paths = [fixed_from / f"cmaes-s{s}" / "best_gains.json" for s in plan.fixed.seeds]
+        missing = [str(p) for p in paths if not p.is_file()]
+        if missing:
+            raise FileNotFoundError(f"--fixed-from {fixed_from}: no {missing[0]} "
+                                    "(expected cmaes-s<seed>/best_gains.json per seed)")
+        return paths
+    from tuning.config import TuneConfig
+    from tuning.run import tune
+
+    paths = []
+    for s in plan.fixed.seeds:
+        run_dir = out / "fixed" / f"cmaes-s{s}"
+        path = run_dir / "best_gains.json"
+        if not path.is_file() or not (run_dir / "done").is_file():
+            cfg = TuneConfig(controller=FIXED_CONTROLLER, layout=FIXED_LAYOUT,
+                             suite=plan.train_suite, optimizer="cmaes",
+                             budget=plan.fixed.budget, seed=s, out=str(run_dir),
+                             progress=progress)
+            tune(cfg, figures=False)
+            (run_dir / "done").write_text("")
+        paths.append(path)
+    return paths
+
+
+def fixed_baseline(plan: AgentPlan, out: Path, fixed_from: Path | None = None,
+                   progress: bool = True) -> FixedBaseline:
+    """Tune (or reuse) the fixed gains, score them on validation and test, select one.
+
+    Parameters
+    ----------
+    plan : AgentPlan
+    out : Path
+        Benchmark folder; the CMA-ES studies go to ``out/fixed``.
+    fixed_from : Path, optional
+        A folder of ``cmaes-s<seed>/best_gains.json`` to reuse instead of tuning.
+    progress : bool
+        Progress bars of the CMA-ES studies.
+    """
+    paths = _fixed_paths(plan, out, fixed_from, progress)
+    gains = tuple(GainSet.load(p) for p in paths)
+    for g, p in zip(gains, paths, strict=True):
+        if (g.controller, g.layout) != (FIXED_CONTROLLER, FIXED_LAYOUT):
+            raise ValueError(f"{p} holds {g.controller}/{g.layout} gains; the agents work "
+                             f"around {FIXED_CONTROLLER}/{FIXED_LAYOUT} gains")
+    values = np.array([g.values for g in gains])
+    val = protocol.evaluate_suite(FIXED_CONTROLLER, values, plan.val_suite).per_case
+    test = protocol.evaluate_suite(FIXED_CONTROLLER, values, plan.test_suite).per_case
+    from pneuma_gym.controllers.defaults import hand_tuned
+
+    hand = protocol.evaluate_suite(FIXED_CONTROLLER, np.array(hand_tuned(FIXED_CONTROLLER)
+                                                              .values)[None],
+                                   plan.test_suite).per_case[0]
+    selected = int(np.argmin(val.mean(axis=1)))
+    return FixedBaseline(gains, val, test, selected, paths[selected], hand)
+
+
+def _run_dir(out: Path, task: str, algo: str, seed: int) -> Path:
+    return out / "agents" / f"{task}-{algo}-s{seed}"
+
+
+def train_and_score(plan: AgentPlan, task: str, algo: str, seed: int, out: Path,
+                    base_gains: Path, progress: bool = True) -> AgentRun:
+    """Train one agent (or resume it, or read back its scores) and score it on the test
+    suite with its best validation checkpoint.
+
+    Parameters
+    ----------
+    plan : AgentPlan
+    task, algo : str
+    seed : int
+    out : Path
+        Benchmark folder; the run goes to ``out/agents/<task>-<algo>-s<seed>``.
+    base_gains : Path
+        ``best_gains.json`` of the fixed gains the agent works around.
+    progress : bool
+        SB3's progress bar.
+    """
+    from agents.evaluate import evaluate_run, read_curve
+    from agents.train import TrainSpec, has_checkpoint, train
+
+    run_dir = _run_dir(out, task, algo, seed)
+    scores = run_dir / "test_scores.json"
+    if scores.is_file():
+        data = json.loads(scores.read_text())
+        return AgentRun(task, algo, seed, run_dir, np.array(data["test_j"]),
+                        data["timesteps"], data["wall_s"], read_curve(run_dir))
+    t = TASKS[task]
+    spec = TrainSpec(env_id=t.env_id, algo=algo, seed=seed,
+                     timesteps=plan.timesteps[(task, algo)],
+                     env_kwargs={**t.env_kwargs, "suite": plan.train_suite,
+                                 "base_gains": str(base_gains)},
+                     hyperparams=plan.overrides(task, algo),
+                     eval_suite=plan.val_suite, eval_freq=plan.eval_freq(task, algo),
+                     checkpoint_freq=plan.eval_freq(task, algo), out=run_dir,
+                     progress=progress)
+    t0 = time.perf_counter()
+    result = train(spec, resume=has_checkpoint(run_dir))
+    wall = result.wall_s
+    test_j = evaluate_run(run_dir, suite=plan.test_suite, which="best")
+    scores.write_text(json.dumps({"test_j": test_j.tolist(), "timesteps": result.timesteps,
+                                  "wall_s": wall, "score_s": time.perf_counter() - t0 - wall,
+                                  "test_suite": plan.test_suite}, indent=1) + "\n")
+    return AgentRun(task, algo, seed, run_dir, test_j, result.timesteps, wall,
+                    read_curve(run_dir))
+
+
+def run_benchmark(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | None = None,
+                  progress: bool = True, command: str = "",
+                  tuner_csv: Path | None = None) -> Path:
+    """Run the whole plan and write the report; return the path of ``agents.md``.
+
+    ``tuner_csv``: the tuner benchmark's CSV, whose cooperative rows join the combined
+    table (skipped when absent).
+    """
+    from agents.benchmark_report import write_report
+
+    t0 = time.perf_counter()
+    fixed = fixed_baseline(plan, out, fixed_from, progress)
+    print(f"fixed gains: CMA-ES seed {plan.fixed.seeds[fixed.selected]} selected on "
+          f"{plan.val_suite} (val J {fixed.val_j.mean(axis=1)[fixed.selected]:.4f})",
+          flush=True)
+    runs = []
+    for k, (task, algo, seed) in enumerate(plan.runs(), start=1):
+        run = train_and_score(plan, task, algo, seed, out, fixed.path, progress)
+        runs.append(run)
+        ratio = float(np.mean(run.test_j / fixed.test_j[fixed.selected]))
+        print(f"[{k}/{len(plan.runs())}] {task}/{algo}/s{seed}: {run.timesteps} steps, "
+              f"{run.wall_s:.0f} s, test J / fixed {ratio:.3f} (mean over cases)",
+              flush=True)
+    return write_report(plan, fixed, runs, results, command=command,
+                        wall_s=time.perf_counter() - t0, tuner_csv=tuner_csv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line of ``python -m agents.benchmark``; returns the exit status."""
+    p = argparse.ArgumentParser(prog="python -m agents.benchmark", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--suite", default="quick", help="plan: quick | full (default quick)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="benchmark folder (default runs/agents-bench-<suite>)")
+    p.add_argument("--results", type=Path, default=None,
+                   help="where agents.md, agents.csv and figures go (default: --out)")
+    p.add_argument("--fixed-from", type=Path, default=None,
+                   help="reuse the CMA-ES studies of a tuner benchmark, e.g. "
+                        "runs/bench/runs/cooperative-shared")
+    p.add_argument("--tuner-csv", type=Path, default=Path("results/benchmark.csv"),
+                   help="the tuner benchmark's CSV for the combined table (default "
+                        "results/benchmark.csv; skipped if absent)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = p.parse_args(argv)
+    try:
+        plan = get_plan(args.suite)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or Path(f"runs/agents-bench-{plan.name}")
+    results = args.results or out
+    command = "python -m agents.benchmark " + " ".join(
+        sys.argv[1:] if argv is None else argv)
+    try:
+        path = run_benchmark(plan, out, results, args.fixed_from, not args.no_progress,
+                             command, args.tuner_csv)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""What ``python -m agents.benchmark`` runs: the agent tasks, algorithms, seeds, suites and
+training budgets of its ``quick`` and ``full`` plans.
+
+Every agent works on the cooperative controller (shared layout) around the same fixed
+gains, the strongest fixed-gain baseline of the tuner benchmark: CMA-ES tuned on
+``train-v0`` (one study per seed), the seed with the lowest ``val-v0`` J selected, as the
+agents' checkpoints are selected on ``val-v0``. The three agent tasks are
+
+* ``scheduling``: ``GainScheduling-v0``, the gains rescaled every 50 ms around the fixed
+  gains, with a preview of the demand;
+* ``tuning``: ``GainTuning-v0`` in scale mode, one correction of the fixed gains per
+  episode from the episode's plant and scenario features (a contextual tuner);
+* ``residual``: ``ValveControl-v0`` in residual mode, valve-command corrections every
+  10 ms on top of the controller with the fixed gains.
+
+The training budgets of the full plan are the environment steps after which the learning
+curves of ``docs/agents.md`` have flattened, within the issue's 2 h for the whole run on
+2 cores (``budget_s`` estimates each training's wall time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+from pneuma_gym.errors import unknown_choice
+
+
+@dataclass(frozen=True)
+class AgentTask:
+    """One agent task: an env id and the env arguments beyond the hyperparameter file's.
+
+    ``base_gains`` (the fixed gains' ``best_gains.json``) and ``suite`` are added at run
+    time.
+    """
+
+    name: str
+    env_id: str
+    env_kwargs: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    description: str = ""
+
+
+TASKS: dict[str, AgentTask] = {
+    "scheduling": AgentTask(
+        "scheduling", "PneumaGym/GainScheduling-v0",
+        MappingProxyType({"controller": "cooperative", "gain_layout": "shared",
+                          "action_mode": "scale"}),
+        "gains rescaled every 50 ms around the fixed gains, demand preview"),
+    "tuning": AgentTask(
+        "tuning", "PneumaGym/GainTuning-v0",
+        MappingProxyType({"controller": "cooperative", "gain_layout": "shared",
+                          "action_mode": "scale"}),
+        "one correction of the fixed gains per episode, from plant and scenario features"),
+    "residual": AgentTask(
+        "residual", "PneumaGym/ValveControl-v0",
+        MappingProxyType({"mode": "residual", "base_controller": "cooperative"}),
+        "valve-command residuals every 10 ms on the controller with the fixed gains"),
+}
+ALGOS = ("ppo", "sac", "td3")
+
+
+@dataclass(frozen=True)
+class FixedPlan:
+    """The CMA-ES studies of the fixed-gain baseline (as the tuner benchmark runs them)."""
+
+    budget: int
+    seeds: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class AgentPlan:
+    """One benchmark plan.
+
+    Parameters
+    ----------
+    name : str
+    train_suite, val_suite, test_suite : str
+        Protocol suites: training episodes, checkpoint selection, reporting.
+    tasks : tuple of str
+        Keys of :data:`TASKS`.
+    algos : tuple of str
+    seeds : tuple of int
+        Training seeds of every (task, algorithm).
+    timesteps : Mapping[(task, algo), int]
+        Environment steps (over all sub-envs) of each training.
+    evaluations : int
+        Validation evaluations per training (evenly spaced), the learning curve's points.
+    fixed : FixedPlan
+    """
+
+    name: str
+    train_suite: str
+    val_suite: str
+    test_suite: str
+    tasks: tuple[str, ...]
+    algos: tuple[str, ...]
+    seeds: tuple[int, ...]
+    timesteps: MappingProxyType
+    evaluations: int
+    fixed: FixedPlan
+    hyperparams: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+
+    def runs(self) -> list[tuple[str, str, int]]:
+        """(task, algo, seed) of every training, in the order they run."""
+        return [(t, a, s) for t in self.tasks for a in self.algos for s in self.seeds]
+
+    def eval_freq(self, task: str, algo: str) -> int:
+        """Environment steps between two validation evaluations."""
+        return max(1, self.timesteps[(task, algo)] // self.evaluations)
+
+    def overrides(self, task: str, algo: str) -> dict[str, Any]:
+        """Hyperparameter overrides of (task, algo) on top of the YAML file."""
+        return dict(self.hyperparams.get((task, algo), {}))
+
+
+_FULL_STEPS = {
+    ("scheduling", "ppo"): 1_000_000, ("scheduling", "sac"): 100_000,
+    ("scheduling", "td3"): 100_000,
+    ("tuning", "ppo"): 8_192, ("tuning", "sac"): 2_048, ("tuning", "td3"): 2_048,
+    ("residual", "ppo"): 1_000_000, ("residual", "sac"): 100_000,
+    ("residual", "td3"): 100_000,
+}
+_QUICK_STEPS = {(t, a): (64 if t == "tuning" else 2_048) for t in TASKS for a in ALGOS}
+
+PLANS: dict[str, AgentPlan] = {
+    "full": AgentPlan(
+        "full", "train-v0", "val-v0", "test-v0", tuple(TASKS), ALGOS, (0, 1, 2, 3, 4),
+        MappingProxyType(_FULL_STEPS), 10, FixedPlan(1000, (0, 1, 2, 3, 4))),
+    "quick": AgentPlan(
+        "quick", "train-v0-quick", "val-v0-quick", "test-v0-quick", tuple(TASKS), ("ppo",),
+        (0, 1), MappingProxyType(_QUICK_STEPS), 2, FixedPlan(32, (0, 1)),
+        MappingProxyType({(t, "ppo"): {"n_steps": 64 if t != "tuning" else 4,
+                                       "batch_size": 64 if t != "tuning" else 16}
+                          for t in TASKS})),
+}
+
+
+def get_plan(name: str) -> AgentPlan:
+    """The plan called ``name`` (``quick`` or ``full``).
+
+    Raises
+    ------
+    ValueError
+        An unknown name, listing the valid ones.
+    """
+    if name not in PLANS:
+        raise ValueError(unknown_choice("benchmark suite", name, PLANS))
+    return PLANS[name]

@@ -1,0 +1,237 @@
+"""The report of ``python -m agents.benchmark``: ``agents.md``, ``agents.csv`` and the
+learning-curve figure, in the statistics of the tuner benchmark (:mod:`pneuma_gym.stats`).
+
+Scores are per (training seed, test case) J. Each agent's J is also divided, case by
+case, by the J of the fixed gains it works around (below 1: the agent is better) and by
+the hand-tuned gains' J (the normalisation of ``results/benchmark.md``, so agents and
+tuners sit in one table).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from agents.benchmark_plan import TASKS, AgentPlan
+from pneuma_gym import protocol
+from pneuma_gym.stats import iqm, probability_of_improvement, stratified_bootstrap_ci
+
+if TYPE_CHECKING:
+    from agents.benchmark import AgentRun, FixedBaseline
+
+REPS = 2000
+TARGET = 0.10  # the issue's target: 10 % lower J than the fixed gains
+
+
+def ci(scores: np.ndarray) -> tuple[float, float, float]:
+    """(IQM, lower, upper) of a (runs, cases) matrix, 95 % stratified bootstrap."""
+    lo, hi = stratified_bootstrap_ci(scores, iqm, reps=REPS, seed=0)
+    return iqm(scores), lo, hi
+
+
+def fmt(v: tuple[float, float, float], digits: int = 3) -> str:
+    return f"{v[0]:.{digits}f} [{v[1]:.{digits}f}, {v[2]:.{digits}f}]"
+
+
+def score_matrix(runs: list[AgentRun], task: str, algo: str) -> np.ndarray:
+    """(seeds, test cases) J of one (task, algo)."""
+    return np.array([r.test_j for r in runs if (r.task, r.algo) == (task, algo)])
+
+
+def agent_rows(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun]
+               ) -> list[dict[str, object]]:
+    """One row per (task, algo): J, J / fixed, J / hand-tuned with intervals,
+    improvement over the fixed gains, P(better than fixed), steps and wall time."""
+    base = fixed.test_j[fixed.selected]
+    rows = []
+    for task in plan.tasks:
+        for algo in plan.algos:
+            j = score_matrix(runs, task, algo)
+            if j.size == 0:
+                continue
+            ratio = ci(j / base)
+            its = [r for r in runs if (r.task, r.algo) == (task, algo)]
+            rows.append({
+                "task": task, "algo": algo, "seeds": j.shape[0], "test_j": ci(j),
+                "over_fixed": ratio, "over_hand": ci(j / fixed.hand_test_j),
+                "improvement": (1.0 - ratio[0], 1.0 - ratio[2], 1.0 - ratio[1]),
+                "p_better": probability_of_improvement(j, base[None]),
+                "timesteps": int(np.median([r.timesteps for r in its])),
+                "wall_s": float(np.median([r.wall_s for r in its])),
+            })
+    return rows
+
+
+def target_verdict(row: dict[str, object]) -> str:
+    """Whether a row meets the issue's target (>= 10 % lower IQM J than the fixed gains,
+    95 % interval of the improvement excluding zero)."""
+    imp = row["improvement"]
+    met = imp[0] >= TARGET and imp[1] > 0.0
+    return (f"{'met' if met else 'not met'}: improvement {100 * imp[0]:.1f} % "
+            f"[{100 * imp[1]:.1f}, {100 * imp[2]:.1f}] (target >= {100 * TARGET:.0f} %, "
+            "interval above 0)")
+
+
+def tuner_rows(csv_path: Path, controller: str = "cooperative", layout: str = "shared"
+               ) -> list[dict[str, object]]:
+    """The tuner benchmark's rows of ``controller``/``layout`` at its largest budget, from
+    its CSV (``results/benchmark.csv``): (method, IQM of J / hand-tuned with interval)."""
+    if not csv_path.is_file():
+        return []
+    with csv_path.open() as f:
+        rows = [r for r in csv.DictReader(f)
+                if (r["controller"], r["layout"]) == (controller, layout)]
+    if not rows:
+        return []
+    top = max(int(r["budget"]) for r in rows)
+    out = []
+    for method in dict.fromkeys(r["method"] for r in rows):
+        sel = [r for r in rows if r["method"] == method
+               and int(r["budget"]) in (top, 0)]
+        seeds = sorted({r["seed"] for r in sel})
+        cases = list(dict.fromkeys(r["case"] for r in sel))
+        m = np.array([[float(next(r["test_j_over_hand"] for r in sel
+                                  if r["seed"] == s and r["case"] == c)) for c in cases]
+                      for s in seeds])
+        out.append({"method": method, "budget": top if method != "hand-tuned" else 0,
+                    "over_hand": ci(m)})
+    return out
+
+
+def write_csv(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
+              path: Path) -> None:
+    """Every (task, algo, seed, case) score, and the fixed gains' per seed."""
+    cases = protocol.get_suite(plan.test_suite).case_ids
+    base = fixed.test_j[fixed.selected]
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["task", "algo", "seed", "case", "test_j", "test_j_over_fixed",
+                    "test_j_over_hand", "timesteps", "wall_s"])
+        for s, js in zip(plan.fixed.seeds, fixed.test_j, strict=True):
+            for c, j, b, h in zip(cases, js, base, fixed.hand_test_j, strict=True):
+                w.writerow(["fixed", "cmaes", s, c, f"{j:.6g}", f"{j / b:.6g}",
+                            f"{j / h:.6g}", plan.fixed.budget, ""])
+        for r in runs:
+            for c, j, b, h in zip(cases, r.test_j, base, fixed.hand_test_j, strict=True):
+                w.writerow([r.task, r.algo, r.seed, c, f"{j:.6g}", f"{j / b:.6g}",
+                            f"{j / h:.6g}", r.timesteps, f"{r.wall_s:.1f}"])
+
+
+def curve_band(runs: list[AgentRun], fixed_val: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Learning curve of one (task, algo): timesteps, and IQM with 95 % band of the
+    validation J / fixed-gain validation J over (seeds, val cases) at each point (the
+    points every seed reached)."""
+    n = min(len(r.curve) for r in runs)
+    steps = np.array([np.median([r.curve[k, 0] for r in runs]) for k in range(n)])
+    mid, lo, hi = (np.empty(n) for _ in range(3))
+    for k in range(n):
+        m = np.array([r.curve[k, 1:] / fixed_val for r in runs])
+        mid[k], lo[k], hi[k] = ci(m)
+    return steps, mid, lo, hi
+
+
+def plot_curves(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
+                path: Path) -> None:
+    """One panel per task: validation J / fixed gains against environment steps, one
+    line per algorithm with its 95 % band; the fixed gains at 1, the target at 0.9."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(plan.tasks), figsize=(4.6 * len(plan.tasks), 3.6),
+                             squeeze=False)
+    fixed_val = fixed.val_j[fixed.selected]
+    for ax, task in zip(axes[0], plan.tasks, strict=True):
+        for algo in plan.algos:
+            its = [r for r in runs if (r.task, r.algo) == (task, algo) and len(r.curve)]
+            if not its:
+                continue
+            steps, mid, lo, hi = curve_band(its, fixed_val)
+            (line,) = ax.plot(steps, mid, marker="o", ms=3, label=algo)
+            ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
+        ax.axhline(1.0, color="k", lw=1, label="fixed gains (CMA-ES)")
+        ax.axhline(1.0 - TARGET, color="k", lw=1, ls="--", label="target")
+        ax.set_title(f"{task}: {TASKS[task].env_id.split('/')[-1]}", fontsize=10)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(f"{plan.val_suite} J / fixed gains (IQM, 95 % CI)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
+                 results: Path, command: str = "", wall_s: float = 0.0,
+                 tuner_csv: Path | None = None) -> Path:
+    """Write ``agents.md``, ``agents.csv`` and ``agents/learning_curves.png`` into
+    ``results``; return the path of ``agents.md``."""
+    results.mkdir(parents=True, exist_ok=True)
+    (results / "agents").mkdir(exist_ok=True)
+    write_csv(plan, fixed, runs, results / "agents.csv")
+    plot_curves(plan, fixed, runs, results / "agents" / "learning_curves.png")
+    rows = agent_rows(plan, fixed, runs)
+    fixed_row = ci(fixed.test_j[fixed.selected][None])
+    sel_seed = plan.fixed.seeds[fixed.selected]
+    lines = [
+        f"# Agents on the benchmark protocol ({plan.name})", "",
+        f"Made by `{command}` in {wall_s / 60:.1f} min (this run; finished trainings "
+        "reused from an earlier run take no time).", "",
+        f"Trained on `{plan.train_suite}`, each training's checkpoint selected on "
+        f"`{plan.val_suite}` (best validation J of {plan.evaluations} evaluations), "
+        f"reported on `{plan.test_suite}` ({fixed.test_j.shape[1]} cases), seeds "
+        f"{', '.join(map(str, plan.seeds))}. Every agent works on the cooperative "
+        "controller around the same fixed gains: CMA-ES tuned on "
+        f"`{plan.train_suite}` ({plan.fixed.budget} evaluations, seeds "
+        f"{', '.join(map(str, plan.fixed.seeds))}), seed {sel_seed} selected on "
+        f"`{plan.val_suite}`. Statistics: IQM over (seed, test case) with 95 % "
+        "stratified-bootstrap intervals; P(better) is the probability that an agent's "
+        "run scores a lower J than the fixed gains on the same case (docs/agents.md).", "",
+        "## Headline", "",
+    ]
+    for r in rows:
+        if r["task"] == "scheduling":
+            lines.append(f"- scheduling/{r['algo']}: test J / fixed gains "
+                         f"{fmt(r['over_fixed'])}; target {target_verdict(r)}.")
+    best = min(rows, key=lambda r: r["over_fixed"][0]) if rows else None
+    if best is not None:
+        lines.append(f"- lowest test J of all agents: {best['task']}/{best['algo']}, "
+                     f"{fmt(best['over_fixed'])} of the fixed gains' J.")
+    lines += ["", "## Agents against the fixed gains", "",
+              "| task | algorithm | seeds | env steps | wall s (median) | test J, IQM [95 % CI] "
+              "| J / fixed gains | improvement | P(better than fixed) |",
+              "|---|---|---|---|---|---|---|---|---|",
+              f"| fixed gains | cmaes (seed {sel_seed}) | 1 | — | — | {fmt(fixed_row)} | "
+              "1.000 | — | 0.50 |"]
+    for r in rows:
+        imp = r["improvement"]
+        lines.append(
+            f"| {r['task']} | {r['algo']} | {r['seeds']} | {r['timesteps']} | "
+            f"{r['wall_s']:.0f} | {fmt(r['test_j'])} | {fmt(r['over_fixed'])} | "
+            f"{100 * imp[0]:.1f} % [{100 * imp[1]:.1f}, {100 * imp[2]:.1f}] | "
+            f"{r['p_better']:.2f} |")
+    tuners = tuner_rows(tuner_csv) if tuner_csv is not None else []
+    lines += ["", "## Combined: tuners and agents, cooperative controller", "",
+              "Test J divided case by case by the hand-tuned gains' J (IQM [95 % CI]), the "
+              "normalisation of `results/benchmark.md`"
+              + (" (tuner rows from its CSV)." if tuners else "."), "",
+              "| method | J / hand-tuned |", "|---|---|"]
+    for t in tuners:
+        budget = f" ({t['budget']} evaluations)" if t["budget"] else ""
+        lines.append(f"| tuner: {t['method']}{budget} | {fmt(t['over_hand'])} |")
+    lines.append("| fixed gains of the agents (CMA-ES, all seeds) | "
+                 f"{fmt(ci(fixed.test_j / fixed.hand_test_j))} |")
+    for r in rows:
+        lines.append(f"| agent: {r['task']}/{r['algo']} | {fmt(r['over_hand'])} |")
+    lines += ["", "## Learning curves", "",
+              "![learning curves](agents/learning_curves.png)", "",
+              f"Validation J ({plan.val_suite}) divided case by case by the fixed gains', "
+              "IQM over (seed, case) with the 95 % band, against environment steps.", ""]
+    path = results / "agents.md"
+    path.write_text("\n".join(lines))
+    return path
