@@ -1,88 +1,213 @@
-"""Evaluate a trained agent against the hand-tuned baseline on held-out episodes.
+"""Evaluate a trained agent on a benchmark suite, beside the fixed controller it works on.
 
-    python -m agents.evaluate runs/agents/GainScheduling-v0-ppo-0 --episodes 5
+    python -m agents.evaluate runs/agents/GainScheduling-v0-ppo-0
+    python -m agents.evaluate runs/agents/GainScheduling-v0-ppo-0 --suite test-v0-quick \\
+        --which final
 
-Reads ``config.json`` and ``model.zip`` from the run folder, runs ``--episodes`` episodes
-(reset seeds from ``--seed``, default 1000: held out from training seeds) with the
-deterministic policy and with the baseline action (zeros: the base gains for
-GainScheduling in scale mode, no residual for ValveControl residual; the hand-tuned gains
-for GainTuning), and prints mean return and cost parts of both.
+Plays every case of ``--suite`` (default ``test-v0``) once, in the order of
+:func:`pneuma_gym.protocol.get_suite`, with the deterministic policy of the run's best
+(default) or final model, observations normalised with the statistics saved beside it,
+and the env arguments of the training (the suite replacing its ``suite``). The J of a
+case is minus its episode return over the env's ``reward_scale``. The baseline is the
+fixed-gain controller the env works around: the action that keeps the base gains
+(GainScheduling: 0 in ``scale`` mode, the normalised base gains in ``absolute`` mode), no
+residual (ValveControl ``residual``), the hand-tuned gains (GainTuning, which has no base
+gains), and for ValveControl ``direct`` the base controller itself, run by
+:func:`pneuma_gym.protocol.evaluate_suite`. Prints both per case and their interquartile
+means (:func:`pneuma_gym.stats.iqm`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from agents.train import TrainError, eval_env_kwargs, load_config
 
-def baseline_action(env) -> np.ndarray:
-    """The action that reproduces the hand-tuned baseline in ``env``.
+WHICH = ("best", "final")
+#: model and statistics file of each choice of ``which``
+_FILES = {"best": ("best_model.zip", "best_vecnormalize.pkl"),
+          "final": ("model.zip", "vecnormalize.pkl")}
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def play_suite(env_id: str, env_kwargs: Mapping[str, Any], suite: str,
+               policy: Policy) -> np.ndarray:
+    """Play every case of a suite once with a policy and return each case's J.
+
+    The native vector env holds one sub-env per case, reset to case i with
+    ``{"suite_case": i}``; all step together (one compiled call per step) until every
+    case has ended; rewards are summed in float64.
 
     Parameters
     ----------
-    env : gymnasium.Env
-        A PneumaGym environment (wrappers allowed).
+    env_id : str
+        A PneumaGym id.
+    env_kwargs : mapping
+        Env arguments (those a suite replaces are dropped).
+    suite : str
+        A registered suite.
+    policy : callable
+        ``policy(obs) -> actions``: (n_cases, O) float32 -> (n_cases, A).
 
     Returns
     -------
     numpy.ndarray
-        float32 action: the normalised hand-tuned gains for GainTuning, zeros otherwise
-        (the base gains in scale mode, no residual for ValveControl residual).
+        (n_cases,) J per case, in suite order: minus the episode return over
+        ``env_kwargs["reward_scale"]`` (default 1).
     """
+    import gymnasium as gym
+
+    import pneuma_gym  # noqa: F401  (registers the ids)
+    from pneuma_gym.protocol import get_suite
+
+    n = len(get_suite(suite))
+    kw = eval_env_kwargs(env_kwargs)
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                       suite=suite, **kw).unwrapped
+    obs, _ = vec.reset_envs(range(n), options=[{"suite_case": i} for i in range(n)])
+    returns = np.zeros(n)
+    running = np.ones(n, dtype=bool)
+    while running.any():
+        obs, reward, terminated, truncated, _ = vec.step(np.asarray(policy(obs)))
+        returns[running] += reward[running]
+        running &= ~(terminated | truncated)
+    vec.close()
+    return -returns / float(env_kwargs.get("reward_scale", 1.0))
+
+
+def _base_gains(controller: str, given: Any) -> np.ndarray:
+    """Physical base gains (shared layout) from an env's ``base_gains`` argument."""
     from pneuma_gym.controllers.defaults import hand_tuned
-    from pneuma_gym.envs.gain_tuning import GainTuningEnv
+    from pneuma_gym.controllers.gains import GainSet
 
-    u = env.unwrapped
-    if isinstance(u, GainTuningEnv):
-        gs = hand_tuned(u.layout.controller).with_layout(u.layout.layout)
-        return u.layout.to_normalized(gs.values).astype(np.float32)
-    return np.zeros(env.action_space.shape, dtype=np.float32)
+    if given is None:
+        return np.asarray(hand_tuned(controller).values, dtype=float)
+    if isinstance(given, (str, Path)):
+        return np.asarray(GainSet.load(given).with_layout("shared").values, dtype=float)
+    return np.asarray(given, dtype=float)
 
 
-def run(env, policy, episodes: int, seed: int) -> dict[str, float]:
-    """Run episodes with a policy and average what they scored.
+def baseline_j(env_id: str, env_kwargs: Mapping[str, Any], suite: str) -> np.ndarray:
+    """J per case of the fixed controller the env works around (see the module doc).
 
     Parameters
     ----------
-    env : gymnasium.Env
-        A PneumaGym environment.
-    policy : callable
-        ``policy(obs) -> action``.
-    episodes : int
-        Number of episodes; episode e is reset with seed ``seed + e``.
-    seed : int
-        First reset seed.
+    env_id, env_kwargs, suite
+        As :func:`play_suite`.
 
     Returns
     -------
-    dict[str, float]
-        Mean episode ``return`` and the per-step means of ``tracking_mm`` and ``sync_mm``
-        over the episodes.
+    numpy.ndarray
+        (n_cases,) J per case, in suite order.
     """
-    returns, track, sync = [], [], []
-    for e in range(episodes):
-        obs, _ = env.reset(seed=seed + e)
-        done, ret, tr, sy, n = False, 0.0, 0.0, 0.0, 0
-        while not done:
-            obs, r, term, trunc, info = env.step(policy(obs))
-            ret += r
-            tr += info["tracking_mm"]
-            sy += info["sync_mm"]
-            n += 1
-            done = term or trunc
-        returns.append(ret)
-        track.append(tr / n)
-        sync.append(sy / n)
-    return {"return": float(np.mean(returns)), "tracking_mm": float(np.mean(track)),
-            "sync_mm": float(np.mean(sync))}
+    import gymnasium as gym
+
+    import pneuma_gym  # noqa: F401
+    from pneuma_gym.controllers.defaults import hand_tuned
+    from pneuma_gym.protocol import evaluate_suite
+
+    kw = eval_env_kwargs(env_kwargs)
+    task = gym.make(env_id, suite=suite, **kw).unwrapped.task
+    if env_id.endswith("ValveControl-v0") and task.mode == "direct":
+        controller = kw.get("base_controller", "cooperative")
+        ev = evaluate_suite(controller, _base_gains(controller, kw.get("base_gains")), suite,
+                            options=kw.get("options"), weights=kw.get("weights"),
+                            solver=kw.get("solver"))
+        return ev.per_case[0]
+    if env_id.endswith("GainTuning-v0"):
+        gains = hand_tuned(task.layout.controller).with_layout(task.layout.layout).values
+        action = task.layout.to_normalized(np.asarray(gains, dtype=float))
+    elif env_id.endswith("GainScheduling-v0") and task.action_mode == "absolute":
+        action = task.layout.to_normalized(task.base_gains)
+    else:  # GainScheduling in scale mode, ValveControl residual
+        action = np.zeros(task.action_space.shape)
+    action = np.asarray(action, dtype=float)  # float64: float32 gains shift J by ~1e-6
+    return play_suite(env_id, env_kwargs, suite,
+                      lambda obs: np.broadcast_to(action, (obs.shape[0], *action.shape)))
+
+
+def load_agent(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Policy]:
+    """A run's config and its deterministic policy on raw observations.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A run folder of :mod:`agents.train`.
+    which : {"best", "final"}
+        ``best_model.zip`` (lowest validation J) or ``model.zip``, each with the
+        VecNormalize statistics saved beside it (used without updating them).
+
+    Returns
+    -------
+    config : dict
+        The run's ``config.json``.
+    policy : callable
+        Raw observations (n, O) -> actions (n, A).
+
+    Raises
+    ------
+    TrainError
+        Not a run folder, an unknown ``which``, or a missing model.
+    """
+    import stable_baselines3 as sb3
+
+    if which not in WHICH:
+        raise TrainError(f"which must be one of {', '.join(WHICH)}, got {which!r}")
+    run = Path(run_dir)
+    config = load_config(run)
+    model_file, stats_file = (run / f for f in _FILES[which])
+    if not model_file.is_file():
+        hint = " (trained without evaluations? try --which final)" if which == "best" else ""
+        raise TrainError(f"{run} has no {model_file.name}{hint}")
+    algo = config["spec"]["algo"]
+    model = getattr(sb3, algo.upper()).load(str(model_file), device="cpu")
+    if not stats_file.is_file():
+        return config, lambda obs: model.predict(obs, deterministic=True)[0]
+    import pickle
+
+    with stats_file.open("rb") as f:
+        # what VecNormalize.load does before set_venv; only normalize_obs is used
+        stats = pickle.load(f)
+    stats.training = False
+    return config, lambda obs: model.predict(stats.normalize_obs(obs), deterministic=True)[0]
+
+
+def evaluate_run(run_dir: str | Path, suite: str = "test-v0",
+                 which: str = "best") -> np.ndarray:
+    """J per case of a trained agent on every case of a suite.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A run folder of :mod:`agents.train`.
+    suite : str
+        A registered suite (default ``test-v0``).
+    which : {"best", "final"}
+
+    Returns
+    -------
+    numpy.ndarray
+        (n_cases,) J per case, in the order of ``get_suite(suite).cases``.
+
+    Raises
+    ------
+    TrainError
+        See :func:`load_agent`.
+    """
+    config, policy = load_agent(run_dir, which)
+    spec = config["spec"]
+    return play_suite(spec["env_id"], config["hyperparams"]["env_kwargs"], suite, policy)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Evaluate a trained agent against the hand-tuned baseline; print both.
+    """Print a trained agent's J beside the baseline's on every case of a suite.
 
     Parameters
     ----------
@@ -92,34 +217,36 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit status: 0, or 2 when the run folder lacks ``config.json`` or ``model.zip``.
+        0, or 2 for a user error (one line on stderr).
     """
+    from pneuma_gym.errors import ParameterError
+    from pneuma_gym.protocol import get_suite
+    from pneuma_gym.stats import iqm
+
     p = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", type=Path, help="run folder written by agents.train")
-    p.add_argument("--episodes", type=int, default=5)
-    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--suite", default="test-v0", help="benchmark suite (default test-v0)")
+    p.add_argument("--which", choices=WHICH, default="best",
+                   help="best (lowest validation J, default) or final model")
     args = p.parse_args(argv)
-    cfg_path, model_path = args.run / "config.json", args.run / "model.zip"
-    if not cfg_path.is_file() or not model_path.is_file():
-        print(f"error: {args.run} has no config.json and model.zip (run agents.train first)",
-              file=sys.stderr)
+    try:
+        case_ids = get_suite(args.suite).case_ids
+        config = load_config(args.run)
+        agent = evaluate_run(args.run, args.suite, args.which)
+    except (TrainError, ParameterError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
-    import gymnasium as gym
-    import stable_baselines3 as sb3
-
-    from agents.train import env_kwargs
-
-    cfg = argparse.Namespace(**json.loads(cfg_path.read_text()))
-    env = gym.make(cfg.env, **env_kwargs(cfg))
-    model = getattr(sb3, cfg.algo.upper()).load(model_path, device="cpu")
-    agent = run(env, lambda o: model.predict(o, deterministic=True)[0], args.episodes,
-                args.seed)
-    base_a = baseline_action(env)
-    base = run(env, lambda o: base_a, args.episodes, args.seed)
-    print(f"{'':12} {'return':>10} {'tracking_mm':>12} {'sync_mm':>9}")
-    for name, m in (("agent", agent), ("baseline", base)):
-        print(f"{name:12} {m['return']:10.3f} {m['tracking_mm']:12.3f} {m['sync_mm']:9.3f}")
+    spec = config["spec"]
+    base = baseline_j(spec["env_id"], config["hyperparams"]["env_kwargs"], args.suite)
+    width = max(len(c) for c in (*case_ids, "IQM"))
+    print(f"{spec['algo']} on {spec['env_id']} ({args.which} model of {args.run}), "
+          f"suite {args.suite}: J per case (lower is better)")
+    print(f"{'case':{width}}  {'agent':>10}  {'baseline':>10}  {'change':>8}")
+    for case, a, b in zip(case_ids, agent, base, strict=True):
+        print(f"{case:{width}}  {a:10.4f}  {b:10.4f}  {100 * (a - b) / b:+7.1f}%")
+    a, b = iqm(agent), iqm(base)
+    print(f"{'IQM':{width}}  {a:10.4f}  {b:10.4f}  {100 * (a - b) / b:+7.1f}%")
     return 0
 
 

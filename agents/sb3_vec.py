@@ -10,10 +10,17 @@ and the reset infos in ``reset_infos``. It uses only the vector env's public API
 (:meth:`~pneuma_gym.envs.vector.NativeVectorEnv.step_without_autoreset` and
 :meth:`~pneuma_gym.envs.vector.NativeVectorEnv.reset_envs`).
 
->>> from agents.sb3_vec import make_sb3_vec_env
+Beyond DummyVecEnv, per-sub-env ``reset_options`` are used at *every* reset (``reset()``
+and the auto-resets of ``step_wait``): :func:`make_suite_vec_env` pins sub-env i to case
+i of a benchmark suite that way, so an evaluation plays every case exactly once.
+
+>>> from agents.sb3_vec import make_sb3_vec_env, make_suite_vec_env
 >>> venv = make_sb3_vec_env("PneumaGym/GainScheduling-v0", n_envs=8, seed=0)
 >>> venv.num_envs, venv.reset().shape, venv.action_space.shape
 (8, (8, 31), (4,))
+>>> evals = make_suite_vec_env("PneumaGym/GainScheduling-v0", "val-v0-quick")
+>>> evals.num_envs, evals.reset_options
+(3, [{'suite_case': 0}, {'suite_case': 1}, {'suite_case': 2}])
 """
 
 from __future__ import annotations
@@ -40,17 +47,35 @@ class NativeSB3VecEnv(VecEnv):
     Parameters
     ----------
     vec : NativeVectorEnv
+    reset_options : sequence of dict, length ``vec.num_envs``, or None
+        Reset options of each sub-environment used at every one of its resets, the
+        auto-resets of :meth:`step_wait` included (e.g. ``{"suite_case": i}``); the
+        options of ``set_options`` are merged over them for the next :meth:`reset`.
+
+    Raises
+    ------
+    ValueError
+        ``reset_options`` of the wrong length.
     """
 
-    def __init__(self, vec: NativeVectorEnv) -> None:
+    def __init__(self, vec: NativeVectorEnv,
+                 reset_options: Sequence[dict[str, Any]] | None = None) -> None:
         self.vec = vec
         super().__init__(vec.num_envs, vec.single_observation_space,
                          vec.single_action_space)
         self._actions: np.ndarray | None = None
+        if reset_options is None:
+            reset_options = [{} for _ in range(vec.num_envs)]
+        if len(reset_options) != vec.num_envs:
+            raise ValueError(f"got {len(reset_options)} reset_options for "
+                             f"{vec.num_envs} sub-environments")
+        self.reset_options: list[dict[str, Any]] = [dict(o) for o in reset_options]
 
     def reset(self) -> np.ndarray:
-        """Reset every sub-environment with the pending seeds and options (used once)."""
-        options = [opts or None for opts in self._options]
+        """Reset every sub-environment with the pending seeds and options (used once),
+        merged over the permanent ``reset_options``."""
+        options = [{**fixed, **(opts or {})} or None
+                   for fixed, opts in zip(self.reset_options, self._options, strict=True)]
         obs, infos = self.vec.reset_envs(range(self.num_envs), seeds=self._seeds,
                                          options=options)
         self.reset_infos = infos
@@ -72,7 +97,8 @@ class NativeSB3VecEnv(VecEnv):
         if ended.size:
             for i in ended.tolist():
                 infos[i]["terminal_observation"] = obs[i].copy()
-            obs[ended], reset_infos = self.vec.reset_envs(ended)
+            obs[ended], reset_infos = self.vec.reset_envs(
+                ended, options=[self.reset_options[i] or None for i in ended.tolist()])
             for i, info in zip(ended.tolist(), reset_infos, strict=True):
                 self.reset_infos[i] = info
         return obs, res.reward.astype(np.float32), dones, infos
@@ -115,6 +141,7 @@ class NativeSB3VecEnv(VecEnv):
 
 
 def make_sb3_vec_env(env_id: str, n_envs: int = 8, seed: int | None = 0,
+                     reset_options: Sequence[dict[str, Any]] | None = None,
                      **env_kwargs: Any) -> NativeSB3VecEnv:
     """The native vector env of ``env_id`` with ``n_envs`` sub-envs, adapted for SB3.
 
@@ -126,12 +153,51 @@ def make_sb3_vec_env(env_id: str, n_envs: int = 8, seed: int | None = 0,
     seed : int or None
         Sub-environment i is seeded with ``seed + i`` at the first ``reset()``; None
         leaves them unseeded (entropy).
+    reset_options : sequence of dict, length ``n_envs``, or None
+        Options of every reset of each sub-env (see :class:`NativeSB3VecEnv`).
     **env_kwargs
         Arguments of the env.
     """
     vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                        **env_kwargs)
-    venv = NativeSB3VecEnv(vec.unwrapped if hasattr(vec, "unwrapped") else vec)
+    venv = NativeSB3VecEnv(vec.unwrapped if hasattr(vec, "unwrapped") else vec,
+                           reset_options=reset_options)
     if seed is not None:
         venv.seed(seed)
     return venv
+
+
+def make_suite_vec_env(env_id: str, suite: str, **env_kwargs: Any) -> NativeSB3VecEnv:
+    """One sub-env per case of a benchmark suite, sub-env i pinned to case i.
+
+    Every reset of sub-env i (the first and each auto-reset) plays case i
+    (``{"suite_case": i}``), so ``n_cases`` episodes, one per sub-env, play every case
+    of the suite exactly once, in suite order -- what an evaluation over the suite needs
+    (SB3's ``evaluate_policy`` with ``n_eval_episodes = num_envs`` runs one episode per
+    sub-env). The cases fix plant and sensor noise, so no seed is involved.
+
+    Parameters
+    ----------
+    env_id : str
+        A PneumaGym id.
+    suite : str
+        A registered suite (:func:`pneuma_gym.protocol.list_suites`).
+    **env_kwargs
+        Other arguments of the env (not ``suite``).
+
+    Returns
+    -------
+    NativeSB3VecEnv
+        ``len(get_suite(suite))`` sub-environments.
+
+    Raises
+    ------
+    ParameterError
+        An unknown suite (with a suggestion).
+    """
+    from pneuma_gym.protocol import get_suite
+
+    n = len(get_suite(suite))
+    return make_sb3_vec_env(env_id, n_envs=n, seed=None,
+                            reset_options=[{"suite_case": i} for i in range(n)],
+                            suite=suite, **env_kwargs)

@@ -1,10 +1,38 @@
-"""Train a stable-baselines3 agent on a PneumaGym environment.
+"""Train a stable-baselines3 agent on a PneumaGym environment, on rl-zoo3's conventions.
 
-    python -m agents.train --env PneumaGym/GainScheduling-v0 --algo ppo --timesteps 20000
+    python -m agents.train --env PneumaGym/GainScheduling-v0 --algo ppo
+    python -m agents.train --env PneumaGym/GainScheduling-v0 --algo sac --seed 1 \\
+        --timesteps 50000 --env-kwargs base_gains:runs/tuned/best_gains.json
+    python -m agents.train --out runs/agents/GainScheduling-v0-ppo-0 --resume
 
-Writes to ``--out`` (default ``runs/agents/<env>-<algo>-<seed>``): ``model.zip``,
-``config.json`` (the resolved arguments) and ``progress.csv`` (episode rewards as they
-come). User errors exit with status 2 and a one-line message.
+Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (rl-zoo3's format, one entry
+per env id; ``--conf-file`` for another file, ``--hyperparams key:value`` to override a
+key, ``--env-kwargs key:value`` to override an env argument). Training runs on the native
+batched vector env (:func:`agents.sb3_vec.make_sb3_vec_env`) under ``VecMonitor`` and,
+when the entry's ``normalize`` says so, ``VecNormalize``. Every ``--eval-freq`` env steps
+the deterministic policy plays every case of ``--eval-suite`` (default ``val-v0``) once;
+the validation J of each case (minus its episode return over the env's
+``reward_scale``) goes to ``evaluations.csv``, and the best model is kept. Every
+``--checkpoint-freq`` env steps a checkpoint (model, VecNormalize statistics, replay
+buffer of SAC / TD3) lets ``--resume`` continue a killed run to the same total.
+
+The run folder (``--out``, default ``runs/agents/<env>-<algo>-<seed>``) holds:
+
+========================== =========================================================
+``config.json``            the resolved :class:`TrainSpec` and hyperparameters
+``model.zip``              the final model, ``vecnormalize.pkl`` its statistics
+``best_model.zip``         the model of the lowest validation J,
+                           ``best_vecnormalize.pkl`` its statistics, ``best.json``
+                           its J and step
+``evaluations.csv``        ``timesteps, wall_s, val_j_mean, j_<case>...`` per evaluation
+``checkpoints/``           ``rl_model_<steps>_steps.zip`` (+ ``_vecnormalize_``,
+                           ``_replay_buffer_`` pickles, a ``.json`` marker written last)
+``result.json``            the :class:`TrainResult` of a finished run
+``tensorboard/``           with ``--tensorboard``
+========================== =========================================================
+
+User errors (unknown id, bad value, nothing to resume, ...) exit with status 2 and a
+one-line message.
 """
 
 from __future__ import annotations
@@ -12,111 +40,805 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
 import time
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-ALGOS = ("ppo", "sac", "td3", "a2c")
+from agents.hyperparams import (
+    ALGOS,
+    HyperparamError,
+    Resolved,
+    load_hyperparams,
+    merge_env_kwargs,
+    parse_overrides,
+    resolve,
+)
+
+#: algorithms with a replay buffer (saved in every checkpoint)
+OFF_POLICY = ("sac", "td3")
+#: env arguments that a suite replaces (dropped from the evaluation env's arguments)
+SUITE_REPLACES = ("scenario", "plant", "randomization", "suite")
+#: keys of the spec that may differ between a run and its resumption
+RESUME_FREE = ("progress",)
+#: complete checkpoints kept in ``checkpoints/`` (older ones are deleted)
+KEEP_CHECKPOINTS = 2
+CONFIG, RESULT, EVALUATIONS, BEST = "config.json", "result.json", "evaluations.csv", "best.json"
 
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    """Parse the command line of ``python -m agents.train``.
+class TrainError(ValueError):
+    """A user error of training (one-line message): bad spec, nothing to resume, ..."""
+
+
+@dataclass(frozen=True)
+class TrainSpec:
+    """What to train, where, and how to watch it.
 
     Parameters
     ----------
-    argv : list of str or None
-        Arguments without the program name; ``sys.argv[1:]`` if None.
+    env_id : str
+        A PneumaGym id (:data:`pneuma_gym.envs.ENV_IDS`).
+    algo : {"ppo", "sac", "td3"}
+    seed : int
+        Seeds the model (torch, numpy, action space) and the training envs (sub-env i:
+        ``seed + i``); the same seed gives the same final parameters.
+    timesteps : int or None
+        Total env steps over all sub-envs; None for the entry's ``n_timesteps``.
+    n_envs : int or None
+        Training sub-envs; None for the entry's ``n_envs``.
+    env_kwargs : mapping
+        Env arguments merged over the entry's ``env_kwargs``.
+    hyperparams : mapping
+        Keys replacing the entry's (rl-zoo3's ``--hyperparams``).
+    conf_file : Path or None
+        A YAML file in rl-zoo3's format; None for ``agents/hyperparams/<algo>.yml``.
+    eval_suite : str or None
+        The suite of the evaluations (every case once per evaluation); None: none.
+    eval_freq : int
+        Env steps (total over the sub-envs) between evaluations: one at every multiple
+        of it, and one at the end.
+    checkpoint_freq : int
+        Env steps between checkpoints (at every multiple of it).
+    out : Path or None
+        The run folder; None for ``runs/agents/<env name>-<algo>-<seed>``.
+    tensorboard : bool
+        Write tensorboard logs to ``out/tensorboard`` (needs the ``tb`` extra).
+    progress : bool
+        Show SB3's progress bar (tqdm + rich).
+
+    Raises
+    ------
+    TrainError
+        An unknown env id or algorithm, or a count < 1.
+    """
+
+    env_id: str
+    algo: str
+    seed: int = 0
+    timesteps: int | None = None
+    n_envs: int | None = None
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    hyperparams: Mapping[str, Any] = field(default_factory=dict)
+    conf_file: Path | None = None
+    eval_suite: str | None = "val-v0"
+    eval_freq: int = 10_000
+    checkpoint_freq: int = 20_000
+    out: Path | None = None
+    tensorboard: bool = False
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        from pneuma_gym.envs.registration import ENV_IDS
+        from pneuma_gym.errors import unknown_choice
+
+        if self.env_id not in ENV_IDS:
+            raise TrainError(unknown_choice("env id", str(self.env_id), ENV_IDS))
+        if self.algo not in ALGOS:
+            raise TrainError(unknown_choice("algorithm", str(self.algo), ALGOS))
+        for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
+            value = getattr(self, name)
+            if value is None and name in ("timesteps", "n_envs"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise TrainError(f"{name} must be a whole number >= 1, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise TrainError(f"seed must be a whole number >= 0, got {self.seed!r}")
+        if self.eval_suite is not None:
+            from pneuma_gym.errors import ParameterError
+            from pneuma_gym.protocol import get_suite
+
+            try:
+                get_suite(self.eval_suite)
+            except ParameterError as exc:
+                raise TrainError(str(exc)) from None
+        object.__setattr__(self, "env_kwargs", dict(self.env_kwargs))
+        object.__setattr__(self, "hyperparams", dict(self.hyperparams))
+        if self.conf_file is not None:
+            object.__setattr__(self, "conf_file", Path(self.conf_file))
+        if self.out is None:
+            name = f"{self.env_id.split('/')[-1]}-{self.algo}-{self.seed}"
+            object.__setattr__(self, "out", Path("runs/agents") / name)
+        else:
+            object.__setattr__(self, "out", Path(self.out))
+
+    @property
+    def run_dir(self) -> Path:
+        """The run folder (``out``)."""
+        assert self.out is not None
+        return self.out
+
+    def to_json(self) -> dict[str, Any]:
+        """The spec as JSON values (paths as strings; other objects by ``repr``)."""
+        return json.loads(json.dumps(asdict(self), default=_json_default))
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> TrainSpec:
+        """The spec :meth:`to_json` wrote (unknown keys rejected)."""
+        names = {f.name for f in fields(cls)}
+        extra = sorted(set(data) - names)
+        if extra:
+            raise TrainError(f"unknown spec keys {extra}")
+        kw = dict(data)
+        for key in ("conf_file", "out"):
+            if kw.get(key) is not None:
+                kw[key] = Path(kw[key])
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training produced.
+
+    Attributes
+    ----------
+    run_dir : Path
+    wall_s : float
+        Wall time of the training, s, over all its sessions (a resumed run adds its
+        time to the checkpoint's), evaluations included.
+    timesteps : int
+        Env steps trained (the model's counter; PPO ends on a whole rollout, so it can
+        exceed the spec's total).
+    best_val_j : float or None
+        The lowest validation J (mean over the eval suite's cases); None without
+        evaluations.
+    steps_per_s : float
+        Env steps per wall second of the last session (evaluations included).
+    """
+
+    run_dir: Path
+    wall_s: float
+    timesteps: int
+    best_val_j: float | None
+    steps_per_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The result as JSON values."""
+        return {**asdict(self), "run_dir": str(self.run_dir)}
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, Path):
+        return str(value)
+    return repr(value)
+
+
+# --------------------------------------------------------------------------- resolving
+
+
+def resolve_spec(spec: TrainSpec) -> tuple[dict[str, Any], Resolved]:
+    """The hyperparameter entry of a spec with its overrides applied, raw and parsed.
 
     Returns
     -------
-    argparse.Namespace
-        env, algo, timesteps, n_envs, seed, scenario, plant, controller, mode, fast_solver,
-        out.
+    raw : dict
+        The entry as in the file, with ``spec.hyperparams``, ``spec.env_kwargs``,
+        ``spec.timesteps`` and ``spec.n_envs`` applied (what ``config.json`` records).
+    resolved : Resolved
+
+    Raises
+    ------
+    TrainError
+        Any :class:`~agents.hyperparams.HyperparamError`.
     """
-    import pneuma_gym.envs
+    try:
+        raw = load_hyperparams(spec.algo, spec.env_id, spec.conf_file, spec.hyperparams)
+        raw = merge_env_kwargs(raw, spec.env_kwargs)
+        if spec.timesteps is not None:
+            raw["n_timesteps"] = spec.timesteps
+        if spec.n_envs is not None:
+            raw["n_envs"] = spec.n_envs
+        return raw, resolve(raw, spec.algo)
+    except HyperparamError as exc:
+        raise TrainError(str(exc)) from None
+
+
+def eval_env_kwargs(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The training env's arguments without those a suite replaces."""
+    return {k: v for k, v in env_kwargs.items() if k not in SUITE_REPLACES}
+
+
+def _check_optional_packages(spec: TrainSpec) -> None:
+    if spec.tensorboard:
+        try:
+            from torch.utils.tensorboard import SummaryWriter  # noqa: F401
+        except ImportError:
+            raise TrainError("--tensorboard needs the tensorboard package: "
+                             "pip install -e '.[tb]'") from None
+    if spec.progress:
+        try:
+            import rich  # noqa: F401
+            import tqdm  # noqa: F401
+        except ImportError:
+            raise TrainError("the progress bar needs tqdm and rich (pip install -e "
+                             "'.[rl]'); or pass --no-progress") from None
+
+
+# --------------------------------------------------------------------------- envs
+
+
+def make_train_env(spec: TrainSpec, r: Resolved, vecnormalize: Path | None = None) -> Any:
+    """The training env: native vector env, ``VecMonitor``, ``VecNormalize`` if asked.
+
+    Parameters
+    ----------
+    spec : TrainSpec
+    r : Resolved
+    vecnormalize : Path or None
+        Statistics to load (a resumed run) instead of fresh ones.
+
+    Raises
+    ------
+    TrainError
+        An env argument the env rejects.
+    """
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.sb3_vec import make_sb3_vec_env
+
+    with _env_errors():
+        venv = make_sb3_vec_env(spec.env_id, n_envs=r.n_envs, seed=spec.seed, **r.env_kwargs)
+    venv = VecMonitor(venv)
+    if vecnormalize is not None:
+        venv = VecNormalize.load(str(vecnormalize), venv)
+    elif r.normalize:
+        venv = VecNormalize(venv, **r.normalize_kwargs)
+    return venv
+
+
+def make_eval_env(spec: TrainSpec, r: Resolved) -> Any:
+    """The evaluation env: one sub-env per case of ``spec.eval_suite`` (each pinned to its
+    case), ``VecMonitor`` and, with normalisation, a non-training ``VecNormalize``
+    without reward normalisation (EvalCallback copies the training statistics)."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.sb3_vec import make_suite_vec_env
+
+    assert spec.eval_suite is not None
+    with _env_errors():
+        venv = make_suite_vec_env(spec.env_id, spec.eval_suite,
+                                  **eval_env_kwargs(r.env_kwargs))
+    venv = VecMonitor(venv)
+    if r.normalize:
+        venv = VecNormalize(venv, **{**r.normalize_kwargs, "training": False,
+                                     "norm_reward": False})
+    return venv
+
+
+@contextmanager
+def _env_errors() -> Iterator[None]:
+    """Turns the env constructors' argument errors into :class:`TrainError`."""
+    from pneuma_gym.errors import ParameterError, ScenarioError
+
+    try:
+        yield
+    except (ParameterError, ScenarioError, ValueError, TypeError, OSError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise TrainError(f"env argument: {first}") from None
+
+
+# --------------------------------------------------------------------------- callbacks
+
+
+def _callbacks() -> tuple[type, type, type]:
+    """The callback classes (defined on first use: they subclass SB3's)."""
+    global _CALLBACKS
+    if _CALLBACKS is None:
+        _CALLBACKS = _define_callbacks()
+    return _CALLBACKS
+
+
+_CALLBACKS: tuple[type, type, type] | None = None
+
+
+def _define_callbacks() -> tuple[type, type, type]:
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+
+    class SuiteEvalCallback(EvalCallback):
+        """EvalCallback on a suite env: every case once, at every multiple of ``every``
+        env steps; each evaluation appends a row to ``evaluations.csv``.
+
+        The per-case J is minus the case's episode return over ``reward_scale``
+        (return = -reward_scale * J), in case order (sub-env i plays case i).
+        """
+
+        def __init__(self, eval_env: Any, case_ids: Sequence[str], every: int,
+                     run_dir: Path, reward_scale: float, clock: _Clock,
+                     best: dict[str, Any] | None, done_evals: int,
+                     on_new_best: BaseCallback) -> None:
+            super().__init__(eval_env, callback_on_new_best=on_new_best,
+                             n_eval_episodes=len(case_ids), eval_freq=1, log_path=None,
+                             best_model_save_path=str(run_dir), deterministic=True,
+                             verbose=0, warn=True)
+            self.case_ids = tuple(case_ids)
+            self.every = every
+            self.run_dir = run_dir
+            self.reward_scale = reward_scale
+            self.clock = clock
+            self.done_evals = done_evals
+            self.best = best
+            if best is not None:
+                self.best_mean_reward = -best["val_j"] * reward_scale
+            self.returns: list[float | None] = []
+            self.last_eval_timesteps = -1
+
+        def case_j(self) -> list[float]:
+            """J per case of the evaluation that just ran (in case order)."""
+            return [-float(r) / self.reward_scale for r in self.returns]  # type: ignore[arg-type]
+
+        def _log_success_callback(self, locals_: dict[str, Any],
+                                  globals_: dict[str, Any]) -> None:
+            super()._log_success_callback(locals_, globals_)
+            if locals_["done"]:
+                i = locals_["i"]
+                self.returns[i] = float(locals_["current_rewards"][i])
+
+        def _on_step(self) -> bool:
+            due = self.num_timesteps // self.every
+            if due <= self.done_evals:
+                return True
+            self.done_evals = due
+            return self.evaluate()
+
+        def evaluate(self) -> bool:
+            """Evaluate now (whatever the step), log the row, keep the best model."""
+            self.returns = [None] * len(self.case_ids)
+            previous_best = self.best_mean_reward
+            go_on = super()._on_step()  # eval_freq 1: always evaluates
+            self.last_eval_timesteps = self.num_timesteps
+            if any(r is None for r in self.returns):
+                raise RuntimeError("an evaluation case did not finish its episode")
+            j = self.case_j()
+            j_mean = sum(j) / len(j)
+            self.logger.record("eval/val_j_mean", j_mean)
+            append_evaluation(self.run_dir, self.num_timesteps, self.clock.wall_s(), j)
+            improved = self.best_mean_reward > previous_best
+            mark = " (best)" if improved else ""
+            print(f"eval at {self.num_timesteps} steps: val J {j_mean:.4f}{mark}", flush=True)
+            return go_on
+
+    class SaveBestCallback(BaseCallback):
+        """On a new best model (rl-zoo3's SaveVecNormalizeCallback pattern): its
+        VecNormalize statistics beside it and ``best.json`` (J, step, wall time)."""
+
+        def __init__(self, run_dir: Path) -> None:
+            super().__init__()
+            self.run_dir = run_dir
+
+        def _on_step(self) -> bool:
+            parent = self.parent
+            vn = self.model.get_vec_normalize_env()
+            if vn is not None:
+                vn.save(str(self.run_dir / "best_vecnormalize.pkl"))
+            j = parent.case_j()
+            val_j = sum(j) / len(j)
+            parent.best = {"val_j": val_j, "timesteps": int(self.num_timesteps),
+                           "wall_s": parent.clock.wall_s()}
+            _write_json(self.run_dir / BEST, parent.best)
+            return True
+
+    class GridCheckpointCallback(CheckpointCallback):
+        """CheckpointCallback at every multiple of ``every`` env steps (also after a
+        resume), with the replay buffer and VecNormalize; a ``.json`` marker written
+        last makes a checkpoint complete; only the newest ``KEEP_CHECKPOINTS`` stay."""
+
+        def __init__(self, every: int, path: Path, clock: _Clock, evals: Any,
+                     done: int) -> None:
+            super().__init__(save_freq=1, save_path=str(path), name_prefix="rl_model",
+                             save_replay_buffer=True, save_vecnormalize=True)
+            self.every = every
+            self.clock = clock
+            self.evals = evals
+            self.done = done
+
+        def _on_step(self) -> bool:
+            due = self.num_timesteps // self.every
+            if due <= self.done:
+                return True
+            self.done = due
+            super()._on_step()
+            marker = Path(self._checkpoint_path(extension="json"))
+            _write_json(marker, {
+                "timesteps": int(self.num_timesteps), "wall_s": self.clock.wall_s(),
+                "done_evals": None if self.evals is None else self.evals.done_evals,
+                "best": None if self.evals is None else self.evals.best})
+            for old in complete_checkpoints(Path(self.save_path))[KEEP_CHECKPOINTS:]:
+                for f in Path(self.save_path).glob(f"rl_model_*{old}_steps.*"):
+                    f.unlink(missing_ok=True)
+            return True
+
+    return SuiteEvalCallback, SaveBestCallback, GridCheckpointCallback
+
+
+class _Clock:
+    """Wall seconds of a training over its sessions: an offset plus this session's."""
+
+    def __init__(self, offset: float = 0.0) -> None:
+        self.offset = offset
+        self.start = time.perf_counter()
+
+    def wall_s(self) -> float:
+        return self.offset + time.perf_counter() - self.start
+
+
+def _write_json(path: Path, data: Any) -> None:
+    """Write JSON atomically (a temporary file renamed over the target)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- run files
+
+
+def complete_checkpoints(folder: Path) -> list[int]:
+    """Step counts of the complete checkpoints in ``folder`` (marker written), newest
+    first."""
+    steps = []
+    for marker in folder.glob("rl_model_*_steps.json"):
+        middle = marker.name[len("rl_model_"):-len("_steps.json")]
+        if middle.isdigit() and (folder / f"rl_model_{middle}_steps.zip").is_file():
+            steps.append(int(middle))
+    return sorted(steps, reverse=True)
+
+
+def evaluation_header(case_ids: Sequence[str]) -> list[str]:
+    """The columns of ``evaluations.csv``."""
+    return ["timesteps", "wall_s", "val_j_mean", *(f"j_{c}" for c in case_ids)]
+
+
+def append_evaluation(run_dir: Path, timesteps: int, wall_s: float,
+                      per_case_j: Sequence[float]) -> None:
+    """Append one evaluation to ``evaluations.csv`` (the header is already there)."""
+    row = [int(timesteps), f"{wall_s:.3f}", repr(sum(per_case_j) / len(per_case_j)),
+           *(repr(float(j)) for j in per_case_j)]
+    with (run_dir / EVALUATIONS).open("a", newline="") as f:
+        csv.writer(f).writerow(row)
+
+
+def read_evaluations(run_dir: str | Path) -> list[dict[str, float]]:
+    """The rows of a run's ``evaluations.csv`` as dicts of floats (empty without one)."""
+    path = Path(run_dir) / EVALUATIONS
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _start_evaluations(run_dir: Path, case_ids: Sequence[str], upto: int | None) -> None:
+    """A fresh ``evaluations.csv`` (``upto`` None), or the existing one cut after step
+    ``upto`` (a resume drops the evaluations of the steps it trains again)."""
+    path = run_dir / EVALUATIONS
+    header = evaluation_header(case_ids)
+    rows: list[list[str]] = []
+    if upto is not None and path.is_file():
+        with path.open(newline="") as f:
+            reader = csv.reader(f)
+            old_header = next(reader, None)
+            if old_header is not None and old_header != header:
+                raise TrainError(f"{path} has other columns than this run's evaluations")
+            rows = [row for row in reader if row and int(row[0]) <= upto]
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def config_record(spec: TrainSpec, raw: Mapping[str, Any]) -> dict[str, Any]:
+    """What ``config.json`` holds: the spec and the resolved hyperparameter entry."""
+    import stable_baselines3
+
+    return json.loads(json.dumps({
+        "spec": spec.to_json(), "hyperparams": dict(raw),
+        "conf_file": str(spec.conf_file) if spec.conf_file else f"agents/hyperparams/"
+                                                                f"{spec.algo}.yml",
+        "versions": {"stable_baselines3": stable_baselines3.__version__},
+    }, default=_json_default))
+
+
+def load_config(run_dir: str | Path) -> dict[str, Any]:
+    """A run's ``config.json``.
+
+    Raises
+    ------
+    TrainError
+        No such file.
+    """
+    path = Path(run_dir) / CONFIG
+    if not path.is_file():
+        raise TrainError(f"{run_dir} has no {CONFIG} (not a run folder of agents.train)")
+    return json.loads(path.read_text())
+
+
+def _config_differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> list[str]:
+    diffs = []
+    for part in ("spec", "hyperparams"):
+        a, b = saved.get(part, {}), now.get(part, {})
+        for key in sorted(set(a) | set(b)):
+            if part == "spec" and key in RESUME_FREE:
+                continue
+            if a.get(key) != b.get(key):
+                diffs.append(f"{key}: {a.get(key)!r} -> {b.get(key)!r}")
+    return diffs
+
+
+# --------------------------------------------------------------------------- training
+
+
+def _algo_class(algo: str) -> type:
+    import stable_baselines3 as sb3
+
+    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
+
+
+def _action_noise(r: Resolved, n_actions: int) -> Any:
+    if r.noise is None:
+        return None
+    import numpy as np
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    kind, std = r.noise
+    cls = NormalActionNoise if kind == "normal" else OrnsteinUhlenbeckActionNoise
+    return cls(mean=np.zeros(n_actions), sigma=std * np.ones(n_actions))
+
+
+def _resume_seed(seed: int, timesteps: int) -> int:
+    """The seed of a session resumed at ``timesteps`` (deterministic, not the first's)."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([seed, timesteps]).generate_state(1)[0] >> 1)
+
+
+def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
+    """Train an agent as ``spec`` says; with ``resume``, continue its last checkpoint.
+
+    Parameters
+    ----------
+    spec : TrainSpec
+    resume : bool
+        Continue the run in ``spec.out`` from its newest complete checkpoint (model,
+        VecNormalize statistics, replay buffer, timestep counter) to the same total.
+        The saved ``config.json`` must match ``spec`` and the resolved hyperparameters
+        (``progress`` may differ). Evaluations after the checkpoint's step are dropped
+        from ``evaluations.csv`` (they are trained again); the best model so far stays.
+        A finished run is not trained again: its result is returned.
+
+    Returns
+    -------
+    TrainResult
+
+    Raises
+    ------
+    TrainError
+        Bad hyperparameters or env arguments; a run folder that already holds a run
+        (without ``resume``); nothing to resume or a saved config that differs (with).
+    """
+    raw, r = resolve_spec(spec)
+    run = spec.run_dir
+    config = config_record(spec, raw)
+    checkpoint: dict[str, Any] | None = None
+    if resume:
+        saved = load_config(run) if (run / CONFIG).is_file() else None
+        if saved is None:
+            raise TrainError(f"nothing to resume: {run} has no {CONFIG}")
+        diffs = _config_differences(saved, config)
+        if diffs:
+            raise TrainError(f"cannot resume {run}: the saved config differs ("
+                             + "; ".join(diffs) + ")")
+        if (run / RESULT).is_file():
+            data = json.loads((run / RESULT).read_text())
+            print(f"{run} is finished ({data['timesteps']} steps); nothing to train")
+            return TrainResult(**{**data, "run_dir": Path(data["run_dir"])})
+        steps = complete_checkpoints(run / "checkpoints")
+        if not steps:
+            raise TrainError(f"nothing to resume: {run} has no complete checkpoint yet "
+                             f"(one every {spec.checkpoint_freq} steps)")
+        checkpoint = json.loads(
+            (run / "checkpoints" / f"rl_model_{steps[0]}_steps.json").read_text())
+    elif (run / CONFIG).is_file():
+        raise TrainError(f"{run} already holds a run; pass --resume to continue it, or "
+                         "choose another --out")
+    _check_optional_packages(spec)
+
+    import numpy as np
+    import torch
+
+    torch.set_num_threads(1)  # small MLPs: threads cost more than they give (measured)
+    ckpt_dir = run / "checkpoints"
+    ckpt_vn = None
+    if checkpoint is not None:
+        ckpt_vn = ckpt_dir / f"rl_model_vecnormalize_{checkpoint['timesteps']}_steps.pkl"
+        if not r.normalize:
+            ckpt_vn = None
+        elif not ckpt_vn.is_file():
+            raise TrainError(f"checkpoint {checkpoint['timesteps']} lacks its VecNormalize "
+                             "statistics")
+    venv = make_train_env(spec, r, ckpt_vn)
+    eval_env = make_eval_env(spec, r) if spec.eval_suite else None
+    run.mkdir(parents=True, exist_ok=True)
+    if checkpoint is None:
+        _write_json(run / CONFIG, config)
+    cls = _algo_class(spec.algo)
+    tb = str(run / "tensorboard") if spec.tensorboard else None
+    if checkpoint is None:
+        kw = dict(r.model_kwargs)
+        noise = _action_noise(r, int(np.prod(venv.action_space.shape)))
+        if noise is not None:
+            kw["action_noise"] = noise
+        try:
+            model = cls(r.policy, venv, seed=spec.seed, device="cpu", verbose=0,
+                        tensorboard_log=tb, **kw)
+        except TypeError as exc:
+            raise TrainError(f"{spec.algo}: {exc}") from None
+    else:
+        n = checkpoint["timesteps"]
+        model = cls.load(str(ckpt_dir / f"rl_model_{n}_steps.zip"), env=venv, device="cpu",
+                         tensorboard_log=tb)
+        model.set_random_seed(_resume_seed(spec.seed, n))
+        buffer = ckpt_dir / f"rl_model_replay_buffer_{n}_steps.pkl"
+        if spec.algo in OFF_POLICY:
+            if not buffer.is_file():
+                raise TrainError(f"checkpoint {n} lacks its replay buffer")
+            model.load_replay_buffer(str(buffer))
+    clock = _Clock(0.0 if checkpoint is None else float(checkpoint["wall_s"]))
+    every_eval = spec.eval_freq
+    SuiteEval, SaveBest, GridCheckpoint = _callbacks()
+    evals = None
+    start_steps = int(model.num_timesteps)
+    if eval_env is not None:
+        from pneuma_gym.protocol import get_suite
+
+        case_ids = get_suite(spec.eval_suite).case_ids
+        _start_evaluations(run, case_ids, None if checkpoint is None else start_steps)
+        best = None
+        if checkpoint is not None and (run / BEST).is_file():
+            best = json.loads((run / BEST).read_text())
+        evals = SuiteEval(eval_env, case_ids, every_eval, run,
+                          float(r.env_kwargs.get("reward_scale", 1.0)), clock, best,
+                          start_steps // every_eval, SaveBest(run))
+    ckpt = GridCheckpoint(spec.checkpoint_freq, ckpt_dir, clock, evals,
+                          start_steps // spec.checkpoint_freq)
+    callbacks = [c for c in (evals, ckpt) if c is not None]
+    remaining = r.n_timesteps - start_steps
+    session = time.perf_counter()
+    # also with nothing left (a run killed while saving its end): learn(0) sets up the
+    # callbacks and the logger for the final evaluation
+    model.learn(total_timesteps=max(remaining, 0), callback=callbacks,
+                reset_num_timesteps=checkpoint is None, progress_bar=spec.progress,
+                tb_log_name=spec.algo)
+    if evals is not None and evals.last_eval_timesteps != model.num_timesteps:
+        evals.num_timesteps = model.num_timesteps
+        evals.n_calls += 1
+        evals.evaluate()
+    session_s = time.perf_counter() - session
+    model.save(str(run / "model.zip"))
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        vn.save(str(run / "vecnormalize.pkl"))
+    result = TrainResult(
+        run_dir=run, wall_s=clock.wall_s(), timesteps=int(model.num_timesteps),
+        best_val_j=None if evals is None or evals.best is None else evals.best["val_j"],
+        steps_per_s=(model.num_timesteps - start_steps) / max(session_s, 1e-9))
+    _write_json(run / RESULT, result.to_json())
+    venv.close()
+    if eval_env is not None:
+        eval_env.close()
+    return result
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``python -m agents.train`` (every default None: "not given")."""
+    from pneuma_gym.envs.registration import ENV_IDS
 
     p = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", default="PneumaGym/GainScheduling-v0",
-                   choices=pneuma_gym.envs.ENV_IDS)
-    p.add_argument("--algo", default="ppo", choices=ALGOS)
-    p.add_argument("--timesteps", type=int, default=20_000)
-    p.add_argument("--n-envs", type=int, default=4)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--scenario", default="paper-heave")
-    p.add_argument("--plant", default="paper-rig")
-    p.add_argument("--controller", default=None,
-                   help="pid | cooperative (GainTuning/GainScheduling) or the base "
-                        "controller (ValveControl residual)")
-    p.add_argument("--mode", default=None, help="ValveControl: direct | residual")
-    p.add_argument("--fast-solver", action="store_true",
-                   help="the solver of pneuma-tune --fast (1 ms steps never split: about "
-                        "10 %% faster, up to ~9 um off instead of 0.3 um)")
-    p.add_argument("--out", type=Path, default=None)
-    args = p.parse_args(argv)
-    if args.timesteps < 1 or args.n_envs < 1:
-        p.error("--timesteps and --n-envs must be >= 1")
-    return args
+    p.add_argument("--env", choices=ENV_IDS, default=None,
+                   help="env id (default PneumaGym/GainScheduling-v0)")
+    p.add_argument("--algo", choices=ALGOS, default=None, help="algorithm (default ppo)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default 0)")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="total env steps (default: n_timesteps of the entry)")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="training sub-envs (default: n_envs of the entry)")
+    p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE",
+                   help="env arguments over the entry's env_kwargs, e.g. suite:train-v0 "
+                        "base_gains:runs/tuned/best_gains.json")
+    p.add_argument("--hyperparams", nargs="+", default=None, metavar="KEY:VALUE",
+                   help="hyperparameters over the entry's, e.g. n_steps:128 "
+                        "learning_rate:lin_1e-3")
+    p.add_argument("--conf-file", type=Path, default=None,
+                   help="YAML in rl-zoo3's format (default agents/hyperparams/<algo>.yml)")
+    p.add_argument("--eval-suite", default=None,
+                   help="suite of the evaluations (default val-v0; 'none': no evaluation)")
+    p.add_argument("--eval-freq", type=int, default=None,
+                   help="env steps between evaluations (default 10000)")
+    p.add_argument("--checkpoint-freq", type=int, default=None,
+                   help="env steps between checkpoints (default 20000)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run folder (default runs/agents/<env>-<algo>-<seed>)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last checkpoint (the flags "
+                        "not given are taken from its config.json)")
+    p.add_argument("--tensorboard", action="store_true", default=None,
+                   help="tensorboard logs in <out>/tensorboard (needs the tb extra)")
+    p.add_argument("--no-progress", dest="progress", action="store_false", default=None,
+                   help="no progress bar")
+    return p
 
 
-def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
-    """Keyword arguments of the environment from the command line.
+#: CLI destination -> TrainSpec field
+_CLI_FIELDS = {"env": "env_id", "algo": "algo", "seed": "seed", "timesteps": "timesteps",
+               "n_envs": "n_envs", "env_kwargs": "env_kwargs", "hyperparams": "hyperparams",
+               "conf_file": "conf_file", "eval_suite": "eval_suite",
+               "eval_freq": "eval_freq", "checkpoint_freq": "checkpoint_freq",
+               "out": "out", "tensorboard": "tensorboard", "progress": "progress"}
 
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed by :func:`parse_args`.
 
-    Returns
-    -------
-    dict[str, Any]
-        ``scenario``, ``plant`` and, where given, ``controller`` (``base_controller`` for
-        ValveControl), ``mode`` and ``solver``.
+def spec_from_args(args: argparse.Namespace) -> TrainSpec:
+    """The spec of parsed arguments; with ``--resume`` the flags not given come from the
+    run's ``config.json`` (so ``--out DIR --resume`` alone continues a run).
+
+    Raises
+    ------
+    TrainError
+        A bad ``key:value`` or value; ``--resume`` with neither ``--out`` nor the flags
+        that name the default run folder.
     """
-    from pneuma_gym.plant import Solver
-
-    kw: dict[str, Any] = {"scenario": args.scenario, "plant": args.plant}
-    if args.controller:
-        key = "base_controller" if args.env.endswith("ValveControl-v0") else "controller"
-        kw[key] = args.controller
-    if args.mode:
-        kw["mode"] = args.mode
-    if args.fast_solver:
-        kw["solver"] = Solver.fast()
-    return kw
-
-
-def make_model(algo: str, venv: Any, seed: int) -> Any:
-    """A stable-baselines3 model with an MLP policy on the CPU.
-
-    Parameters
-    ----------
-    algo : str
-        One of :data:`ALGOS`: ``ppo``, ``sac``, ``td3``, ``a2c``.
-    venv : stable_baselines3.common.vec_env.VecEnv
-        The training environments.
-    seed : int
-        Seed of the model.
-
-    Returns
-    -------
-    stable_baselines3.common.base_class.BaseAlgorithm
-        The untrained model.
-    """
-    import stable_baselines3 as sb3
-
-    if algo == "ppo":
-        return sb3.PPO("MlpPolicy", venv, seed=seed, n_steps=256, batch_size=64,
-                       verbose=0, device="cpu")
-    if algo == "a2c":
-        return sb3.A2C("MlpPolicy", venv, seed=seed, verbose=0, device="cpu")
-    cls = sb3.SAC if algo == "sac" else sb3.TD3
-    return cls("MlpPolicy", venv, seed=seed, learning_starts=100, verbose=0, device="cpu")
+    given: dict[str, Any] = {}
+    for dest, name in _CLI_FIELDS.items():
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        if dest in ("env_kwargs", "hyperparams"):
+            try:
+                value = parse_overrides(value)
+            except HyperparamError as exc:
+                raise TrainError(f"--{dest.replace('_', '-')}: {exc}") from None
+        if dest == "eval_suite" and value.lower() == "none":
+            value = None
+        given[name] = value
+    base: dict[str, Any] = {"env_id": "PneumaGym/GainScheduling-v0", "algo": "ppo"}
+    if args.resume:
+        out = given.get("out")
+        if out is None:
+            out = TrainSpec(**{**base, **{k: v for k, v in given.items()
+                                          if k in ("env_id", "algo", "seed")}}).run_dir
+        if (Path(out) / CONFIG).is_file():
+            base = dict(load_config(out)["spec"])
+            base.pop("progress", None)
+    return TrainSpec.from_json({**base, **given})
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Train an agent and save ``config.json``, ``model.zip`` and ``progress.csv``.
+    """Train (or resume) an agent from the command line.
 
     Parameters
     ----------
@@ -126,58 +848,25 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit status: 0, or 2 for an invalid environment argument (message on stderr).
+        0, or 2 for a user error (one line on stderr).
     """
-    args = parse_args(argv)
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    from agents.sb3_vec import make_sb3_vec_env
-    from pneuma_gym.errors import ParameterError, ScenarioError
-
+    args = build_parser().parse_args(argv)
     try:
-        venv = make_sb3_vec_env(args.env, n_envs=args.n_envs, seed=args.seed,
-                                **env_kwargs(args))
-    except (ParameterError, ScenarioError, ValueError, TypeError) as exc:
+        spec = spec_from_args(args)
+        result = train(spec, resume=args.resume)
+    except TrainError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = args.out or Path("runs/agents") / (
-        f"{args.env.split('/')[-1]}-{args.algo}-{args.seed}")
-    out.mkdir(parents=True, exist_ok=True)
-    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
-    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
-    rows: list[tuple[int, float]] = []
-
-    class Progress(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.returns = [0.0] * args.n_envs
-
-        def _on_step(self) -> bool:
-            for i, (r, d) in enumerate(zip(self.locals["rewards"], self.locals["dones"],
-                                           strict=True)):
-                self.returns[i] += float(r)
-                if d:
-                    rows.append((self.num_timesteps, self.returns[i]))
-                    self.returns[i] = 0.0
-            return True
-
-    model = make_model(args.algo, venv, args.seed)
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=Progress(), progress_bar=False)
-    wall = time.perf_counter() - t0
-    model.save(out / "model.zip")
-    with (out / "progress.csv").open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["timesteps", "episode_return"])
-        w.writerows(rows)
-    last = [r for _, r in rows[-10:]]
-    print(f"trained {args.algo} on {args.env} for {args.timesteps} steps in {wall:.1f} s; "
-          f"{len(rows)} episodes; mean return of the last {len(last)}: "
-          f"{(sum(last) / len(last)) if last else float('nan'):.3f}")
-    print(f"saved {out / 'model.zip'}")
-    venv.close()
+    best = "-" if result.best_val_j is None else f"{result.best_val_j:.4f}"
+    print(f"trained {spec.algo} on {spec.env_id}: {result.timesteps} steps in "
+          f"{result.wall_s:.1f} s ({result.steps_per_s:.0f} steps/s this session); "
+          f"best val J {best}; run folder {result.run_dir}")
     return 0
 
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+__all__ = ["TrainError", "TrainResult", "TrainSpec", "main", "read_evaluations",
+           "resolve_spec", "train"]
