@@ -207,6 +207,9 @@ class TrainResult:
         evaluations.
     steps_per_s : float
         Env steps per wall second of the last session (evaluations included).
+    start_timesteps : int
+        The model's step counter when the last session began: 0, or the step of the
+        checkpoint a resumed run continued from.
     """
 
     run_dir: Path
@@ -214,6 +217,7 @@ class TrainResult:
     timesteps: int
     best_val_j: float | None
     steps_per_s: float
+    start_timesteps: int = 0
 
     def to_json(self) -> dict[str, Any]:
         """The result as JSON values."""
@@ -743,7 +747,8 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
     result = TrainResult(
         run_dir=run, wall_s=clock.wall_s(), timesteps=int(model.num_timesteps),
         best_val_j=None if evals is None or evals.best is None else evals.best["val_j"],
-        steps_per_s=(model.num_timesteps - start_steps) / max(session_s, 1e-9))
+        steps_per_s=(model.num_timesteps - start_steps) / max(session_s, 1e-9),
+        start_timesteps=start_steps)
     _write_json(run / RESULT, result.to_json())
     venv.close()
     if eval_env is not None:
