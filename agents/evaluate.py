@@ -9,12 +9,13 @@ Plays every case of ``--suite`` (default ``test-v0``) once, in the order of
 (default) or final model, observations normalised with the statistics saved beside it,
 and the env arguments of the training (the suite replacing its ``suite``). The J of a
 case is minus its episode return over the env's ``reward_scale``. The baseline is the
-fixed-gain controller the env works around: the action that keeps the base gains
-(GainScheduling: 0 in ``scale`` mode, the normalised base gains in ``absolute`` mode), no
-residual (ValveControl ``residual``), the hand-tuned gains (GainTuning, which has no base
-gains), and for ValveControl ``direct`` the base controller itself, run by
-:func:`pneuma_gym.protocol.evaluate_suite`. Prints both per case and their interquartile
-means (:func:`pneuma_gym.stats.iqm`).
+fixed-gain controller the env works around: the action that plays the env's base gains
+(``base_gains``, default hand-tuned; GainScheduling and GainTuning: 0 in ``scale`` mode,
+the normalised base gains in ``absolute`` mode), no residual (ValveControl
+``residual``), and for ValveControl ``direct`` the base controller itself
+(``base_controller`` with ``base_gains``), run by
+:func:`pneuma_gym.protocol.evaluate_suite` -- not zero valve commands. Prints both per
+case and their interquartile means (:func:`pneuma_gym.stats.iqm`).
 """
 
 from __future__ import annotations
@@ -82,18 +83,6 @@ def play_suite(env_id: str, env_kwargs: Mapping[str, Any], suite: str,
     return -returns / float(env_kwargs.get("reward_scale", 1.0))
 
 
-def _base_gains(controller: str, given: Any) -> np.ndarray:
-    """Physical base gains (shared layout) from an env's ``base_gains`` argument."""
-    from pneuma_gym.controllers.defaults import hand_tuned
-    from pneuma_gym.controllers.gains import GainSet
-
-    if given is None:
-        return np.asarray(hand_tuned(controller).values, dtype=float)
-    if isinstance(given, (str, Path)):
-        return np.asarray(GainSet.load(given).with_layout("shared").values, dtype=float)
-    return np.asarray(given, dtype=float)
-
-
 def baseline_j(env_id: str, env_kwargs: Mapping[str, Any], suite: str) -> np.ndarray:
     """J per case of the fixed controller the env works around (see the module doc).
 
@@ -110,23 +99,20 @@ def baseline_j(env_id: str, env_kwargs: Mapping[str, Any], suite: str) -> np.nda
     import gymnasium as gym
 
     import pneuma_gym  # noqa: F401
-    from pneuma_gym.controllers.defaults import hand_tuned
+    from pneuma_gym.controllers.gains import layout_for
+    from pneuma_gym.envs.controller_configs import resolve_base_gains
     from pneuma_gym.protocol import evaluate_suite
 
     kw = eval_env_kwargs(env_kwargs)
     task = gym.make(env_id, suite=suite, **kw).unwrapped.task
-    if env_id.endswith("ValveControl-v0") and task.mode == "direct":
+    if getattr(task, "mode", None) == "direct":  # ValveControl without a controller
         controller = kw.get("base_controller", "cooperative")
-        ev = evaluate_suite(controller, _base_gains(controller, kw.get("base_gains")), suite,
-                            options=kw.get("options"), weights=kw.get("weights"),
-                            solver=kw.get("solver"))
-        return ev.per_case[0]
-    if env_id.endswith("GainTuning-v0"):
-        gains = hand_tuned(task.layout.controller).with_layout(task.layout.layout).values
-        action = task.layout.to_normalized(np.asarray(gains, dtype=float))
-    elif env_id.endswith("GainScheduling-v0") and task.action_mode == "absolute":
-        action = task.layout.to_normalized(task.base_gains)
-    else:  # GainScheduling in scale mode, ValveControl residual
+        gains = resolve_base_gains(kw.get("base_gains"), layout_for(controller, "shared"))
+        return evaluate_suite(controller, gains, suite, options=kw.get("options"),
+                              weights=kw.get("weights"), solver=kw.get("solver")).per_case[0]
+    if hasattr(task, "actions"):  # the gain envs: the action that plays the base gains
+        action = task.actions.base_action()
+    else:  # ValveControl residual: no residual
         action = np.zeros(task.action_space.shape)
     action = np.asarray(action, dtype=float)  # float64: float32 gains shift J by ~1e-6
     return play_suite(env_id, env_kwargs, suite,

@@ -216,6 +216,8 @@ def test_packaged_files_have_every_env_in_rl_zoo_format(algo: str) -> None:
             assert r.model_kwargs["policy_kwargs"]["log_std_init"] == -1.0
         if algo == "td3":
             assert r.noise == ("normal", 0.1)
+        env = gym.make(env_id, **r.env_kwargs)  # the env takes the entry's arguments
+        assert env.action_space.shape[0] in (3, 4)
 
 
 def test_hyperparams_entry_overrides_and_errors(tmp_path: Path) -> None:
@@ -472,21 +474,35 @@ def test_a_run_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path: Path) -
 # ---------------------------------------------------------------------- evaluation
 
 
+TUNED = (55.0, 12.0, 30.0, 6.0)  # some cooperative gains other than the hand-tuned ones
+
+
 @pytest.mark.parametrize(("env_id", "kw"), [
     ("PneumaGym/GainTuning-v0", {}),
-    ("PneumaGym/GainScheduling-v0", {}),
-    ("PneumaGym/GainScheduling-v0", {"action_mode": "absolute", "controller": "pid"}),
-    ("PneumaGym/ValveControl-v0", {"mode": "residual"}),
-    ("PneumaGym/ValveControl-v0", {"mode": "direct"}),
+    ("PneumaGym/GainTuning-v0", {"action_mode": "scale", "base_gains": "tuned"}),
+    ("PneumaGym/GainScheduling-v0", {"reward_scale": 2.0, "preview_intervals": 4}),
+    ("PneumaGym/GainScheduling-v0", {"action_mode": "absolute", "base_gains": "tuned"}),
+    ("PneumaGym/GainScheduling-v0", {"controller": "pid"}),
+    ("PneumaGym/ValveControl-v0", {"mode": "residual", "base_gains": "tuned"}),
+    ("PneumaGym/ValveControl-v0", {"mode": "direct", "base_gains": "tuned"}),
 ])
-def test_baseline_is_the_fixed_gain_j_of_evaluate_suite(env_id: str, kw: dict) -> None:
-    """The env's fixed-gain episode J (minus its return) is the J that evaluate_suite
-    gives for the same gains and cases, to 1e-9 relative; direct valve control is
-    compared with its base controller, not with zero commands."""
+def test_baseline_is_the_fixed_gain_j_of_evaluate_suite(env_id: str, kw: dict,
+                                                        tmp_path: Path) -> None:
+    """The env's fixed-gain episode J (minus its return over reward_scale) is the J that
+    evaluate_suite gives for the same gains and cases, to 1e-9 relative; base gains from
+    a best_gains.json; direct valve control is compared with its base controller, not
+    with zero commands."""
+    from pneuma_gym.controllers.gains import GainSet
+
     suite = "test-v0-quick"
-    j = evaluate.baseline_j(env_id, {"suite": "train-v0", **kw}, suite)
     controller = kw.get("controller", "cooperative")
-    ref = protocol.evaluate_suite(controller, hand_tuned(controller).values, suite)
+    gains = hand_tuned(controller).values
+    if kw.get("base_gains") == "tuned":
+        GainSet("cooperative", "shared", TUNED).save(tmp_path / "best_gains.json")
+        kw = {**kw, "base_gains": str(tmp_path / "best_gains.json")}
+        gains = TUNED
+    j = evaluate.baseline_j(env_id, {"suite": "train-v0", **kw}, suite)
+    ref = protocol.evaluate_suite(controller, gains, suite)
     np.testing.assert_allclose(j, ref.per_case[0], rtol=1e-9)
 
 
@@ -497,7 +513,6 @@ def test_rl_zoo3_trains_on_the_same_hyperparameter_file(tmp_path: Path) -> None:
             "--gym-packages", "pneuma_gym", "--conf-file",
             str(ROOT / "agents" / "hyperparams" / "ppo.yml"), "-n", "64", "-f",
             str(tmp_path / "logs"), "--seed", "0", "--eval-freq", "-1", "--device", "cpu",
-            "--env-kwargs", "suite:'train-v0-quick'",
             "--hyperparams", "n_envs:2", "n_steps:32", "batch_size:32", "n_epochs:1"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True,
