@@ -17,9 +17,10 @@ $(CORE): pyproject.toml | $(VENV)/bin/python
 	$(PY) -m pip install --quiet -e .
 	touch $(CORE)
 
-# everything the tests need: test tools and the RL extra (CPU torch, stable-baselines3)
+# everything the tests need: test tools, the RL extra (CPU torch, stable-baselines3),
+# rl-zoo3 on the same hyperparameter files, tensorboard logs, Dask
 $(FULL): pyproject.toml | $(VENV)/bin/python
-	$(PY) -m pip install --quiet -e ".[test,rl,dask]"
+	$(PY) -m pip install --quiet -e ".[test,rl,zoo,tb,dask]"
 	touch $(FULL) $(CORE)
 
 # the main job: the quick paper comparison (tune PID and cooperative alike with CMA-ES,

@@ -672,7 +672,9 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
     import numpy as np
     import torch
 
-    torch.set_num_threads(1)  # small MLPs: threads cost more than they give (measured)
+    # one thread: no measurable difference at 16 envs (4.3k-6.5k steps/s either way with
+    # PPO on GainScheduling-v0), and runs side by side do not compete for the cores
+    torch.set_num_threads(1)
     ckpt_dir = run / "checkpoints"
     ckpt_vn = None
     if checkpoint is not None:
