@@ -668,12 +668,20 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         raise TrainError(f"{run} already holds a run; pass --resume to continue it, or "
                          "choose another --out")
     _check_optional_packages(spec)
+    import agents
+
+    if agents.OMP_POLICY_LATE:
+        import warnings
+
+        warnings.warn("torch or numba's OpenMP pool was loaded before agents: their idle "
+                      "threads spin and can slow training many times over; import agents "
+                      "first or set OMP_WAIT_POLICY=PASSIVE", RuntimeWarning, stacklevel=2)
 
     import numpy as np
     import torch
 
-    # one thread: no measurable difference at 16 envs (4.3k-6.5k steps/s either way with
-    # PPO on GainScheduling-v0), and runs side by side do not compete for the cores
+    # one thread: PPO on GainScheduling-v0 with 16 envs ran at 4500 env steps/s with one,
+    # 3600 with two (another job on the machine); no measurable difference on an idle one
     torch.set_num_threads(1)
     ckpt_dir = run / "checkpoints"
     ckpt_vn = None

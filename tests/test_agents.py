@@ -5,6 +5,9 @@ seeds), evaluation beside the fixed-gain baseline, and rl-zoo3 itself on the sam
 
 from __future__ import annotations
 
+import agents  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads, see agents)
+
+# isort: split
 import json
 import os
 import signal
@@ -514,7 +517,7 @@ def test_rl_zoo3_trains_on_the_same_hyperparameter_file(tmp_path: Path) -> None:
             str(ROOT / "agents" / "hyperparams" / "ppo.yml"), "-n", "64", "-f",
             str(tmp_path / "logs"), "--seed", "0", "--eval-freq", "-1", "--device", "cpu",
             "--hyperparams", "n_envs:2", "n_steps:32", "batch_size:32", "n_epochs:1"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_WAIT_POLICY": "PASSIVE"}
     done = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
