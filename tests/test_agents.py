@@ -390,7 +390,8 @@ def test_refusals_and_user_errors(tmp_path: Path, tiny_run: tuple[TrainSpec, obj
     assert exc.value.code == 2
 
 
-def test_tensorboard_logs_or_a_clear_error(tmp_path: Path,
+@pytest.mark.filterwarnings("ignore::tqdm.TqdmExperimentalWarning")  # SB3 hides it too
+def test_tensorboard_logs_and_progress_bar_or_a_clear_error(tmp_path: Path,
                                            monkeypatch: pytest.MonkeyPatch) -> None:
     entry = {**TINY_PPO, "n_timesteps": 128}
     with monkeypatch.context() as m:
@@ -398,7 +399,7 @@ def test_tensorboard_logs_or_a_clear_error(tmp_path: Path,
         with pytest.raises(TrainError, match=r"tensorboard package: pip install -e '\.\[tb\]'"):
             train(_spec(tmp_path, "notb", entry, tensorboard=True, eval_suite=None))
     pytest.importorskip("tensorboard")
-    train(_spec(tmp_path, "tb", entry, tensorboard=True, eval_suite=None))
+    train(_spec(tmp_path, "tb", entry, tensorboard=True, eval_suite=None, progress=True))
     assert list((tmp_path / "tb" / "tensorboard").rglob("events.out.tfevents.*"))
 
 
@@ -463,9 +464,13 @@ def test_a_run_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path: Path) -
     assert marker.exists() and not (out / "result.json").exists(), proc.stderr.read()
     before = [r["timesteps"] for r in read_evaluations(out)]
     assert 256 in before
-    spec = TrainSpec.from_json({**json.loads((out / "config.json").read_text())["spec"]})
-    result = train(spec, resume=True)
-    assert result.start_timesteps == 256 and result.timesteps == 1024
+    from agents.train import main
+
+    assert main(["--out", str(out), "--resume", "--no-progress"]) == 0  # flags from config
+    result = json.loads((out / "result.json").read_text())
+    assert result["start_timesteps"] == 256 and result["timesteps"] == 1024
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.json")) == [
+        "rl_model_1024_steps.json", "rl_model_768_steps.json"]  # the two newest kept
     steps = [r["timesteps"] for r in read_evaluations(out)]
     assert steps == list(range(128, 1025, 128))  # 128 and 256 from before the kill
     wall = [r["wall_s"] for r in read_evaluations(out)]
