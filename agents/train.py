@@ -449,13 +449,11 @@ def _define_callbacks() -> tuple[type, type, type]:
         resume), with the replay buffer and VecNormalize; a ``.json`` marker written
         last makes a checkpoint complete; only the newest ``KEEP_CHECKPOINTS`` stay."""
 
-        def __init__(self, every: int, path: Path, clock: _Clock, evals: Any,
-                     done: int) -> None:
+        def __init__(self, every: int, path: Path, clock: _Clock, done: int) -> None:
             super().__init__(save_freq=1, save_path=str(path), name_prefix="rl_model",
                              save_replay_buffer=True, save_vecnormalize=True)
             self.every = every
             self.clock = clock
-            self.evals = evals
             self.done = done
 
         def _on_step(self) -> bool:
@@ -465,10 +463,8 @@ def _define_callbacks() -> tuple[type, type, type]:
             self.done = due
             super()._on_step()
             marker = Path(self._checkpoint_path(extension="json"))
-            _write_json(marker, {
-                "timesteps": int(self.num_timesteps), "wall_s": self.clock.wall_s(),
-                "done_evals": None if self.evals is None else self.evals.done_evals,
-                "best": None if self.evals is None else self.evals.best})
+            _write_json(marker, {"timesteps": int(self.num_timesteps),
+                                 "wall_s": self.clock.wall_s()})
             for old in complete_checkpoints(Path(self.save_path))[KEEP_CHECKPOINTS:]:
                 for f in Path(self.save_path).glob(f"rl_model_*{old}_steps.*"):
                     f.unlink(missing_ok=True)
@@ -694,9 +690,6 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
                              "statistics")
     venv = make_train_env(spec, r, ckpt_vn)
     eval_env = make_eval_env(spec, r) if spec.eval_suite else None
-    run.mkdir(parents=True, exist_ok=True)
-    if checkpoint is None:
-        _write_json(run / CONFIG, config)
     cls = _algo_class(spec.algo)
     tb = str(run / "tensorboard") if spec.tensorboard else None
     if checkpoint is None:
@@ -719,6 +712,9 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
             if not buffer.is_file():
                 raise TrainError(f"checkpoint {n} lacks its replay buffer")
             model.load_replay_buffer(str(buffer))
+    run.mkdir(parents=True, exist_ok=True)
+    if checkpoint is None:  # only now: a spec the env or the model rejects leaves no run
+        _write_json(run / CONFIG, config)
     clock = _Clock(0.0 if checkpoint is None else float(checkpoint["wall_s"]))
     every_eval = spec.eval_freq
     SuiteEval, SaveBest, GridCheckpoint = _callbacks()
@@ -735,7 +731,7 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         evals = SuiteEval(eval_env, case_ids, every_eval, run,
                           float(r.env_kwargs.get("reward_scale", 1.0)), clock, best,
                           start_steps // every_eval, SaveBest(run))
-    ckpt = GridCheckpoint(spec.checkpoint_freq, ckpt_dir, clock, evals,
+    ckpt = GridCheckpoint(spec.checkpoint_freq, ckpt_dir, clock,
                           start_steps // spec.checkpoint_freq)
     callbacks = [c for c in (evals, ckpt) if c is not None]
     remaining = r.n_timesteps - start_steps

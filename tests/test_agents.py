@@ -375,6 +375,7 @@ def test_refusals_and_user_errors(tmp_path: Path, tiny_run: tuple[TrainSpec, obj
         train(_spec(tmp_path, "kw", env_kwargs={"suit": "x"}))
     with pytest.raises(TrainError, match=r"ppo: .*no_such"):
         train(_spec(tmp_path, "hp", hyperparams={"no_such": 1}))
+    assert not (tmp_path / "hp").exists() and not (tmp_path / "kw").exists()
     from agents.train import main
 
     conf = str(_conf(tmp_path, TINY_PPO))
