@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -139,6 +140,18 @@ def _run_dir(out: Path, task: str, algo: str, seed: int) -> Path:
     return out / "agents" / f"{task}-{algo}-s{seed}"
 
 
+def read_curve(run_dir: Path) -> np.ndarray:
+    """(evaluations, 1 + cases) of a run's ``evaluations.csv``: the timesteps, then the
+    validation J of every case."""
+    from agents.train import read_evaluations
+
+    rows = read_evaluations(run_dir)
+    if not rows:
+        return np.zeros((0, 1))
+    cases = [k for k in rows[0] if k.startswith("j_")]
+    return np.array([[r["timesteps"], *(r[c] for c in cases)] for r in rows])
+
+
 def train_and_score(plan: AgentPlan, task: str, algo: str, seed: int, out: Path,
                     base_gains: Path, progress: bool = True) -> AgentRun:
     """Train one agent (or resume it, or read back its scores) and score it on the test
@@ -156,8 +169,8 @@ def train_and_score(plan: AgentPlan, task: str, algo: str, seed: int, out: Path,
     progress : bool
         SB3's progress bar.
     """
-    from agents.evaluate import evaluate_run, read_curve
-    from agents.train import TrainSpec, has_checkpoint, train
+    from agents.evaluate import evaluate_run
+    from agents.train import CONFIG, TrainSpec, complete_checkpoints, train
 
     run_dir = _run_dir(out, task, algo, seed)
     scores = run_dir / "test_scores.json"
@@ -175,7 +188,11 @@ def train_and_score(plan: AgentPlan, task: str, algo: str, seed: int, out: Path,
                      checkpoint_freq=plan.eval_freq(task, algo), out=run_dir,
                      progress=progress)
     t0 = time.perf_counter()
-    result = train(spec, resume=has_checkpoint(run_dir))
+    resume = bool(complete_checkpoints(run_dir / "checkpoints")) or (
+        run_dir / "result.json").is_file()
+    if not resume and (run_dir / CONFIG).is_file():
+        shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to keep
+    result = train(spec, resume=resume)
     wall = result.wall_s
     test_j = evaluate_run(run_dir, suite=plan.test_suite, which="best")
     scores.write_text(json.dumps({"test_j": test_j.tolist(), "timesteps": result.timesteps,

@@ -75,16 +75,17 @@ def target_verdict(row: dict[str, object]) -> str:
             "interval above 0)")
 
 
-def tuner_rows(csv_path: Path, controller: str = "cooperative", layout: str = "shared"
-               ) -> list[dict[str, object]]:
+def tuner_rows(csv_path: Path, test_suite: str, controller: str = "cooperative",
+               layout: str = "shared") -> list[dict[str, object]]:
     """The tuner benchmark's rows of ``controller``/``layout`` at its largest budget, from
-    its CSV (``results/benchmark.csv``): (method, IQM of J / hand-tuned with interval)."""
+    its CSV (``results/benchmark.csv``): (method, IQM of J / hand-tuned with interval).
+    Empty when the file is absent or scored other cases than ``test_suite``'s."""
     if not csv_path.is_file():
         return []
     with csv_path.open() as f:
         rows = [r for r in csv.DictReader(f)
                 if (r["controller"], r["layout"]) == (controller, layout)]
-    if not rows:
+    if {r["case"] for r in rows} != set(protocol.get_suite(test_suite).case_ids):
         return []
     top = max(int(r["budget"]) for r in rows)
     out = []
@@ -215,11 +216,12 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
             f"{r['wall_s']:.0f} | {fmt(r['test_j'])} | {fmt(r['over_fixed'])} | "
             f"{100 * imp[0]:.1f} % [{100 * imp[1]:.1f}, {100 * imp[2]:.1f}] | "
             f"{r['p_better']:.2f} |")
-    tuners = tuner_rows(tuner_csv) if tuner_csv is not None else []
+    tuners = tuner_rows(tuner_csv, plan.test_suite) if tuner_csv is not None else []
     lines += ["", "## Combined: tuners and agents, cooperative controller", "",
               "Test J divided case by case by the hand-tuned gains' J (IQM [95 % CI]), the "
               "normalisation of `results/benchmark.md`"
-              + (" (tuner rows from its CSV)." if tuners else "."), "",
+              + (f" (tuner rows from `{tuner_csv}`)." if tuners else
+                 f"; no tuner rows: no tuner benchmark CSV of `{plan.test_suite}`."), "",
               "| method | J / hand-tuned |", "|---|---|"]
     for t in tuners:
         budget = f" ({t['budget']} evaluations)" if t["budget"] else ""

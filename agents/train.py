@@ -261,8 +261,11 @@ def resolve_spec(spec: TrainSpec) -> tuple[dict[str, Any], Resolved]:
 
 
 def eval_env_kwargs(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """The training env's arguments without those a suite replaces."""
-    return {k: v for k, v in env_kwargs.items() if k not in SUITE_REPLACES}
+    """The training env's arguments without those a suite replaces and without the
+    action-rate penalty: evaluations score J itself, the figure the tuners report (the
+    penalty only shapes training)."""
+    return {k: v for k, v in env_kwargs.items()
+            if k not in SUITE_REPLACES and k != "action_rate_penalty"}
 
 
 def _check_optional_packages(spec: TrainSpec) -> None:
