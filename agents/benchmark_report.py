@@ -10,6 +10,7 @@ tuners sit in one table).
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -121,6 +122,19 @@ def write_csv(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
                             f"{j / h:.6g}", r.timesteps, f"{r.wall_s:.1f}"])
 
 
+def write_fixed(plan: AgentPlan, fixed: FixedBaseline, path: Path) -> None:
+    """The selected fixed gains with their validation and test J (``make bench`` reads the
+    validation J as the target of ``train_s_to_fixed``)."""
+    g = fixed.gains[fixed.selected]
+    path.write_text(json.dumps({
+        "controller": g.controller, "layout": g.layout, "gains": g.as_dict(),
+        "cmaes_seed": plan.fixed.seeds[fixed.selected], "train_suite": plan.train_suite,
+        "val_suite": plan.val_suite, "val_j": float(fixed.val_j[fixed.selected].mean()),
+        "test_suite": plan.test_suite,
+        "test_j": float(fixed.test_j[fixed.selected].mean()),
+    }, indent=2) + "\n")
+
+
 def curve_band(runs: list[AgentRun], fixed_val: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Learning curve of one (task, algo): timesteps, and IQM with 95 % band of the
@@ -175,6 +189,7 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
     results.mkdir(parents=True, exist_ok=True)
     (results / "agents").mkdir(exist_ok=True)
     write_csv(plan, fixed, runs, results / "agents.csv")
+    write_fixed(plan, fixed, results / "agents" / "fixed_gains.json")
     plot_curves(plan, fixed, runs, results / "agents" / "learning_curves.png")
     rows = agent_rows(plan, fixed, runs)
     fixed_row = ci(fixed.test_j[fixed.selected][None])

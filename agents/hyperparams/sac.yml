@@ -3,13 +3,14 @@
 #
 # The native vector env steps all sub-envs in one compiled call, so several sub-envs cost
 # little more than one; gradient_steps per train_freq step sets the update-to-data ratio
-# (8 envs x 1 step, 4 gradient steps: 0.5). Observations and rewards normalised
-# (VecNormalize; SB3 stores raw rewards in the replay buffer and normalises the samples).
+# (16 envs x 1 step, 2 gradient steps: 1/8, which keeps a 100k-step training near a minute
+# on 2 cores). Observations and rewards normalised (VecNormalize; SB3 stores raw rewards
+# in the replay buffer and normalises the samples).
 
 PneumaGym/GainScheduling-v0:
   n_timesteps: !!float 1e5
   policy: MlpPolicy
-  n_envs: 8
+  n_envs: 16
   normalize: true
   env_kwargs:
     suite: train-v0
@@ -19,7 +20,7 @@ PneumaGym/GainScheduling-v0:
   learning_starts: 2000
   batch_size: 256
   train_freq: 1
-  gradient_steps: 4
+  gradient_steps: 2
   gamma: 0.98
   tau: 0.02
   learning_rate: !!float 7.3e-4
@@ -30,7 +31,7 @@ PneumaGym/GainScheduling-v0:
 PneumaGym/GainTuning-v0:
   n_timesteps: !!float 1e4
   policy: MlpPolicy
-  n_envs: 8
+  n_envs: 16
   normalize: true
   env_kwargs:
     suite: train-v0
@@ -38,7 +39,7 @@ PneumaGym/GainTuning-v0:
   learning_starts: 500
   batch_size: 256
   train_freq: 1
-  gradient_steps: 4
+  gradient_steps: 2
   gamma: 0.99
   tau: 0.02
   learning_rate: !!float 7.3e-4
@@ -48,7 +49,7 @@ PneumaGym/GainTuning-v0:
 PneumaGym/ValveControl-v0:
   n_timesteps: !!float 2e5
   policy: MlpPolicy
-  n_envs: 8
+  n_envs: 16
   normalize: true
   env_kwargs:
     suite: train-v0
@@ -60,7 +61,7 @@ PneumaGym/ValveControl-v0:
   learning_starts: 5000
   batch_size: 256
   train_freq: 1
-  gradient_steps: 4
+  gradient_steps: 2
   gamma: 0.99
   tau: 0.02
   learning_rate: !!float 7.3e-4

@@ -2,12 +2,14 @@
 # commands that read this file). Starting values, to be tuned by experiment.
 #
 # Gaussian exploration noise of std noise_std on the [-1, 1] actions (rl-zoo3's
-# noise_type / noise_std); 8 sub-envs x 1 step, 4 gradient steps (update-to-data 0.5).
+# noise_type / noise_std); 16 sub-envs x 1 step, 2 gradient steps (update-to-data 1/8: a
+# 100k-step training near a minute on 2 cores; 8 envs with 4 gradient steps ran 20k steps
+# in 5 min beside another job).
 
 PneumaGym/GainScheduling-v0:
   n_timesteps: !!float 1e5
   policy: MlpPolicy
-  n_envs: 8
+  n_envs: 16
   normalize: true
   env_kwargs:
     suite: train-v0
@@ -17,18 +19,18 @@ PneumaGym/GainScheduling-v0:
   learning_starts: 2000
   batch_size: 256
   train_freq: 1
-  gradient_steps: 4
+  gradient_steps: 2
   gamma: 0.98
   learning_rate: !!float 1e-3
   noise_type: normal
-  noise_std: 0.1
+  noise_std: 0.05
   policy_kwargs: "dict(net_arch=[256, 256])"
 
 # one step per episode (contextual bandit): gamma does not matter
 PneumaGym/GainTuning-v0:
   n_timesteps: !!float 1e4
   policy: MlpPolicy
-  n_envs: 8
+  n_envs: 16
   normalize: true
   env_kwargs:
     suite: train-v0
@@ -36,17 +38,17 @@ PneumaGym/GainTuning-v0:
   learning_starts: 500
   batch_size: 256
   train_freq: 1
-  gradient_steps: 4
+  gradient_steps: 2
   gamma: 0.99
   learning_rate: !!float 1e-3
   noise_type: normal
-  noise_std: 0.1
+  noise_std: 0.05
   policy_kwargs: "dict(net_arch=[256, 256])"
 
 PneumaGym/ValveControl-v0:
   n_timesteps: !!float 2e5
   policy: MlpPolicy
-  n_envs: 8
+  n_envs: 16
   normalize: true
   env_kwargs:
     suite: train-v0
@@ -58,9 +60,9 @@ PneumaGym/ValveControl-v0:
   learning_starts: 5000
   batch_size: 256
   train_freq: 1
-  gradient_steps: 4
+  gradient_steps: 2
   gamma: 0.99
   learning_rate: !!float 1e-3
   noise_type: normal
-  noise_std: 0.1
+  noise_std: 0.05
   policy_kwargs: "dict(net_arch=[256, 256])"
