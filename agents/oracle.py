@@ -17,12 +17,14 @@ means, so lower is better and cases of any length compare) of
 * **oracle schedule K** -- CMA-ES over a piecewise-constant schedule of the 4 gains with K
   equal segments over the episode (4 K parameters), each the env's action (log
   multipliers, ``gains = base * max_scale ** a``, a in [-1, 1], gains then clipped to the
-  layout's bounds, exactly as the env bounds them), played through the native vector env
-  ``GainScheduling-v0`` (one CMA-ES generation = one vectorised episode, every row reset
-  to the case with ``options={"suite_case": i}``). Warm started at the fixed gains (all
-  zeros); the oracle-fixed gains, as the constant schedule nearest to them within the
-  bounds, are injected into the first generation, so a schedule is never credited with
-  what fixed gains alone could do.
+  layout's bounds, exactly as the env bounds them; base = the fixed gains), played
+  through the native vector env ``GainScheduling-v0`` (one CMA-ES generation = one
+  vectorised episode, every row reset to the case with ``options={"suite_case": i}``).
+  K = 1 is the best constant gains *within the env's bounds* (the oracle fixed gains may
+  lie outside them). Warm start at the fixed gains (all zeros); the first batch also holds
+  the oracle-fixed gains as the nearest constant schedule within the bounds and every
+  coarser schedule's solution, and CMA-ES starts its mean at the best of them, so a finer
+  schedule is never credited with less than a coarser one or than constant gains found.
 * **oracle residual** (optional, a short case) -- CMA-ES over piecewise-linear residual
   valve commands added to the tuned controller's commands (``ValveControl-v0``,
   ``mode="residual"``, residual scale 2 so that any valve command in [-1, 1] is
@@ -31,15 +33,29 @@ means, so lower is better and cases of any length compare) of
 * **flow-limit floor** -- tracking + sync of a rate-limited follower: each leg (and each
   pair difference) moving toward its demand at the largest speed the case's plant reaches
   with the valve fully open (measured open loop over the whole stroke), ignoring
-  acceleration. No controller on this plant can track the demand's steps faster, so it is
-  an optimistic floor of the irreducible tracking lag.
+  acceleration, reacting to the demand of the current control tick (so it lags smooth
+  demands by one 1 ms tick). No error-driven controller on this plant -- whatever its gains
+  or their schedule -- can track the demand's steps faster, so it is an optimistic floor of
+  the irreducible tracking lag. (A controller with a preview of the demand could start
+  moving before a step and so halve that step's lag; the residual oracle, which knows the
+  case, could in principle go below the floor.)
 
 All figures are *achievable with hindsight*: each is the cost of an actual rollout of that
 schedule / those gains / those residuals on the case, found by a local search. They bound
-from above what a causal scheduler of the same structure can win (a causal scheduler
-cannot do better than the best schedule chosen knowing the case), up to the search's
-optimality: a better optimiser could find more, never less. J's parts (tracking, sync,
-chatter, end-stop) are reported beside J.
+from above what a causal scheduler of the same structure can win: a case is deterministic,
+so whatever a policy observes, its gains over the episode are one open-loop schedule, and
+the best schedule chosen knowing the case is at least as good -- up to the search's
+optimality (a better optimiser could find more, never less) and to the schedule's
+resolution (K segments; the env decides every 50 ms, i.e. 200 segments on a 10 s case, so
+the bound for it is the limit of growing K, which the step from K = 8 to K = 20 shows).
+J's parts (tracking, sync, chatter, end-stop) are reported beside J.
+
+**Smoothed J.** J of this plant is not continuous in the gains: a relative change of 1e-8
+of one gain can move J of a step case by a few percent (a piston sticks or slips one tick
+earlier and the rest of the run differs). A search on one case therefore also finds lucky
+points that no policy could aim at. Each result is also re-evaluated as the mean J of
+``smooth_n`` copies moved by ``smooth_eps`` (:func:`perturbed`): the J of the structure
+without the luck, which is what "removed (smoothed)" compares.
 
 Everything is deterministic given ``--seed`` (CMA-ES seeds, fixed episodes; the kernels'
 results do not depend on the thread count).
@@ -579,7 +595,9 @@ def full_opening_speeds(plant: Any, solver: Solver | None = None) -> tuple[np.nd
 
 def rate_limited_iae(r: np.ndarray, v_up: float, v_dn: float, dt: float) -> float:
     """Integral of |r - x| (m s) of the follower x(0) = r(0) that moves toward r(t) at most
-    at ``v_up`` (up) / ``v_dn`` (down), m/s; ``r`` (N,) m on a grid of ``dt`` s."""
+    at ``v_up`` (up) / ``v_dn`` (down), m/s; ``r`` (N,) m on a grid of ``dt`` s. During
+    tick k it moves toward r[k] (no preview), so it lags a smooth demand by one tick and a
+    step of height A by A / v: IAE A^2 / (2 v)."""
     x = float(r[0])
     total = 0.0
     up, dn = v_up * dt, v_dn * dt
@@ -635,12 +653,12 @@ class Settings:
     fixed_popsize: int = 12
     fixed_sigma: float = 0.15
     segments: tuple[int, ...] = (1, 8, 20)
-    schedule_budget: dict[int, int] = field(default_factory=lambda: {1: 360, 8: 2000,
-                                                                     20: 3000})
+    schedule_budget: dict[int, int] = field(default_factory=lambda: {1: 360, 8: 3000,
+                                                                     20: 4000})
     schedule_popsize: dict[int, int] = field(default_factory=lambda: {1: 12, 8: 32, 20: 32})
     schedule_sigma: float = 0.25
     max_scale: float = 4.0
-    residual_budget: int = 4000
+    residual_budget: int = 6000
     residual_popsize: int = 32
     residual_sigma: float = 0.05
     residual_scale: float = 2.0
@@ -903,7 +921,7 @@ def plot_costs(path: Path, cases: dict[str, dict[str, Any]], title: str) -> None
     ids = list(cases)
     methods = ["fixed", *oracle_methods(cases[ids[0]])]
     width = 0.8 / len(methods)
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.3 * len(ids) + 2), 4.2))
+    fig, ax = plt.subplots(figsize=(max(7.0, 1.3 * len(ids) + 2), 5.2))
     for m, method in enumerate(methods):
         vals = [cases[c][method]["J"] / cases[c]["fixed"]["J"] if method in cases[c]
                 else np.nan for c in ids]
@@ -911,16 +929,16 @@ def plot_costs(path: Path, cases: dict[str, dict[str, Any]], title: str) -> None
         ax.bar(xs, vals, width, label=method_label(method))
         sm = [cases[c][method]["smoothed_J"] / cases[c]["fixed"]["smoothed_J"]
               if method in cases[c] else np.nan for c in ids]
-        ax.plot(xs, sm, "k_", markersize=8)
+        ax.plot(xs, sm, "k_", markersize=8, label="smoothed J (same ratio)" if m == 0 else None)
     floors = [cases[c]["floor"]["J"] / cases[c]["fixed"]["J"] if "floor" in cases[c] else np.nan
               for c in ids]
     ax.plot(np.arange(len(ids)), floors, "rv", label="flow-limit floor (tracking + sync)")
     ax.axhline(0.9, color="grey", ls="--", lw=1, label="10 % below fixed")
     ax.set_xticks(np.arange(len(ids)), ids, rotation=20, ha="right")
     ax.set_ylabel("J / J of the fixed gains")
-    ax.set_title(title + "  (black ticks: smoothed J, same ratio)")
+    ax.set_title(title, fontsize=10)
     ax.set_ylim(0, 1.1)
-    ax.legend(fontsize=7, loc="lower left", ncol=2)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -947,8 +965,9 @@ def plot_schedule(path: Path, suite: str, case_id: str, res: dict[str, Any],
     axes[0].set_ylabel("leg demand, mm")
     axes[0].legend(fontsize=7, ncol=3)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    sched = sorted((m for m in res if m.startswith("schedule-K")),
-                   key=lambda m: int(m.removeprefix("schedule-K")))
+    sched = sorted((m for m in res if m.startswith("schedule-K")
+                    and int(m.removeprefix("schedule-K")) > 1),
+                   key=lambda m: int(m.removeprefix("schedule-K")))[-2:]
     styles = ["-", "--", ":"]
     for si, method in enumerate(reversed(sched)):
         r = res[method]
@@ -1008,10 +1027,148 @@ def _iqm(values: Sequence[float]) -> float:
     return iqm(np.asarray(values, dtype=float)[None, :])
 
 
+def _still_improving(rec: dict[str, Any]) -> str:
+    """How the best J of a search went over its second half (a search still improving at
+    its end is a conservative figure)."""
+    h = np.array(rec["history"])
+    half = h[h[:, 0] <= h[-1, 0] / 2][-1]
+    return (f"best J {half[1]:.3f} after {half[0]:.0f} rollouts, {h[-1, 1]:.3f} after "
+            f"{h[-1, 0]:.0f}")
+
+
+def _schedules(res: dict[str, Any]) -> list[str]:
+    return [m for m in res if m.startswith("schedule-K")
+            and int(m.removeprefix("schedule-K")) > 1]
+
+
+def reading_lines(main: dict[str, dict[str, Any]], whole: dict[str, dict[str, Any]],
+                  quick: dict[str, dict[str, Any]], target: float = 0.10,
+                  baseline_iqm: float | None = None) -> list[str]:
+    """The report's summary: what the oracles remove, split into per-case constant gains
+    and time variation, against the target fraction ``target``; the flow-limit share; the
+    residual oracle. ``baseline_iqm``: IQM of every train-tuned seed on every case (the
+    issue's reference), if known."""
+    out = ["## Reading", ""]
+    if main:
+        rows = []
+        for c, res in main.items():
+            f = res["fixed"]
+            const = min(("oracle-fixed", "schedule-K1"),
+                        key=lambda m: res[m]["smoothed_J"] if m in res else np.inf)
+            sched = min(_schedules(res), key=lambda m: res[m]["smoothed_J"], default=None)
+            b = best_oracle(res)
+            rows.append((c, removed(f["J"], res[b]["J"]),
+                         removed(f["smoothed_J"], res[b]["smoothed_J"]),
+                         removed(f["smoothed_J"], res[const]["smoothed_J"]),
+                         (removed(res[const]["smoothed_J"], res[sched]["smoothed_J"])
+                          if sched else np.nan)))
+        raw = np.array([r[1] for r in rows])
+        sm = np.array([r[2] for r in rows])
+        const_part = np.array([r[3] for r in rows])
+        sched_part = np.array([r[4] for r in rows])
+        out += [f"* **With hindsight, on the {len(rows)} cases with every oracle, the best "
+                f"oracle removes {_pct(float(raw.mean()))} of the fixed gains' J per case on "
+                f"average** (from {_pct(float(raw.min()))} to {_pct(float(raw.max()))}; "
+                f"{_pct(float(sm.mean()))} in smoothed J, i.e. without the lottery of the "
+                "gains' chaotic sensitivity). Per case: " + ", ".join(
+                    f"{c} {_pct(r)} ({_pct(q)} smoothed)" for c, r, q, _, _ in rows) + ".",
+                f"* Most of it is per-case *constant* gains: the best constant gains (oracle "
+                f"fixed, or the best constant schedule within the env's bounds) remove "
+                f"{_pct(float(const_part.mean()))} of the smoothed J on average; varying the "
+                f"gains over time (the best schedule against that constant) removes a further "
+                f"{_pct(float(np.nanmean(sched_part)))} of what is left (per case: "
+                + ", ".join(f"{c} {_pct(q)}" for c, _, _, _, q in rows) + ")."]
+    if main:
+        spread = {c: res["fixed"]["smoothed_std"] / res["fixed"]["smoothed_J"]
+                  for c, res in main.items()}
+        luck = {c: max(res[m]["smoothed_J"] / res[m]["J"] - 1.0 for m in oracle_methods(res))
+                for c, res in main.items()}
+        worst = max(luck, key=luck.get)
+        out += [f"* The lottery: J of 16 copies of the fixed gains moved by ~1e-6 scatters by "
+                f"{_pct(float(np.mean(list(spread.values()))))} (std / mean) on average ("
+                + ", ".join(f"{c} {_pct(v)}" for c, v in spread.items()) + "); the oracles' "
+                f"raw J lie up to {_pct(luck[worst])} below their own smoothed J ({worst}). "
+                "Only the smoothed part is structure a policy could aim at."]
+    if whole:
+        jf = [r["fixed"]["J"] for r in whole.values()]
+        jb = [min([r["oracle-fixed"]["J"]]
+                  + ([main[c][best_oracle(main[c])]["J"]] if c in main else []))
+              for c, r in whole.items()]
+        jf_s = [r["fixed"]["smoothed_J"] for r in whole.values()]
+        jb_s = [min([r["oracle-fixed"]["smoothed_J"]]
+                    + ([main[c][m]["smoothed_J"] for m in oracle_methods(main[c])]
+                       if c in main else []))
+                for c, r in whole.items()]
+        r_iqm = removed(_iqm(jf), _iqm(jb))
+        r_iqm_s = removed(_iqm(jf_s), _iqm(jb_s))
+        verdict = ("short of" if r_iqm < target else "above")
+        out += [f"* On the whole test suite, the IQM over cases of the fixed gains' J is "
+                f"{_iqm(jf):.3f}; the best per-case oracle (oracle fixed gains where no schedule "
+                f"was searched) brings it to {_iqm(jb):.3f}: "
+                f"{_pct(r_iqm)}, {verdict} the {100 * target:.0f} % target, *with hindsight* "
+                "and with the per-case oracles tuned on the very case they are scored on "
+                f"(smoothed: {_iqm(jf_s):.3f} -> {_iqm(jb_s):.3f}, {_pct(r_iqm_s)}). A causal "
+                "agent, which has to infer the case from what it observes and cannot buy "
+                "lottery tickets, can only get less."]
+        if baseline_iqm is not None:
+            bar = (1.0 - target) * baseline_iqm
+            out += [f"* Against issue 12's own reference, the IQM over the 5 train-tuned "
+                    f"seeds x 16 cases ({baseline_iqm:.3f}), the target is an IQM of at most "
+                    f"{bar:.3f}. The chosen seed alone already scores {_iqm(jf):.3f} "
+                    f"({_pct(removed(baseline_iqm, _iqm(jf)))} below the reference: model "
+                    "selection on val-v0 is worth that much); the best per-case oracle "
+                    f"scores {_iqm(jb):.3f} ({_iqm(jb_s):.3f} smoothed), "
+                    f"{_pct(removed(baseline_iqm, _iqm(jb)))} below the reference. An agent "
+                    f"scheduling around the chosen gains has to capture "
+                    f"{_pct((_iqm(jf) - bar) / (_iqm(jf) - _iqm(jb)))} of the hindsight "
+                    f"improvement ({_pct((_iqm(jf_s) - bar) / (_iqm(jf_s) - _iqm(jb_s)))} of "
+                    f"the smoothed one) to reach {bar:.3f}; to beat the chosen gains "
+                    f"themselves by 10 % it needs {_pct(target / max(r_iqm, 1e-12))} "
+                    f"({_pct(target / max(r_iqm_s, 1e-12))} smoothed)."]
+        fl = [(c, r["floor"]["J"], r["fixed"]["parts"]["tracking_mm"]
+               + r["fixed"]["parts"]["sync_mm"], r["floor"]["jumps"],
+               r["floor"]["demand_peak_speed"], float(np.mean(r["floor"]["v_dn"])))
+              for c, r in whole.items() if "floor" in r]
+        steps = [x for x in fl if x[3] > 0]
+        smooth = [x for x in fl if x[3] == 0]
+        if steps and smooth:
+            share = float(np.mean([x[1] / x[2] for x in steps]))
+            out += [f"* The flow limit: on the {len(steps)} cases with demand steps, the "
+                    f"rate-limited follower's floor is {_pct(share)}"
+                    " of the fixed gains' tracking + sync on average ("
+                    + ", ".join(f"{x[0]} {_pct(x[1] / x[2])}" for x in steps) + "): that "
+                    "much of their J is the lag of a piston that cannot move faster than "
+                    f"~{np.mean([x[5] for x in fl]):.2f} m/s (retracting) with its valve fully "
+                    f"open, which no gains can remove. On the {len(smooth)} smooth cases the "
+                    "demand never asks more than "
+                    f"{max(x[4] for x in smooth):.3f} m/s, a fraction of that speed, and the "
+                    "floor is only the follower's one-tick lag ("
+                    + ", ".join(f"{x[0]} {_pct(x[1] / x[2])}" for x in smooth)
+                    + " of the fixed gains' tracking + sync): their J is controller error, "
+                    "not a flow limit."]
+    for c, res in quick.items():
+        if "residual" not in res:
+            continue
+        gain_best = min(res[m]["J"] for m in oracle_methods(res) if m != "residual")
+        line = (f"* Residual valve commands with hindsight ({c}, short case): J "
+                f"{res['residual']['J']:.3f} against {gain_best:.3f} for the best gain "
+                f"oracle and {res['fixed']['J']:.3f} for the fixed gains"
+                + (f", flow-limit floor {res['floor']['J']:.3f}" if "floor" in res else ""))
+        if "floor" in res and gain_best > res["floor"]["J"]:
+            closed = (gain_best - res["residual"]["J"]) / (gain_best - res["floor"]["J"])
+            line += (f": the valves, driven with hindsight, close {_pct(closed)} of the gap "
+                     "between the best gains and the flow-limit floor, so that part of J is "
+                     "set by the controller's structure (a PI on each pair cannot command "
+                     "what the valve could do), not by the valve's flow limit")
+        out += [line + " (" + _still_improving(res["residual"]) + ")."]
+    return [*out, ""]
+
+
 def write_report(results_dir: Path, *, suite: str, main: dict[str, dict[str, Any]],
                  whole: dict[str, dict[str, Any]], quick_suite: str,
                  quick: dict[str, dict[str, Any]], choice: FixedChoice, settings: Settings,
-                 command: str, schedule_case: str | None) -> Path:
+                 command: str, schedule_case: str | None,
+                 baseline_iqm: float | None = None) -> Path:
     """Write ``oracle.md``, ``oracle.csv`` and the figures under ``results_dir/oracle``.
 
     Parameters
@@ -1024,6 +1181,9 @@ def write_report(results_dir: Path, *, suite: str, main: dict[str, dict[str, Any
         case id -> method -> result on ``quick_suite`` (residual cases); may be empty.
     schedule_case : str or None
         The case whose schedules are drawn (None: the one the schedules improve most).
+    baseline_iqm : float or None
+        IQM over (every train-tuned candidate x every case of ``suite``), issue 12's
+        reference.
 
     Returns
     -------
@@ -1095,9 +1255,14 @@ def write_report(results_dir: Path, *, suite: str, main: dict[str, dict[str, Any
           "J, `removed (smoothed)` the smoothed J of both sides.",
           "* Flow-limit floor: tracking + sync of a rate-limited follower (each leg and each "
           "pair difference moving toward its demand at the largest speed the case's plant "
-          "reaches with the valve fully open, acceleration ignored): an optimistic floor of "
-          "the lag that no controller can avoid.", ""]
+          "reaches with the valve fully open, acceleration ignored, no preview): an "
+          "optimistic floor of the lag that no error-driven controller, whatever its gains "
+          "or their schedule, can avoid.",
+          "* Limits of the bound: the searches are local (CMA-ES from the fixed gains) and "
+          "optimise the raw J; the schedules have K segments while the env decides every "
+          "50 ms (compare K = 8 with K = 20 for what finer schedules add).", ""]
 
+    L += reading_lines(main, whole, quick, baseline_iqm=baseline_iqm)
     if main:
         methods = ["fixed", *oracle_methods(next(iter(main.values())))]
         L += [f"## Per case ({suite})", "",
@@ -1145,8 +1310,9 @@ def write_report(results_dir: Path, *, suite: str, main: dict[str, dict[str, Any
     if whole:
         L += [f"## The whole suite: fixed vs oracle fixed gains ({suite})", "",
               "| case | fixed J | smoothed | oracle fixed J | smoothed | removed | removed "
-              "(smoothed) | best J of any oracle run |", "|---|---|---|---|---|---|---|---|"]
-        jf, jo, jb = [], [], []
+              "(smoothed) | best J of any oracle run | flow-limit floor |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        jf, jo, jb, jl = [], [], [], []
         for c, res in whole.items():
             f_sm, o_sm = res["fixed"]["smoothed_J"], res["oracle-fixed"]["smoothed_J"]
             best_any = min([res["oracle-fixed"]["J"]]
@@ -1159,11 +1325,15 @@ def write_report(results_dir: Path, *, suite: str, main: dict[str, dict[str, Any
                      f"{_fmt(res['oracle-fixed']['smoothed_J'])} | "
                      f"{_pct(removed(res['fixed']['J'], res['oracle-fixed']['J']))} | "
                      f"{_pct(removed(f_sm, o_sm))}"
-                     f" | {_fmt(best_any)} |")
+                     f" | {_fmt(best_any)} | "
+                     + (_fmt(res["floor"]["J"]) if "floor" in res else "—") + " |")
+            jl.append(res["floor"]["J"] if "floor" in res else np.nan)
         L += [f"| **mean** | {np.mean(jf):.3f} | | {np.mean(jo):.3f} | | "
-              f"{_pct(removed(np.mean(jf), np.mean(jo)))} | | {np.mean(jb):.3f} |",
+              f"{_pct(removed(np.mean(jf), np.mean(jo)))} | | {np.mean(jb):.3f} | "
+              f"{np.mean(jl):.3f} |",
               f"| **IQM over cases** | {_iqm(jf):.3f} | | {_iqm(jo):.3f} | | "
-              f"{_pct(removed(_iqm(jf), _iqm(jo)))} | | {_iqm(jb):.3f} |", "",
+              f"{_pct(removed(_iqm(jf), _iqm(jo)))} | | {_iqm(jb):.3f} | {_iqm(jl):.3f} |",
+              "",
               f"The IQM of the target (issue 12: interquartile mean over 5 seeds x 16 cases) "
               f"trims the four highest and four lowest of these 16 cases; for the single "
               f"chosen fixed gain vector it is {_iqm(jf):.3f}. With the best oracle per case "
@@ -1219,7 +1389,8 @@ def write_report(results_dir: Path, *, suite: str, main: dict[str, dict[str, Any
                       f"{p['tracking_mm']:.3f} + sync {p['sync_mm']:.3f} + 0.1 x chatter "
                       f"{p['chatter']:.4f} + 10 x end-stop {p['end_stop_fraction']:.3f}; "
                       f"fixed {res['fixed']['J']:.3f}, floor "
-                      + (f"{res['floor']['J']:.3f}" if "floor" in res else "—") + "."]
+                      + (f"{res['floor']['J']:.3f}" if "floor" in res else "—") + "; "
+                      + _still_improving(res["residual"]) + "."]
         L.append("")
 
     L += ["## Figures", ""] + [f"![{f}](oracle/{f})" for f in figs] + [""]
@@ -1253,11 +1424,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder of the cmaes-s*/best_gains.json of the train-tuned gains")
     p.add_argument("--val-suite", default="val-v0")
     p.add_argument("--segments", default="1,8,20")
-    p.add_argument("--schedule-budget", default="360,2000,3000",
+    p.add_argument("--schedule-budget", default="360,3000,4000",
                    help="rollouts per schedule search, one per --segments entry")
     p.add_argument("--schedule-popsize", default="12,32,32")
     p.add_argument("--fixed-budget", type=int, default=480)
-    p.add_argument("--residual-budget", type=int, default=4000)
+    p.add_argument("--residual-budget", type=int, default=6000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--schedule-case", default=None,
                    help="case whose schedule is drawn (default: the most improved)")
@@ -1284,7 +1455,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         schedule_budget=dict(zip(segments, budgets, strict=True)),
                         schedule_popsize=dict(zip(segments, pops, strict=True)),
                         residual_budget=args.residual_budget)
-    choice = choose_fixed(load_fixed_candidates(args.fixed_dir), args.val_suite)
+    candidates = load_fixed_candidates(args.fixed_dir)
+    choice = choose_fixed(candidates, args.val_suite)
+    from pneuma_gym.stats import iqm
+
+    baseline_iqm = iqm(evaluate_suite(CONTROLLER, np.array([g for _, g in candidates]),
+                                      args.suite, layout=LAYOUT).per_case)
     log(f"fixed gains: {choice.name} (val J " + ", ".join(
         f"{n} {v:.4f}" for n, v in choice.val_costs.items()) + ")")
     gain_methods = ["fixed", "oracle-fixed", *[f"schedule-K{k}" for k in settings.segments]]
@@ -1301,7 +1477,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     study = Study(args.suite, choice.gains, args.out, settings, log)
     cases = [c for c in args.cases.split(",") if c.strip()]
     main_res = run_all(study, cases, [*gain_methods, "floor"])
-    whole = (run_all(study, list(get_suite(args.suite).case_ids), ["fixed", "oracle-fixed"])
+    whole = (run_all(study, list(get_suite(args.suite).case_ids),
+                     ["fixed", "oracle-fixed", "floor"])
              if args.whole_suite else {})
     study.close()
     quick: dict[str, dict[str, Any]] = {}
@@ -1314,7 +1491,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     md = write_report(args.results, suite=args.suite, main=main_res, whole=whole,
                       quick_suite=args.quick_suite, quick=quick, choice=choice,
                       settings=settings, command=command.strip(),
-                      schedule_case=args.schedule_case)
+                      schedule_case=args.schedule_case, baseline_iqm=baseline_iqm)
     log(f"wrote {md}")
     return 0
 
