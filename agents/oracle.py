@@ -1260,7 +1260,9 @@ def write_report(results_dir: Path, *, suite: str, main: dict[str, dict[str, Any
           "or their schedule, can avoid.",
           "* Limits of the bound: the searches are local (CMA-ES from the fixed gains) and "
           "optimise the raw J; the schedules have K segments while the env decides every "
-          "50 ms (compare K = 8 with K = 20 for what finer schedules add).", ""]
+          "50 ms (compare K = 8 with K = 20 for what finer schedules add). Where a search "
+          "was still improving when its budget ran out (the convergence figure), its figure "
+          "is conservative: more rollouts would remove more, never less.", ""]
 
     L += reading_lines(main, whole, quick, baseline_iqm=baseline_iqm)
     if main:
