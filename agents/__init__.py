@@ -10,6 +10,9 @@ with another job on the machine: PPO on GainScheduling-v0 (16 envs) 360 env step
 instead of 4500, torch layers ~40 times slower right after an env step. libgomp reads the
 variable when it loads, so ``agents`` must be imported before torch and before the first
 parallel kernel runs (:data:`OMP_POLICY_LATE` tells whether it was too late).
+
+:mod:`agents.oracle` (hindsight bounds on what a gain scheduler can win) needs only the
+default install (gymnasium, ``cma``).
 """
 
 import os as _os
