@@ -24,56 +24,16 @@ import json
 import shutil
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from agents.benchmark_plan import TASKS, AgentPlan, get_plan
+from agents.benchmark_records import AgentRun, FixedBaseline
 from pneuma_gym import protocol
 from pneuma_gym.controllers.gains import GainSet
 
 FIXED_CONTROLLER, FIXED_LAYOUT = "cooperative", "shared"
-
-
-@dataclass(frozen=True)
-class FixedBaseline:
-    """The CMA-ES-tuned fixed gains of the plan.
-
-    Attributes
-    ----------
-    gains : tuple of GainSet
-        One per CMA-ES seed.
-    val_j : ndarray, shape (seeds, val cases)
-    test_j : ndarray, shape (seeds, test cases)
-    selected : int
-        Index of the seed with the lowest mean validation J: the agents' base gains.
-    path : Path
-        ``best_gains.json`` of the selected seed.
-    hand_test_j : ndarray, shape (test cases,)
-        The hand-tuned gains on the test suite.
-    """
-
-    gains: tuple[GainSet, ...]
-    val_j: np.ndarray
-    test_j: np.ndarray
-    selected: int
-    path: Path
-    hand_test_j: np.ndarray
-
-
-@dataclass(frozen=True)
-class AgentRun:
-    """One finished training, scored on the test suite."""
-
-    task: str
-    algo: str
-    seed: int
-    run_dir: Path
-    test_j: np.ndarray          # (test cases,)
-    timesteps: int
-    wall_s: float
-    curve: np.ndarray           # (points, 1 + val cases): timesteps, per-case val J
 
 
 def _fixed_paths(plan: AgentPlan, out: Path, fixed_from: Path | None,

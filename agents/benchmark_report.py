@@ -21,7 +21,7 @@ from pneuma_gym import protocol
 from pneuma_gym.stats import iqm, probability_of_improvement, stratified_bootstrap_ci
 
 if TYPE_CHECKING:
-    from agents.benchmark import AgentRun, FixedBaseline
+    from agents.benchmark_records import AgentRun, FixedBaseline
 
 REPS = 2000
 TARGET = 0.10  # the target: 10 % lower J than the fixed gains

@@ -222,7 +222,7 @@ def test_the_layer_table_puts_the_physics_below_its_users() -> None:
         < layers["pneuma_gym.plant"] < layers["pneuma_gym.rollout_kernel"] \
         < layers["pneuma_gym.rollout"] < layers["pneuma_gym.envs"] < layers["tuning"]
     assert layers["pneuma_gym.controllers"] == layers["pneuma_gym.plant"]  # no import either way
-    assert layers["agents"] == layers["tuning"]
+    assert layers["agents"] > layers["tuning"]  # its benchmark tunes with tuning
 
 
 # --------------------------------------------------------------- the checker itself
