@@ -36,6 +36,11 @@ from pneuma_gym.controllers.gains import GainSet
 FIXED_CONTROLLER, FIXED_LAYOUT = "cooperative", "shared"
 
 
+class StaleRunError(ValueError):
+    """A finished run of the benchmark folder was made with other settings than the
+    plan's."""
+
+
 def _fixed_paths(plan: AgentPlan, out: Path, fixed_from: Path | None,
                  progress: bool) -> list[Path]:
     """``best_gains.json`` of every fixed-gain seed: reused, or tuned now (resumable)."""
@@ -134,13 +139,18 @@ def train_and_score(plan: AgentPlan, task: str, algo: str, seed: int, out: Path,
 
     run_dir = _run_dir(out, task, algo, seed)
     scores = run_dir / "test_scores.json"
+    budget = plan.timesteps[(task, algo)]
     if scores.is_file():
         data = json.loads(scores.read_text())
+        if data.get("plan_timesteps", budget) != budget:
+            raise StaleRunError(
+                f"{run_dir} was trained for {data['plan_timesteps']} steps, the plan asks "
+                f"{budget}: delete the folder to train it again, or choose another --out")
         return AgentRun(task, algo, seed, run_dir, np.array(data["test_j"]),
                         data["timesteps"], data["wall_s"], read_curve(run_dir))
     t = TASKS[task]
     spec = TrainSpec(env_id=t.env_id, algo=algo, seed=seed,
-                     timesteps=plan.timesteps[(task, algo)],
+                     timesteps=budget,
                      env_kwargs={**t.env_kwargs, "suite": plan.train_suite,
                                  "base_gains": str(base_gains)},
                      hyperparams=plan.overrides(task, algo),
@@ -156,6 +166,7 @@ def train_and_score(plan: AgentPlan, task: str, algo: str, seed: int, out: Path,
     wall = result.wall_s
     test_j = evaluate_run(run_dir, suite=plan.test_suite, which="best")
     scores.write_text(json.dumps({"test_j": test_j.tolist(), "timesteps": result.timesteps,
+                                  "plan_timesteps": budget,
                                   "wall_s": wall, "score_s": time.perf_counter() - t0 - wall,
                                   "test_suite": plan.test_suite}, indent=1) + "\n")
     return AgentRun(task, algo, seed, run_dir, test_j, result.timesteps, wall,
@@ -218,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         path = run_benchmark(plan, out, results, args.fixed_from, not args.no_progress,
                              command, args.tuner_csv)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, StaleRunError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {path}")

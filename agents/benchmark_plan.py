@@ -117,8 +117,8 @@ class AgentPlan:
 _FULL_STEPS = {
     ("scheduling", "ppo"): 200_000, ("scheduling", "sac"): 30_000,
     ("scheduling", "td3"): 30_000,
-    ("tuning", "ppo"): 4_096, ("tuning", "sac"): 2_048, ("tuning", "td3"): 2_048,
-    ("residual", "ppo"): 300_000, ("residual", "sac"): 30_000,
+    ("tuning", "ppo"): 16_384, ("tuning", "sac"): 2_048, ("tuning", "td3"): 2_048,
+    ("residual", "ppo"): 1_000_000, ("residual", "sac"): 30_000,
     ("residual", "td3"): 30_000,
 }
 _QUICK_STEPS = {(t, a): (64 if t == "tuning" else 2_048) for t in TASKS for a in ALGOS}

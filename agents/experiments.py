@@ -8,7 +8,8 @@ the figure divides each evaluation's J, case by case, by the J of the CMA-ES fix
 that ``python -m agents.benchmark`` selected (``results/agents/fixed_gains.json``), and
 the table gives the first, best and last points. A finished experiment is read back, so
 a rerun only draws. One seed per experiment: this screens settings, the benchmark gives
-the seeds and intervals.
+the seeds and intervals (SAC and TD3 are screened there, and learning from scratch by
+``benchmarks/bench_agents.py``).
 """
 
 from __future__ import annotations
@@ -56,14 +57,8 @@ EXPERIMENTS = (
                 "policy_kwargs": _PK.format(-2.0)}),
     Experiment("ppo-tuned-action-rate", "an action-rate penalty against gain chatter",
                {"action_rate_penalty": 0.5}),
-    Experiment("sac-tuned", "SAC (packaged entry) around the tuned gains", algo="sac",
-               timesteps=50_000),
-    Experiment("td3-tuned", "TD3 (packaged entry) around the tuned gains", algo="td3",
-               timesteps=50_000),
     Experiment("ppo-hand", "around the hand-tuned gains (scale 4): is there a learning "
                "signal at all?", tuned_base=False),
-    Experiment("ppo-absolute", "from scratch: absolute gains, 1M steps",
-               {"action_mode": "absolute"}, tuned_base=False, timesteps=1_000_000),
 )
 
 

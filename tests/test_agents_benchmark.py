@@ -139,3 +139,18 @@ def test_fixed_from_reuses_a_tuner_benchmark_and_names_a_missing_file(tmp_path,
     assert benchmark.main(["--suite", "quick", "--out", str(tmp_path / "o"),
                            "--fixed-from", str(src)]) == 2
     assert "cmaes-s1/best_gains.json" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_finished_run_of_another_budget_is_refused_not_reused(quick_run, capsys) -> None:
+    out, results = quick_run
+    task, algo, seed = QUICK.runs()[0]
+    path = out / "agents" / f"{task}-{algo}-s{seed}" / "test_scores.json"
+    saved = path.read_text()
+    path.write_text(json.dumps({**json.loads(saved), "plan_timesteps": 1}))
+    try:
+        assert benchmark.main(["--suite", "quick", "--out", str(out), "--results",
+                               str(results), "--no-progress"]) == 2
+        assert "was trained for 1 steps, the plan asks" in capsys.readouterr().err
+    finally:
+        path.write_text(saved)
