@@ -197,7 +197,10 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
     lines = [
         f"# Agents on the benchmark protocol ({plan.name})", "",
         f"Made by `{command}` in {wall_s / 60:.1f} min (this run; finished trainings "
-        "reused from an earlier run take no time).", "",
+        "reused from an earlier run take no time). The trainings took "
+        f"{sum(r.wall_s for r in runs) / 60:.0f} min in all (their own wall times, "
+        "validation evaluations included; test scoring and the fixed gains' studies "
+        "not).", "",
         f"Trained on `{plan.train_suite}`, each training's checkpoint selected on "
         f"`{plan.val_suite}` (best validation J of {plan.evaluations} evaluations), "
         f"reported on `{plan.test_suite}` ({fixed.test_j.shape[1]} cases), seeds "

@@ -111,7 +111,7 @@ def write_results(curves: dict[str, np.ndarray], fixed_val: np.ndarray, results:
     ax.set_xscale("log")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("val-v0 J / fixed gains (mean over cases)")
-    ax.set_ylim(0.8, 2.0)
+    ax.set_yscale("log")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
