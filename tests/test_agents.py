@@ -218,7 +218,7 @@ def test_packaged_files_have_every_env_in_rl_zoo_format(algo: str) -> None:
         if algo == "ppo":
             assert r.model_kwargs["policy_kwargs"]["log_std_init"] == -1.0
         if algo == "td3":
-            assert r.noise == ("normal", 0.1)
+            assert r.noise == ("normal", 0.05)
         env = gym.make(env_id, **r.env_kwargs)  # the env takes the entry's arguments
         assert env.action_space.shape[0] in (3, 4)
 
