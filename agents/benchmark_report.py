@@ -172,7 +172,8 @@ def plot_curves(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
         ax.axhline(1.0, color="k", lw=1, label="fixed gains (CMA-ES)")
         ax.axhline(1.0 - TARGET, color="k", lw=1, ls="--", label="target")
         ax.set_title(f"{task}: {TASKS[task].env_id.split('/')[-1]}", fontsize=10)
-        ax.set_xlabel("environment steps")
+        ax.set_xscale("log")
+        ax.set_xlabel("environment steps (log scale)")
         ax.set_ylabel(f"{plan.val_suite} J / fixed gains (IQM, 95 % CI)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
@@ -214,9 +215,8 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
         "## Headline", "",
     ]
     for r in rows:
-        if r["task"] == "scheduling":
-            lines.append(f"- scheduling/{r['algo']}: test J / fixed gains "
-                         f"{fmt(r['over_fixed'])}; target {target_verdict(r)}.")
+        lines.append(f"- {r['task']}/{r['algo']}: test J / fixed gains "
+                     f"{fmt(r['over_fixed'])}; 10 % target {target_verdict(r)}.")
     best = min(rows, key=lambda r: r["over_fixed"][0]) if rows else None
     if best is not None:
         lines.append(f"- lowest test J of all agents: {best['task']}/{best['algo']}, "
@@ -244,8 +244,10 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
     for t in tuners:
         budget = f" ({t['budget']} evaluations)" if t["budget"] else ""
         lines.append(f"| tuner: {t['method']}{budget} | {fmt(t['over_hand'])} |")
-    lines.append("| fixed gains of the agents (CMA-ES, all seeds) | "
+    lines.append("| CMA-ES gains of the agents' studies (all seeds) | "
                  f"{fmt(ci(fixed.test_j / fixed.hand_test_j))} |")
+    lines.append(f"| fixed gains the agents work around (seed {sel_seed}) | "
+                 f"{fmt(ci(fixed.test_j[fixed.selected][None] / fixed.hand_test_j))} |")
     for r in rows:
         lines.append(f"| agent: {r['task']}/{r['algo']} | {fmt(r['over_hand'])} |")
     lines += ["", "## Learning curves", "",

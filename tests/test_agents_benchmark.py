@@ -66,7 +66,7 @@ def test_quick_benchmark_scores_every_run_on_the_test_suite(quick_run) -> None:
     report = (results / "agents.md").read_text()
     for t in QUICK.tasks:
         assert f"| {t} | ppo | {len(QUICK.seeds)} |" in report
-    assert "target not met" in report or "target met" in report
+    assert "10 % target not met" in report or "10 % target met" in report
     assert "no tuner rows" in report
 
 
