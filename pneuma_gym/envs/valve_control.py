@@ -19,13 +19,10 @@ raise ValueError.
 (``"action_valve1"`` .. ``"action_valve3"``).
 
 ## Rewards
-Each step earns minus the interval's cost J (same terms as the episode cost of
-:mod:`pneuma_gym.cost`), plus an optional action-rate cost, weighted by the interval's share
-of the episode and times ``reward_scale`` (default 1), so that the return of a whole episode
-is ``-reward_scale * J`` of the rollout, the figure the tuners minimise. When the state
-diverges, the episode terminates and the last reward takes the return to
-``-reward_scale * failure_penalty * (2 - fraction completed)``, more than any finished
-episode costs.
+As GainScheduling-v0: each interval pays minus its J (plus the optional action-rate cost)
+times its share of the episode and ``reward_scale``, so an episode's return is
+``-reward_scale * J``; a failure takes it to ``-reward_scale * failure_penalty * (2 -
+fraction completed)``.
 
 ## Starting State
 As GainTuning-v0.
