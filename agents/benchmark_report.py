@@ -18,7 +18,7 @@ import numpy as np
 
 from agents.benchmark_plan import TASKS, AgentPlan
 from pneuma_gym import protocol
-from pneuma_gym.stats import iqm, probability_of_improvement, stratified_bootstrap_ci
+from pneuma_gym.stats import iqm_ci, probability_of_improvement
 
 if TYPE_CHECKING:
     from agents.benchmark_records import AgentRun, FixedBaseline
@@ -28,9 +28,9 @@ TARGET = 0.10  # the issue's target: 10 % lower J than the fixed gains
 
 
 def ci(scores: np.ndarray) -> tuple[float, float, float]:
-    """(IQM, lower, upper) of a (runs, cases) matrix, 95 % stratified bootstrap."""
-    lo, hi = stratified_bootstrap_ci(scores, iqm, reps=REPS, seed=0)
-    return iqm(scores), lo, hi
+    """(IQM, lower, upper) of a (runs, cases) matrix, 95 % stratified bootstrap, as the
+    tuner benchmark's tables give them."""
+    return iqm_ci(scores, reps=REPS, seed=0)
 
 
 def fmt(v: tuple[float, float, float], digits: int = 3) -> str:

@@ -124,6 +124,21 @@ def stratified_bootstrap_ci(scores: np.ndarray, statistic: Statistic = iqm, *,
     return float(lo), float(hi)
 
 
+def iqm_ci(scores: np.ndarray, *, reps: int = 2000, confidence: float = 0.95,
+           seed: int = 0) -> tuple[float, float, float]:
+    """The IQM of a (runs, tasks) score matrix with its stratified-bootstrap interval.
+
+    Returns
+    -------
+    tuple of float
+        (IQM, lower, upper): :func:`iqm` and :func:`stratified_bootstrap_ci` with
+        ``reps``, ``confidence`` and ``seed``; the table entry of both benchmark reports.
+    """
+    lo, hi = stratified_bootstrap_ci(scores, iqm, reps=reps, confidence=confidence,
+                                     seed=seed)
+    return iqm(scores), lo, hi
+
+
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     """P(X < Y): how likely a run of X scores lower (better) than a run of Y.
 

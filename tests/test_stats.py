@@ -93,3 +93,13 @@ def test_bad_arguments_raise() -> None:
         probability_of_improvement(np.ones((3, 2)), np.ones((3, 3)))
     with pytest.raises(ValueError, match="thresholds"):
         performance_profile(np.ones((3, 2)), [])
+
+
+def test_iqm_ci_is_the_iqm_with_its_stratified_bootstrap_interval() -> None:
+    from pneuma_gym.stats import iqm_ci
+
+    scores = np.random.default_rng(3).gamma(2.0, 1.0, (5, 16))
+    mid, lo, hi = iqm_ci(scores, reps=500, seed=4)
+    assert mid == iqm(scores)
+    assert (lo, hi) == stratified_bootstrap_ci(scores, iqm, reps=500, seed=4)
+    assert lo < mid < hi

@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from pneuma_gym.stats import (
-    iqm,
+    iqm_ci,
     performance_profile,
     probability_of_improvement,
-    stratified_bootstrap_ci,
 )
 from tuning.bench import BenchResult, RunKey, TestScores
 
@@ -31,8 +30,7 @@ REPS = 2000
 
 
 def _ci(scores: np.ndarray) -> tuple[float, float, float]:
-    lo, hi = stratified_bootstrap_ci(scores, iqm, reps=REPS, seed=0)
-    return iqm(scores), lo, hi
+    return iqm_ci(scores, reps=REPS, seed=0)
 
 
 def _fmt_ci(v: tuple[float, float, float], digits: int = 3) -> str:
