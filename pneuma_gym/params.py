@@ -100,15 +100,28 @@ class Gas(_Checked):
         Gas temperature T (supply and chambers), K.
     alpha_in, alpha_out, alpha_volume : float
         Exponents of the charging, discharging and volume-change terms of the chamber
-        equation (docs/model.md section 3), dimensionless.
+        equation (docs/model.md section 3), dimensionless, between 1 (isothermal) and
+        ``heat_capacity_ratio`` (adiabatic).
     """
 
-    gas_constant: float = _f(287.0, "J/(kg K)", 1.0, 1e4)
+    gas_constant: float = _f(287.0, "J/(kg K)", 50.0, 4200.0,
+                              "from SF6 (57) to hydrogen (4124)")
     heat_capacity_ratio: float = _f(1.4, "-", 1.01, 2.0)
     temperature: float = _f(293.15, "K", 150.0, 500.0)
     alpha_in: float = _f(1.4, "-", 1.0, 2.0, "charging exponent (Richer & Hurmuzlu 2000)")
     alpha_out: float = _f(1.0, "-", 1.0, 2.0, "discharging exponent")
     alpha_volume: float = _f(1.2, "-", 1.0, 2.0, "exponent of the volume-change term")
+
+    def _check(self) -> None:
+        # polytropic exponents lie between isothermal (1) and adiabatic (k) processes
+        for name in ("alpha_in", "alpha_out", "alpha_volume"):
+            value = getattr(self, name)
+            if value > self.heat_capacity_ratio * (1.0 + 1e-12):
+                raise ParameterError(
+                    f"Gas.{name} = {value} must not exceed Gas.heat_capacity_ratio = "
+                    f"{self.heat_capacity_ratio}: a polytropic exponent lies between the "
+                    "isothermal 1 and the adiabatic k"
+                )
 
     @property
     def critical_ratio(self) -> float:
@@ -220,8 +233,8 @@ class Cylinder(_Checked):
     bore: float = _f(0.040, "m", 1e-3, 0.5)
     rod_diameter: float = _f(0.016, "m", 0.0, 0.5)
     stroke: float = _f(0.100, "m", 1e-3, 5.0)
-    dead_volume_cap: float = _f(7.5e-6, "m^3", 1e-8, 1e-2, "cylinder + tubing, estimate")
-    dead_volume_rod: float = _f(7.5e-6, "m^3", 1e-8, 1e-2, "cylinder + tubing, estimate")
+    dead_volume_cap: float = _f(7.5e-6, "m^3", 1e-7, 1e-2, "cylinder + tubing, estimate")
+    dead_volume_rod: float = _f(7.5e-6, "m^3", 1e-7, 1e-2, "cylinder + tubing, estimate")
     piston_mass: float = _f(0.4, "kg", 1e-3, 1e3, "piston + rod, estimate")
     gravity: float = _f(STANDARD_GRAVITY, "m/s^2", 0.0, 100.0, "0 for a horizontal rig")
 
@@ -364,7 +377,7 @@ class Branch(_Checked):
     friction_scale: float = _f(1.0, "-", 0.0, 100.0, "scales Coulomb and static friction")
     viscous_scale: float = _f(1.0, "-", 0.0, 100.0)
     null_offset: float = _f(0.0, "-", -0.5, 0.5, "valve null offset, fraction of travel")
-    dead_volume_scale: float = _f(1.0, "-", 0.01, 100.0)
+    dead_volume_scale: float = _f(1.0, "-", 0.1, 10.0, "branch-to-branch scatter")
     valve_area_scale: float = _f(1.0, "-", 0.0, 10.0)
     payload: float = _f(0.0, "kg", 0.0, 1e4, "external mass M_L on this rod")
 
@@ -398,6 +411,49 @@ class PlantParams:
             raise ParameterError(
                 f"PlantParams.branches must be three Branch objects, got {self.branches!r}"
             )
+        self._check_loads()
+        self._check_plate()
+
+    #: Largest radius of gyration of the plate, in units of ``geometry.radius``.
+    PLATE_GYRATION_LIMIT = 10.0
+
+    def _check_plate(self) -> None:
+        """An enabled plate's inertia must belong to a body of its mass that rests on the
+        legs: a radius of gyration sqrt(I/m) beyond PLATE_GYRATION_LIMIT leg radii (the
+        default plate's is 0.35) would be a plate overhanging its legs tenfold, or inertia
+        without mass."""
+        plate = self.plate
+        if not plate.enabled:
+            return
+        reach = self.PLATE_GYRATION_LIMIT * self.geometry.radius
+        for name in ("inertia_xx", "inertia_yy"):
+            inertia = getattr(plate, name)
+            if inertia > plate.mass * reach * reach:
+                raise ParameterError(
+                    f"Plate.{name} = {inertia:g} kg m^2 needs a radius of gyration "
+                    f"sqrt(I / Plate.mass) above {self.PLATE_GYRATION_LIMIT:g} x "
+                    f"Geometry.radius = {reach:g} m (Plate.mass = {plate.mass:g} kg): "
+                    f"at most {plate.mass * reach * reach:.4g} kg m^2 for this mass"
+                )
+
+    def _check_loads(self) -> None:
+        """Every leg must be able to hold its weight at supply pressure: a load heavier
+        than (p_s - p_atm) A_cap only ever rests on its lower stop, where its fall would
+        compress the cap chamber far beyond anything the model is meant for."""
+        cyl, sup = self.cylinder, self.supply
+        lift = (sup.pressure - sup.atmospheric_pressure) * cyl.area_cap
+        plate_share = self.plate.mass / 3.0 if self.plate.enabled else 0.0
+        for i, b in enumerate(self.branches):
+            mass = cyl.piston_mass + b.payload + plate_share
+            weight = mass * cyl.gravity
+            if weight >= lift:
+                raise ParameterError(
+                    f"branch {i} weighs {mass:.4g} kg x {cyl.gravity:.4g} m/s^2 = "
+                    f"{weight:.4g} N (piston, branches[{i}].payload and a third of the plate), "
+                    f"more than its cylinder lifts at supply pressure, (supply.pressure - "
+                    f"supply.atmospheric_pressure) x bore area = {lift:.4g} N: lower the "
+                    "load or raise supply.pressure or cylinder.bore"
+                )
 
     def replace(self, **changes: Any) -> PlantParams:
         """Copy with nested overrides: ``p.replace(friction={"coulomb": 20.0})``.

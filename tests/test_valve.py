@@ -34,7 +34,9 @@ P_UP = 5.0e5  # Pa abs
 
 
 def _glob(k: float = 1.4, **valve: object) -> np.ndarray:
-    return pack(preset("ideal").replace(gas={"heat_capacity_ratio": k}, valve=valve)).glob
+    alphas = {"alpha_in": min(1.4, k), "alpha_out": 1.0, "alpha_volume": min(1.2, k)}
+    return pack(preset("ideal").replace(gas={"heat_capacity_ratio": k, **alphas},
+                                        valve=valve)).glob
 
 
 def _sanville_reference(p_up: float, p_dn: float, area: float, k: float = 1.4,
@@ -58,7 +60,8 @@ def test_one_critical_ratio_everywhere(k: float) -> None:
     """Gas.critical_ratio, the packed P_cr, the Sanville constants and the subsonic series'
     interval all use (2/(k+1))^(k/(k-1)), bit for bit (not the paper's rounded 0.528)."""
     p_cr = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
-    assert critical_pressure_ratio(k) == p_cr == Gas(heat_capacity_ratio=k).critical_ratio
+    gas = Gas(heat_capacity_ratio=k, alpha_in=min(1.4, k), alpha_volume=min(1.2, k))
+    assert critical_pressure_ratio(k) == p_cr == gas.critical_ratio
     assert _glob(k)[plant_layout.G_PCR] == p_cr
     assert sanville_constants(k, 287.0)[1] == p_cr
     centre, inv_half, _ = psi_coefficients(k)
