@@ -22,7 +22,7 @@ from pneuma_gym.errors import ParameterError
 from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant import layout as plant_layout
-from pneuma_gym.plant.integrator import Solver
+from pneuma_gym.plant.integrator import Solver, check_stiffness
 from pneuma_gym.plant.pack import PlantBatch, pack, stack_packed
 from pneuma_gym.plant.sensors import platform_seeds
 from pneuma_gym.plant.state import InitialState, initial_state
@@ -92,6 +92,8 @@ def evaluate(
         raise ParameterError("evaluate needs at least one scenario")
     m, k = gain_values.shape[0], len(plants)
     packed = [pack(p, solver.control_period) for p in plants]
+    for p in packed:
+        check_stiffness(p, solver)
     plant_batch = PlantBatch(*(np.ascontiguousarray(np.tile(a, (m,) + (1,) * (a.ndim - 1)))
                                for a in stack_packed(packed)))
     seeds = np.tile(platform_seeds(seed, k), m)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pneuma_gym import kinematics
-from pneuma_gym.errors import CommandError, SimulationError
+from pneuma_gym.errors import CommandError
 from pneuma_gym.params import PlantParams, preset
 from pneuma_gym.plant import InitialState, PlantTrajectory, Solver, pack, simulate_open_loop
 from pneuma_gym.plant import layout as plant_layout
@@ -285,26 +285,18 @@ def test_commands_outside_range_saturate() -> None:
 # ----------------------------------------------------------------- divergence
 
 
-@pytest.mark.parametrize(
-    ("plant", "solver"),
-    [
-        (preset("ideal").replace(sensors={"position_rate": 50.0}),
-         Solver(control_period=0.02, physics_dt=0.02, max_rate_dt=1e3)),
-        (preset("ideal").replace(cylinder={"dead_volume_cap": 1e-8, "dead_volume_rod": 1e-8}),
-         Solver()),
-    ],
-    ids=["huge-step", "tiny-dead-volume"],
-)
-def test_leaving_physical_bounds_raises_simulation_error(plant: PlantParams,
-                                                         solver: Solver) -> None:
-    """An unstable setting (explicit step far beyond the chamber time constant) must stop
-    with a SimulationError naming the time and the state, not return garbage."""
-    with pytest.raises(SimulationError, match=r"t = \d+\.\d+ s") as info:
-        simulate_open_loop(np.full((2000, 3), 1.0), plant, solver=solver)
-    msg = str(info.value)
-    for part in ("platform 0", "x = ", "v = ", "p_cap = ", "p_rod = "):
-        assert part in msg
-    assert isinstance(info.value, RuntimeError)
+def test_a_20ms_step_stays_stable_where_the_chambers_need_it() -> None:
+    """A 20 ms quick solver (no accuracy splits) on a plant whose chambers relax at up to
+    ~2900 1/s: the integrator still splits where RK4 would be unstable (rate * segment
+    <= 2), so every pressure stays between the atmosphere and the supply. (Plants beyond
+    what any split can follow are refused up front, and the kernel's own state check
+    still stops a run that blows up: tests/test_integrator_stiffness.py.)"""
+    plant = preset("ideal").replace(sensors={"position_rate": 50.0})
+    solver = Solver(control_period=0.02, physics_dt=0.02, max_rate_dt=1e3)
+    tr = simulate_open_loop(np.full((2000, 3), 1.0), plant, solver=solver)
+    np.testing.assert_array_equal(tr.x[-1], [0.05, 0.05, 0.05])
+    for p in (tr.p_cap, tr.p_rod):
+        assert p.min() >= P_ATM * (1.0 - 1e-9) and p.max() <= P_S * (1.0 + 1e-9)
 
 
 # ----------------------------------------------------------------- determinism / batches

@@ -35,6 +35,7 @@ from pneuma_gym.plant.dynamics import (
     rhs,
     update_modes,
 )
+from pneuma_gym.plant.valve import edge_opening
 
 METHODS = {"rk4": 0, "heun": 1, "rk3": 2}
 
@@ -197,77 +198,241 @@ def rk_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int, sta
 #: at 0.7 the test trajectories stay within 0.3 um of a 16-times finer solver, as at 1.0,
 #: and the open-loop benchmark runs 8 % faster; at 0.3 paper-rig is off by 1.1 um.
 STRIBECK_WEIGHT = 0.7
-#: Most equal parts a physics step is split into.
-MAX_SPLIT = 8
+#: Weight of the real, decaying rates: a sliding leg's net damping (viscous minus the
+#: Stribeck slope) over its mass, and a chamber's or the supply line's pressure
+#: relaxation. These modes die out, so their error does not accumulate: at the default
+#: ``max_rate_dt`` 0.5 a segment keeps rate * segment <= 2.
+DECAY_WEIGHT = 0.25
+#: Damping ratio above which the air spring's weight is 1; it rises to 2 for an undamped
+#: spring, whose phase error accumulates over its cycles instead of dying out.
+WELL_DAMPED = 0.5
+#: Weight of the spool's natural frequency while the spool is moving. The spool follows
+#: its exact solution, but the flow it meters is integrated by the Runge-Kutta stages, so
+#: a spool much faster than the step is sampled too coarsely (a 2 kHz spool moved a 1 ms
+#: trajectory by 10.7 um against its quartered step). At 0.75 the default 100 Hz spool
+#: (w dt = 0.63) still takes one segment per step.
+SPOOL_WEIGHT = 0.75
+#: The spool counts as moving while |u - s| + |s'|/w exceeds this (fraction of travel).
+SPOOL_SETTLED = 1e-6
+#: Largest rate * segment for a decaying rate and for an oscillation, per method (rk4,
+#: heun, rk3), whatever ``max_rate_dt`` is (so the quick solver, which splits for nothing
+#: else, stays stable): RK4 is stable up to 2.78 on the negative real axis (decaying
+#: monotonically there) and 2.83 on the imaginary axis; Heun's method up to 2 and 0 (an
+#: undamped oscillation grows at any step: 1.6 % per segment at 0.5); RK3 up to 2.51
+#: and 1.73.
+DECAY_LIMIT = np.array([2.0, 1.5, 1.8])
+OSCILLATION_LIMIT = np.array([2.5, 0.5, 1.5])
+#: Most equal parts a physics step is split into. Reached only far from the defaults (a
+#: chamber of a few mm^3 behind a wide valve, a gram-light piston on a stiff air spring);
+#: a plant whose rates would make even these parts unstable is refused before a run
+#: starts (:func:`check_stiffness`).
+MAX_SPLIT = 1024
 #: max over v of -d/dv [(F_s - F_c) exp(-(v/v_s)^2)] times v_s / (F_s - F_c).
 _STRIBECK_MAX_SLOPE = math.sqrt(2.0) * math.exp(-0.5)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _stribeck_rate(y, mode, c: int, cp, speed: float, v: float, vs: float) -> float:
-    """Largest negative damping (N s/m) of sliding leg ``c`` over the speeds it moves
-    through next: the falling Stribeck slope (F_s - F_c) 2 |v| / v_s^2 exp(-(v/v_s)^2),
-    minus viscous damping. Speeding up, the leg meets the speeds above ``speed``; slowing
-    down, those below; the slope peaks at v_s / sqrt(2). The direction comes from the
-    current acceleration (without the plate's coupling, which only scales it).
+def _stribeck_slope(y, mode, c: int, cp, speed: float, v: float, vs: float) -> float:
+    """Largest falling slope (N s/m) of the Stribeck curve of sliding leg ``c`` over the
+    speeds it moves through next: (F_s - F_c) 2 |v| / v_s^2 exp(-(v/v_s)^2). Speeding up,
+    the leg meets the speeds above ``speed``; slowing down, those below; the slope peaks at
+    v_s / sqrt(2). The direction comes from the current acceleration (without the plate's
+    coupling, which only scales it).
     """
     df = cp[c, plant_layout.C_STATIC] - cp[c, plant_layout.C_COULOMB]
     peak = 0.5 * math.sqrt(2.0) * vs
     speeding_up = leg_force(y, mode, c, cp) * v >= 0.0
     if speeding_up == (speed < peak):  # the peak lies ahead
-        slope = df * _STRIBECK_MAX_SLOPE / vs
-    else:
-        z = speed / vs
-        slope = df * 2.0 * z / vs * math.exp(-z * z)
-    return slope - cp[c, plant_layout.C_VISCOUS]
+        return df * _STRIBECK_MAX_SLOPE / vs
+    z = speed / vs
+    return df * 2.0 * z / vs * math.exp(-z * z)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def split_count(y, mode, cp, gp, dt: float, rate_dt: float) -> int:
+def _leg_pace(y, mode, u, cp, gp, c: int, rate_dt: float, method: int) -> float:
+    """Segments per second (1/s) that branch ``c`` needs: its chambers and spool always,
+    its mechanics (air spring, damping, Stribeck) while it slides. See :func:`split_count`.
+    """
+    b = c * plant_layout.N_CYL_STATE
+    a_vol = gp[plant_layout.G_ALPHA_VOL]
+    x = y[b + plant_layout.S_X]
+    v = y[b + plant_layout.S_V]
+    hs = cp[c, plant_layout.C_HALF_STROKE]
+    ad = cp[c, plant_layout.C_AREA_CAP]
+    au = cp[c, plant_layout.C_AREA_ROD_SIDE]
+    inv_vd = 1.0 / (cp[c, plant_layout.C_V0_CAP] + ad * (hs + x))
+    inv_vu = 1.0 / (cp[c, plant_layout.C_V0_ROD] + au * (hs - x))
+    decay = min(rate_dt / DECAY_WEIGHT, DECAY_LIMIT[method])  # rate * segment allowed
+    # chambers: both edges of a chamber (one to supply, one to exhaust) are open by
+    # amax (edge(s) + edge(-s)) <= amax, each at most at the laminar conductance
+    s = y[b + plant_layout.S_SPOOL]
+    se = s + cp[c, plant_layout.C_NULL_OFFSET]
+    w = cp[c, plant_layout.C_UNDERLAP]
+    open_area = cp[c, plant_layout.C_VALVE_AREA] * (edge_opening(se, w) + edge_opening(-se, w))
+    flow = (gp[plant_layout.G_R] * gp[plant_layout.G_T]
+            * max(gp[plant_layout.G_ALPHA_IN], gp[plant_layout.G_ALPHA_OUT])
+            * gp[plant_layout.G_CONDUCTANCE] * open_area)
+    speed = abs(v)
+    chamber = max((flow + a_vol * ad * speed) * inv_vd, (flow + a_vol * au * speed) * inv_vu)
+    pace = chamber / decay
+    om = cp[c, plant_layout.C_SPOOL_OMEGA]
+    if abs(u[c] - s) + abs(y[b + plant_layout.S_SPOOL_RATE]) / om > SPOOL_SETTLED:
+        pace = max(pace, SPOOL_WEIGHT * om / rate_dt)
+    if is_held(mode[c]):
+        return pace  # a held leg has no mechanical dynamics
+    inv_m = 1.0 / cp[c, plant_layout.C_MASS]
+    vs = cp[c, plant_layout.C_STRIBECK_V]
+    damping = cp[c, plant_layout.C_VISCOUS]
+    if speed < 3.0 * vs:
+        damping -= _stribeck_slope(y, mode, c, cp, speed, v, vs)
+    if damping < 0.0:
+        pace = max(pace, -STRIBECK_WEIGHT * damping * inv_m / rate_dt)
+    else:
+        pace = max(pace, damping * inv_m / decay)
+    k = a_vol * (y[b + plant_layout.S_P_CAP] * ad * ad * inv_vd
+                 + y[b + plant_layout.S_P_ROD] * au * au * inv_vu)
+    omega = math.sqrt(k * inv_m)
+    # a lightly damped spring accumulates its phase error, a well-damped one forgets it
+    zeta = max(0.0, damping) * inv_m / (2.0 * omega + 1e-300)
+    weight = 2.0 - min(1.0, zeta / WELL_DAMPED)
+    return max(pace, omega / min(rate_dt / weight, OSCILLATION_LIMIT[method]))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def split_count(y, mode, u, cp, gp, dt: float, rate_dt: float, method: int) -> int:
     """Equal parts (1..MAX_SPLIT) into which a step ``dt`` (s) from state ``y`` is split.
 
-    Two local time scales of a sliding leg can be far shorter than the step: its
-    pneumatic spring, omega^2 = a (p_d A_d^2 / V_d + p_u A_u^2 / V_u) / m, which stiffens
-    as the piston nears a stop and a chamber shrinks to its dead volume (~670 rad/s for
-    ``paper-rig`` at the upper stop, against ~280 at mid-stroke); and, while |v| < 3 v_s,
-    the instability of the Stribeck curve, whose falling slope beats viscous damping
-    (growth rate up to ((F_s - F_c) 0.86 / v_s - c) / m, ~2000 1/s), so that a force
-    error of 10 mN entering a near-stick is amplified ~100-fold. The step is split so that
-    rate * part <= ``rate_dt``. A function of the state only: runs stay deterministic.
+    Each local rate of the state that can be faster than the step bounds the segment:
+    weight * rate * segment <= ``rate_dt`` (accuracy; halving the solver halves
+    ``rate_dt``), and for the decaying rates and the oscillation also rate * segment <=
+    DECAY_LIMIT or OSCILLATION_LIMIT of the Runge-Kutta ``method`` (stability, whatever
+    ``rate_dt`` is). The rates:
+
+    * a sliding leg's pneumatic spring, omega^2 = a (p_d A_d^2 / V_d + p_u A_u^2 / V_u) / m,
+      which stiffens as the piston nears a stop and a chamber shrinks to its dead volume
+      (~670 rad/s for ``paper-rig`` at the upper stop, against ~280 at mid-stroke);
+    * its net damping over its mass: while |v| < 3 v_s the falling Stribeck slope can beat
+      viscous damping, an instability (growth rate up to ((F_s - F_c) 0.86 / v_s - c) / m,
+      ~2000 1/s) that amplifies a force error of 10 mN entering a near-stick ~100-fold
+      (STRIBECK_WEIGHT); else a decay, c / m (DECAY_WEIGHT);
+    * for every leg, held or sliding, its chambers' pressure relaxation through the open
+      valve edges, a R T g (A_supply + A_exhaust) / V + a A |v| / V with g the laminar
+      conductance per unit area (the steepest part of the flow law; ~2900 1/s for a
+      venting chamber at its dead volume on ``paper-rig``) (DECAY_WEIGHT);
+    * the spool's natural frequency while it moves (SPOOL_WEIGHT);
+    * the supply line's relaxation through the regulator and the valves, if modelled.
+
+    A function of the state only: runs stay deterministic.
     """
-    rate = 0.0
-    a_vol = gp[plant_layout.G_ALPHA_VOL]
+    pace = 0.0
     for c in range(3):
-        if is_held(mode[c]):
-            continue  # a held leg has no mechanical dynamics
-        b = c * plant_layout.N_CYL_STATE
-        inv_m = 1.0 / cp[c, plant_layout.C_MASS]
-        vs = cp[c, plant_layout.C_STRIBECK_V]
-        v = y[b + plant_layout.S_V]
-        speed = abs(v)
-        if speed < 3.0 * vs:
-            rate = max(rate, STRIBECK_WEIGHT * _stribeck_rate(y, mode, c, cp, speed, v, vs)
-                       * inv_m)
-        x = y[b + plant_layout.S_X]
-        hs = cp[c, plant_layout.C_HALF_STROKE]
-        ad = cp[c, plant_layout.C_AREA_CAP]
-        au = cp[c, plant_layout.C_AREA_ROD_SIDE]
-        k = a_vol * (y[b + plant_layout.S_P_CAP] * ad * ad
-                     / (cp[c, plant_layout.C_V0_CAP] + ad * (hs + x))
-                     + y[b + plant_layout.S_P_ROD] * au * au
-                     / (cp[c, plant_layout.C_V0_ROD] + au * (hs - x)))
-        rate = max(rate, math.sqrt(k * inv_m))
-    parts = rate * dt / rate_dt
+        pace = max(pace, _leg_pace(y, mode, u, cp, gp, c, rate_dt, method))
+    vol = gp[plant_layout.G_LINE_VOLUME]
+    if vol > 0.0:
+        area = gp[plant_layout.G_FEED_AREA]
+        for c in range(3):
+            area += cp[c, plant_layout.C_VALVE_AREA]  # both supply edges: at most amax
+        line = gp[plant_layout.G_R] * gp[plant_layout.G_T] * gp[plant_layout.G_CONDUCTANCE]
+        pace = max(pace, line * area / vol / min(rate_dt / DECAY_WEIGHT, DECAY_LIMIT[method]))
+    parts = pace * dt
     if not parts < MAX_SPLIT:  # also NaN (a non-finite state is caught after the tick)
         return MAX_SPLIT
     return max(math.ceil(parts), 1)
 
 
-#: Most mode events resolved exactly within one physics step; further ones fall back to
-#: :func:`update_modes` at the end of the step.
+def fastest_rates(packed) -> dict[str, tuple[float, int]]:
+    """Upper bounds (1/s) of the stability-critical rates a plant can reach, with the
+    branch that reaches it: ``{"air spring": (rate, branch), ...}``.
+
+    Bounds over every state the plant is meant for (pistons anywhere in their stroke,
+    chamber pressures up to the supply pressure, valves fully open), from the packed
+    parameters alone; :func:`check_stiffness` compares them with the solver's step. The
+    Stribeck zone and the spool are left out: a rate of theirs beyond the split costs
+    accuracy for the moment the state passes through it, but cannot blow a run up.
+    """
+    cp, gp = packed.cyl, packed.glob
+    rt = gp[plant_layout.G_R] * gp[plant_layout.G_T]
+    alpha = max(gp[plant_layout.G_ALPHA_IN], gp[plant_layout.G_ALPHA_OUT])
+    p_s = gp[plant_layout.G_P_SUPPLY]
+    out: dict[str, tuple[float, int]] = {}
+
+    def keep(name: str, rate: float, c: int) -> None:
+        if rate > out.get(name, (-1.0, 0))[0]:
+            out[name] = (float(rate), c)
+
+    for c in range(3):
+        ad, au = cp[c, plant_layout.C_AREA_CAP], cp[c, plant_layout.C_AREA_ROD_SIDE]
+        v0d, v0u = cp[c, plant_layout.C_V0_CAP], cp[c, plant_layout.C_V0_ROD]
+        stroke = 2.0 * cp[c, plant_layout.C_HALF_STROKE]
+        inv_m = 1.0 / cp[c, plant_layout.C_MASS]
+        stiff = max(ad * ad / v0d + au * au / (v0u + au * stroke),
+                    ad * ad / (v0d + ad * stroke) + au * au / v0u)
+        keep("air spring", math.sqrt(gp[plant_layout.G_ALPHA_VOL] * p_s * stiff * inv_m), c)
+        keep("viscous damping", cp[c, plant_layout.C_VISCOUS] * inv_m, c)
+        keep("chamber", rt * alpha * gp[plant_layout.G_CONDUCTANCE]
+             * cp[c, plant_layout.C_VALVE_AREA] / min(v0d, v0u), c)
+    vol = gp[plant_layout.G_LINE_VOLUME]
+    if vol > 0.0:
+        area = gp[plant_layout.G_FEED_AREA] + cp[:, plant_layout.C_VALVE_AREA].sum()
+        keep("supply line", rt * gp[plant_layout.G_CONDUCTANCE] * area / vol, 0)
+    return out
+
+
+#: Largest rate * segment :func:`check_stiffness` lets a plant reach at MAX_SPLIT parts
+#: (RK4's stability limits are 2.78 and 2.83; the margin covers the bounds'
+#: approximations, such as pressures compressed above the supply's).
+STABLE_RATE_DT = 2.5
+
+_RATE_CAUSES = {
+    "air spring": "cylinder.bore, cylinder.piston_mass, branches[i].payload and the dead "
+                  "volumes",
+    "viscous damping": "friction.viscous, branches[i].viscous_scale and cylinder.piston_mass",
+    "chamber": "cylinder.dead_volume_cap / dead_volume_rod, branches[i].dead_volume_scale, "
+               "valve.effective_area and branches[i].valve_area_scale",
+    "supply line": "supply.line_volume, supply.feed_area and valve.effective_area",
+}
+
+
+def check_stiffness(packed, solver: Solver) -> None:
+    """Refuse a plant whose fastest rate the integrator cannot follow stably.
+
+    Even split MAX_SPLIT ways, the ``solver``'s physics step must keep every rate of
+    :func:`fastest_rates` times a segment below STABLE_RATE_DT (or its method's
+    DECAY_LIMIT / OSCILLATION_LIMIT where smaller). For RK4 at the default 1 ms
+    that is a time scale of about 0.4 us, some 900 times shorter than ``paper-rig``'s
+    fastest (a chamber at its dead volume, 0.34 ms): a plant beyond it has, say, a chamber
+    of a few mm^3 behind a valve port of a cm^2, or a gram-light piston on a wide bore,
+    outside what this lumped model describes.
+
+    Raises
+    ------
+    ParameterError
+        Naming the rate, the branch, the parameters that set it and the largest
+        ``physics_dt`` that would do.
+    """
+    m, physics_dt = solver.method_id, solver.physics_dt
+    for name, (rate, c) in fastest_rates(packed).items():
+        bound = OSCILLATION_LIMIT[m] if name == "air spring" else DECAY_LIMIT[m]
+        stable = min(STABLE_RATE_DT, bound)
+        limit = stable * MAX_SPLIT / physics_dt
+        if rate > limit:
+            where = "" if name == "supply line" else f" of branch {c}"
+            raise ParameterError(
+                f"the {name}{where} has a time scale of {1.0 / rate:.3g} s, too fast for "
+                f"this model: the integrator follows rates up to {limit:.3g} 1/s with "
+                f"Solver.physics_dt = {physics_dt:g} s (time scales down to "
+                f"{1.0 / limit:.2g} s). Check {_RATE_CAUSES[name]}; if the plant is "
+                f"meant so, use Solver(physics_dt=...) <= "
+                f"{stable * MAX_SPLIT / rate:.3g} s"
+            )
+
+
+#: Most mode events resolved exactly within one physics step; after them, the modes are
+#: updated at the end of every segment instead (:func:`update_modes`, first order).
 MAX_EVENTS_PER_STEP = 8
-#: Most Runge-Kutta segments in one physics step (events, edge corners and splits).
-MAX_SEGMENTS = 48
+#: Most Runge-Kutta segments in one physics step (splits, events and edge corners); the
+#: last takes whatever remains of the step (a safeguard no test trajectory reaches).
+MAX_SEGMENTS = 2 * MAX_SPLIT + 64
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -286,8 +451,9 @@ def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int
       model) and the mode switched there. Simultaneous events of several legs (identical
       legs under identical commands) are each resolved at their own time.
 
-    After MAX_EVENTS_PER_STEP events (or MAX_SEGMENTS segments) the rest of the step is
-    taken in one segment, and :func:`update_modes` at the end applies what it crossed.
+    After MAX_EVENTS_PER_STEP events (a light leg chattering between stick and slip) the
+    segments keep their lengths, and :func:`update_modes` applies at the end of each what
+    it crossed. After MAX_SEGMENTS segments the rest of the step is taken in one.
     """
     y0 = stages[5]
     force = small[0]
@@ -298,10 +464,10 @@ def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int
     remaining = dt
     events = 0
     for it in range(MAX_SEGMENTS):
-        locate = events < MAX_EVENTS_PER_STEP and it < MAX_SEGMENTS - 1
+        locate = events < MAX_EVENTS_PER_STEP
         seg = remaining
-        if locate:
-            seg = min(remaining, dt / split_count(y, mode, cp, gp, dt, rate_dt))
+        if it < MAX_SEGMENTS - 1:
+            seg = min(remaining, dt / split_count(y, mode, u, cp, gp, dt, rate_dt, method))
             off = spool.coefficients(spool_cache, cp, seg, _RK_A[method])
             seg = spool.first_kink(y, u, cp, spool_cache, off, seg)
         for i in range(n):
@@ -312,7 +478,11 @@ def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int
         rk_step(y, mode, u, cp, gp, mass, coupled, seg, method, stages, small, work,
                 spool_cache)
         if not locate:
-            break  # the rest of the step without event location (update_modes below)
+            remaining -= seg
+            if remaining <= 1e-15 * dt:
+                break
+            update_modes(y, mode, cp, mass, coupled, force, acc, lam, work, impact)
+            continue
         if held:
             constraint_forces(y, mode, cp, mass, coupled, force, acc, lam, work)
         theta, leg, kind = find_event(y0, y, mode, lam0, lam, cp)
@@ -339,8 +509,9 @@ def physics_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int
 
 @njit(cache=True, error_model="numpy", inline="always")
 def check_state(y, cp, gp) -> int:
-    """Status code (layout.STATUS_*) of a state: finite, pressures and positions in bounds."""
-    p_max = 10.0 * gp[plant_layout.G_P_SUPPLY]
+    """Status code (layout.STATUS_*) of a state: finite, pressures in (0, P_MAX_FACTOR p_s),
+    positions in their strokes."""
+    p_max = plant_layout.P_MAX_FACTOR * gp[plant_layout.G_P_SUPPLY]
     for i in range(y.shape[0]):
         if not math.isfinite(y[i]):
             return plant_layout.STATUS_NONFINITE

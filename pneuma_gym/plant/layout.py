@@ -55,7 +55,8 @@ G_ISO_LAMINAR_SLOPE = 24  # ISO 6358 phi at laminar_ratio / (1 - laminar_ratio)
 G_ISO_INV_1MB = 25      # 1/(1 - b)
 G_PSI_CENTRE = 26       # (P_cr + 1)/2: centre of the subsonic polynomial's interval
 G_PSI_INV_HALF = 27     # 2/(1 - P_cr)
-G_PSI = 28              # PSI_DEGREE + 1 power-series coefficients, see valve.subsonic_psi
+G_CONDUCTANCE = 28      # laminar mass-flow conductance per m^2 of open edge, kg/(s Pa m^2)
+G_PSI = 29              # PSI_DEGREE + 1 power-series coefficients, see valve.subsonic_psi
 PSI_DEGREE = 16
 N_GLOBAL_PARAMS = G_PSI + PSI_DEGREE + 1
 
@@ -93,7 +94,12 @@ R_P_LINE = 24           # one channel
 N_REC = 25
 
 # --- kernel status codes ---------------------------------------------------------------
+#: A pressure above this times the supply pressure counts as a failure. A piston slamming
+#: into its end compresses the chamber ahead of it well beyond the supply (10.3 times on a
+#: 1.5 m stroke at 15.7 m/s in reliability/fuzz_plants.py); no cylinder survives 100
+#: times, and a numerical blow-up turns a pressure negative long before.
+P_MAX_FACTOR = 100.0
 STATUS_OK = 0
 STATUS_NONFINITE = 1    # a state became NaN or infinite
-STATUS_PRESSURE = 2     # a pressure left (0, 10 p_supply)
+STATUS_PRESSURE = 2     # a pressure left (0, P_MAX_FACTOR p_supply)
 STATUS_POSITION = 3     # a piston left its stroke by more than the tolerance

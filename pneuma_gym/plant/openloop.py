@@ -24,7 +24,13 @@ from pneuma_gym.errors import CommandError, ParameterError
 from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant import layout as plant_layout
-from pneuma_gym.plant.integrator import Solver, Stepping, advance_tick, make_workspace
+from pneuma_gym.plant.integrator import (
+    Solver,
+    Stepping,
+    advance_tick,
+    check_stiffness,
+    make_workspace,
+)
 from pneuma_gym.plant.pack import PackedPlant, pack, plant_row, stack_packed
 from pneuma_gym.plant.sensors import measure, platform_seeds, record
 from pneuma_gym.plant.state import InitialState, initial_state
@@ -221,6 +227,8 @@ def simulate_open_loop(
     if not isinstance(record_every, int) or record_every < 1:
         raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
     _, packed = pack_batch(plant, n_plat, solver.control_period)
+    for p in packed:
+        check_stiffness(p, solver)
     plants = stack_packed(packed)
     y = np.empty((n_plat, plant_layout.N_STATE))
     mode = np.empty((n_plat, 3), dtype=np.int64)

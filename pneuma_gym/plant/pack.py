@@ -152,6 +152,15 @@ def pack(params: PlantParams, control_period: float = 1e-3) -> PackedPlant:
                              f"Valve.iso_critical_ratio = {b}")
     g[plant_layout.G_ISO_LAMINAR_SLOPE] = iso6358_phi(rl, b) / (1.0 - rl)
     g[plant_layout.G_ISO_INV_1MB] = 1.0 / (1.0 - b)
+    # the steepest flow per pressure difference either law reaches (its laminar segment):
+    # it bounds the chambers' pressure rates in the integrator's split rule
+    if valve.flow_model == "sanville":
+        g[plant_layout.G_CONDUCTANCE] = (g[plant_layout.G_LAMINAR_SLOPE]
+                                         * g[plant_layout.G_INV_SQRT_T])
+    else:
+        g[plant_layout.G_CONDUCTANCE] = (g[plant_layout.G_ISO_C_PER_AREA] * RHO_ANR
+                                         * math.sqrt(T_ANR) * g[plant_layout.G_ISO_LAMINAR_SLOPE]
+                                         * g[plant_layout.G_INV_SQRT_T])
 
     plate_share = params.plate.mass / 3.0 if params.plate.enabled else 0.0
     c = np.zeros((3, plant_layout.N_CYL_PARAMS))

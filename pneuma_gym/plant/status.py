@@ -24,7 +24,7 @@ STATUS_CODES = 16
 
 STATUS_TEXT = {
     plant_layout.STATUS_NONFINITE: "a state became NaN or infinite",
-    plant_layout.STATUS_PRESSURE: "a pressure left (0, 10 p_supply)",
+    plant_layout.STATUS_PRESSURE: f"a pressure left (0, {plant_layout.P_MAX_FACTOR:g} p_supply)",
     plant_layout.STATUS_POSITION: "a piston left its stroke",
 }
 

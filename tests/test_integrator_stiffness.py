@@ -1,0 +1,261 @@
+"""Stiffness handling of the integrator (pneuma_gym.plant.integrator, docs/reliability.md).
+
+Every fast rate of the state bounds the Runge-Kutta segments: chamber pressures, spool,
+air spring, damping and Stribeck friction, for held legs as for moving ones
+(:func:`split_count`); a plant too stiff for even MAX_SPLIT parts is refused before a run
+with an error naming the parameters (:func:`check_stiffness`); and the convergence claim
+(halving changes a 2 s trajectory by at most 0.3 um) is checked at every end of every
+declared parameter range, one field at a time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+from pneuma_gym.errors import ParameterError, SimulationError
+from pneuma_gym.params import PlantParams, from_dict, preset, to_dict
+from pneuma_gym.plant import Solver, initial_state, pack, simulate_open_loop
+from pneuma_gym.plant import layout as plant_layout
+from pneuma_gym.plant.integrator import (
+    DECAY_LIMIT,
+    MAX_SPLIT,
+    advance_tick,
+    check_stiffness,
+    fastest_rates,
+    make_workspace,
+    split_count,
+)
+from pneuma_gym.plant.status import encode_failure, raise_failure
+
+P_ATM = 101_325.0
+
+
+def _varied_commands(n: int = 2000) -> np.ndarray:
+    """The commands of tests/test_plant_convergence.py: smooth, slow and discontinuous;
+    leg 3 reaches its upper stop."""
+    t = np.arange(n) * 1e-3
+    return np.stack([0.4 * np.sin(2 * np.pi * t), 0.3 * np.sin(2 * np.pi * 0.7 * t + 1.0),
+                     0.2 * np.sign(np.sin(2 * np.pi * 0.5 * t))], axis=1)
+
+
+# ----------------------------------------------------------------- held legs
+
+
+@pytest.mark.parametrize("solver", [Solver(), Solver.fast()], ids=["default", "fast"])
+def test_a_chamber_venting_behind_a_held_piston_reaches_the_atmosphere(solver: Solver) -> None:
+    """Valves fully open, pistons on their upper stops: the rod chambers vent through the
+    laminar end of the flow law (~2900 1/s at the dead volume, beyond RK4's stability at
+    1 ms). Before the held legs' chambers were split, they settled 85 Pa above the
+    atmosphere; now they reach it, as a quartered step does."""
+    u = np.ones((1500, 3))
+    tr = simulate_open_loop(u, "ideal", solver=solver)
+    fine = simulate_open_loop(u, "ideal", solver=Solver().halved(4))
+    np.testing.assert_array_equal(tr.x[-1], [0.05, 0.05, 0.05])  # held on the stop
+    assert np.abs(tr.p_rod[-1] - P_ATM).max() < 1e-3  # Pa
+    assert np.abs(fine.p_rod[-1] - P_ATM).max() < 1e-3
+
+
+def test_a_held_leg_is_split_for_its_chambers() -> None:
+    """split_count looks at a held leg's chambers: at the stop, valve open, the bound on
+    the rod chamber's relaxation (a_max R T g A / V0 ~ 4000 1/s) asks for three parts of a
+    1 ms step (rate * part <= 2); valve closed, one."""
+    packed = pack(preset("ideal"))
+    y, mode = initial_state(packed)
+    for c in range(3):
+        b = c * plant_layout.N_CYL_STATE
+        y[b + plant_layout.S_X] = 0.05
+        y[b + plant_layout.S_SPOOL] = 1.0
+    mode[:] = plant_layout.MODE_UPPER_STOP
+    u = np.ones(3)
+    assert split_count(y, mode, u, packed.cyl, packed.glob, 1e-3, 0.5, 0) == 3
+    closed = preset("ideal").replace(valve={"effective_area": 0.0})
+    packed = pack(closed)
+    assert split_count(y, mode, u, packed.cyl, packed.glob, 1e-3, 0.5, 0) == 1
+
+
+# ----------------------------------------------------------------- spool
+
+
+def test_a_2khz_spool_converges_like_the_default_one() -> None:
+    """The spool follows its exact solution but the flow it meters is sampled by the RK
+    stages: a 2 kHz spool moved the 1 ms trajectory by 6.7 um against its quartered step
+    before the split looked at the spool; now the segments follow it while it moves."""
+    p = preset("paper-rig").replace(valve={"natural_frequency": 2000.0})
+    u = _varied_commands()
+    a = simulate_open_loop(u, p).x
+    quarter = simulate_open_loop(u, p, solver=Solver().halved(4)).x
+    assert np.abs(a - quarter).max() < 0.3e-6
+
+
+# ----------------------------------------------------------------- refusal
+
+
+def test_a_plant_too_stiff_for_the_integrator_is_refused_with_the_parameters_named() -> None:
+    """A 0.1 cm^3 chamber behind a 10 cm^2 valve edge relaxes in ~10 ns: refused before
+    anything runs, naming the rate, the parameters and the physics step that would do."""
+    p = preset("ideal").replace(cylinder={"dead_volume_cap": 1e-7, "dead_volume_rod": 1e-7},
+                                valve={"effective_area": 1e-3})
+    with pytest.raises(ParameterError, match=r"the chamber of branch 0 has a time scale") as e:
+        simulate_open_loop(np.zeros((10, 3)), p)
+    msg = str(e.value)
+    assert "valve.effective_area" in msg and "dead_volume_cap" in msg
+    advice = float(msg.split("Solver(physics_dt=...) <= ")[1].split()[0])
+    rate = fastest_rates(pack(p))["chamber"][0]
+    assert advice == pytest.approx(DECAY_LIMIT[0] * MAX_SPLIT / rate, rel=1e-2)
+    check_stiffness(pack(p), Solver(physics_dt=1e-3 / np.ceil(1e-3 / advice)))  # accepted
+
+
+def test_the_refusal_depends_on_the_method() -> None:
+    """Heun's method is stable over a shorter interval than RK4's: a plant RK4 takes at
+    1 ms can be too stiff for it."""
+    p = preset("ideal").replace(cylinder={"dead_volume_cap": 1e-6, "dead_volume_rod": 1e-6},
+                                valve={"effective_area": 1e-4})
+    rate = fastest_rates(pack(p))["chamber"][0]
+    assert DECAY_LIMIT[1] * MAX_SPLIT / 1e-3 < rate < DECAY_LIMIT[0] * MAX_SPLIT / 1e-3
+    check_stiffness(pack(p), Solver())
+    with pytest.raises(ParameterError, match="chamber"):
+        check_stiffness(pack(p), Solver(method="heun"))
+
+
+def test_the_kernel_still_reports_a_blow_up_it_is_not_protected_from() -> None:
+    """Past the refusal (the compiled tick called directly on a refused plant), the state
+    check after every tick still stops an unstable run: a status code, and a message
+    naming the time and the state."""
+    p = preset("ideal").replace(cylinder={"dead_volume_cap": 1e-7, "dead_volume_rod": 1e-7},
+                                valve={"effective_area": 1e-3})
+    packed = pack(p)
+    y, mode = initial_state(packed)
+    stages, small, work, cache = make_workspace()
+    impact = np.zeros(3)
+    u = np.ones(3)
+    status, tick = plant_layout.STATUS_OK, -1
+    while status == plant_layout.STATUS_OK and tick < 200:
+        tick += 1
+        status = advance_tick(y, mode, u, packed.cyl, packed.glob, packed.mass,
+                              packed.coupled, 1e-3, 1, 0, 0.5, stages, small, work, impact,
+                              cache)
+    assert status in (plant_layout.STATUS_PRESSURE, plant_layout.STATUS_NONFINITE)
+    with pytest.raises(SimulationError, match=r"platform 0: .* at t = \d+\.\d+ s") as e:
+        raise_failure(encode_failure(tick, status), 0, y, 1e-3)
+    for part in ("x = ", "v = ", "p_cap = ", "p_rod = "):
+        assert part in str(e.value)
+
+
+# ----------------------------------------------------------------- declared ranges
+
+
+#: One-at-a-time corners where halving the default step moves the 2 s trajectory by more
+#: than 0.3 um, with the bound the test holds them to (measured + margin) and why; each
+#: still converges (the next halving at least halves the change; the one after shrinks
+#: it 10- to 200-fold, reaching 0.3 um at Solver().halved(4)).
+CONVERGENCE_EXCEPTIONS: dict[str, float] = {
+    # no viscous damping: the pistons stick-slip all along (a cycle every ~30 ms) and each
+    # release, through the undamped Stribeck zone, adds event-location error (5.9 um)
+    "friction.viscous=0": 8e-6,
+    "branches.viscous_scale=0": 8e-6,
+    # a 1 g piston: the first breakaway, at t = 22 ms (2.0 um)
+    "cylinder.piston_mass=0.001": 3e-6,
+    # static friction without Coulomb: the whole 42 N falls away in the Stribeck zone
+    # (1.17 um)
+    "friction.coulomb=0": 1.6e-6,
+    # a gas seven times heavier than air (0.41 um) and a flow law linear over its last
+    # 10 % of pressure ratio (0.36 um)
+    "gas.gas_constant=50": 0.6e-6,
+    "valve.laminar_ratio=0.9": 0.5e-6,
+    # tonnes on a horizontal rig (PARTNERS): the legs swing on their air springs, damped to
+    # a few percent, and the plate couples the stick-slip of all three (0.40-3.9 um)
+    "cylinder.piston_mass=1000": 0.6e-6,
+    "plate.mass=10000": 4e-6,
+    "plate.inertia_xx=1000": 5.5e-6,
+    "plate.inertia_yy=1000": 4e-6,
+}
+
+
+#: Corners that a cross-field check refuses with ``paper-rig``'s other values, and the
+#: fewest partner changes that make them a meaningful plant: exponents need a gas whose k
+#: allows them, masses the supply cannot lift belong on a horizontal rig, ...
+PARTNERS: dict[str, dict[str, dict[str, float]]] = {
+    "gas.heat_capacity_ratio=1.01": {"gas": {"alpha_in": 1.01, "alpha_volume": 1.01}},
+    "gas.alpha_in=2": {"gas": {"heat_capacity_ratio": 2.0}},
+    "gas.alpha_out=2": {"gas": {"heat_capacity_ratio": 2.0}},
+    "gas.alpha_volume=2": {"gas": {"heat_capacity_ratio": 2.0}},
+    "cylinder.bore=0.001": {"cylinder": {"rod_diameter": 0.0, "piston_mass": 0.01}},
+    "cylinder.piston_mass=1000": {"cylinder": {"gravity": 0.0}},
+    "friction.coulomb=100000": {"friction": {"static": 1e5}},
+    "friction.static=0": {"friction": {"coulomb": 0.0}},
+    "plate.mass=0": {"plate": {"inertia_xx": 0.0, "inertia_yy": 0.0}},
+    "plate.mass=10000": {"cylinder": {"gravity": 0.0}},
+    "plate.inertia_xx=1000": {"plate": {"mass": 1500.0}, "cylinder": {"gravity": 0.0}},
+    "plate.inertia_yy=1000": {"plate": {"mass": 1500.0}, "cylinder": {"gravity": 0.0}},
+    "branches.payload=10000": {"cylinder": {"gravity": 0.0}},
+}
+
+
+def _corners() -> Iterator[tuple[str, dict[str, Any]]]:
+    """Every float field of every section (and of all three branches at once) at each end
+    of its declared range, ``paper-rig`` otherwise (the plate enabled for its fields),
+    with the PARTNERS changes a corner needs to pass the cross-field checks."""
+    base = preset("paper-rig")
+    for section in ("gas", "supply", "valve", "cylinder", "friction", "plate"):
+        for f in dataclasses.fields(type(getattr(base, section))):
+            for value in f.metadata.get("range", ()):
+                tree = to_dict(base)
+                tree[section][f.name] = value
+                if section == "plate":
+                    tree["plate"]["enabled"] = True
+                yield _with_partners(f"{section}.{f.name}={value:g}", tree)
+    for f in dataclasses.fields(type(base.branches[0])):
+        for value in f.metadata["range"]:
+            tree = to_dict(base)
+            for branch in tree["branches"]:
+                branch[f.name] = value
+            yield _with_partners(f"branches.{f.name}={value:g}", tree)
+
+
+def _with_partners(name: str, tree: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    for section, changes in PARTNERS.get(name, {}).items():
+        tree[section].update(changes)
+    return name, tree
+
+
+def _accepted(tree: dict[str, Any]) -> PlantParams | None:
+    try:
+        params = from_dict(tree)
+        check_stiffness(pack(params), Solver())
+    except ParameterError:
+        return None
+    return params
+
+
+CORNERS = list(_corners())
+ACCEPTED = [(name, params) for name, tree in CORNERS
+            if (params := _accepted(tree)) is not None]
+
+
+def test_every_corner_of_the_declared_ranges_is_a_plant_but_the_widest_valve() -> None:
+    """With its PARTNERS, every corner passes the cross-field checks but a 0.5 m rod,
+    which no bore of the declared range is wider than; the stiffness check refuses one:
+    a 1e-3 m^2 valve edge on paper-rig's 7.5 cm^3 dead volumes (0.35 us)."""
+    refused = sorted({name for name, _ in CORNERS} - {name for name, _ in ACCEPTED})
+    assert len(CORNERS) == 74
+    assert refused == ["cylinder.rod_diameter=0.5", "valve.effective_area=0.001"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "params"), ACCEPTED, ids=[n for n, _ in ACCEPTED])
+def test_halving_the_step_at_a_corner_of_the_ranges_changes_2s_by_at_most_0_3um(
+        name: str, params: PlantParams) -> None:
+    u = _varied_commands()
+    a = simulate_open_loop(u, params).x
+    b = simulate_open_loop(u, params, solver=Solver().halved()).x
+    change = np.abs(a - b).max()
+    bound = CONVERGENCE_EXCEPTIONS.get(name, 0.3e-6)
+    assert change <= bound, f"{name}: {change * 1e6:.3f} um"
+    if name in CONVERGENCE_EXCEPTIONS:
+        c = simulate_open_loop(u, params, solver=Solver().halved(4)).x
+        assert np.abs(b - c).max() <= change / 2.0
