@@ -232,8 +232,9 @@ def test_two_workers_sharing_a_study_complete_the_budget(tmp_path: Path) -> None
     assert len({t.user_attrs["pid"] for t in trials}) == 2  # both workers evaluated
 
 
-class _StillEvaluatingError(Exception):
-    pass
+class _StillEvaluatingError(BaseException):
+    """Not an Exception: a killed process runs no handler, so its trials stay RUNNING
+    (an objective that raises an Exception has its batch marked FAIL)."""
 
 
 class _Evaluating:

@@ -375,7 +375,14 @@ class Search:
                 t.set_user_attr("host", socket.gethostname())
             z = np.array([[t.params[f"z{i}"] for i in range(self.size)] for t in trials])
             new = [i for i in range(len(z)) if _key(z[i]) not in self._cache]
-            res = self.objective(z[new]) if new else None
+            try:
+                res = self.objective(z[new]) if new else None
+            except Exception:
+                # the batch is lost (e.g. ClusterError): FAIL, not RUNNING, so the study
+                # shows at once what this process no longer evaluates
+                for t in trials:
+                    self.study.tell(t, state=optuna.trial.TrialState.FAIL)
+                raise
             for i, t in enumerate(trials):
                 if i in new:
                     rec = Record.from_batch(t.number, z[i], res, new.index(i))
