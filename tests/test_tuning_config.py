@@ -44,6 +44,7 @@ NON_DEFAULT: dict[str, Any] = {
     "storage": "sqlite:///study.db",
     "study_name": "my-study",
     "dask_scheduler": "127.0.0.1:8786",
+    "dask_timeout": 60.0,
     "out": "runs/elsewhere",
     "progress": False,
 }
@@ -228,6 +229,10 @@ def test_python_api_rejects_wrong_types_with_a_config_error(value: Any) -> None:
     (["--optimizer", "cmaess"], "--optimizer"),
     (["--controller", "cooperativ"], "--controller"),
     (["--layout", "perloop"], "--layout"),
+    (["--dask-timeout", "0"], "--dask-timeout"),
+    (["--dask-scheduler", "127.0.0.1"], "--dask-scheduler"),  # no port
+    (["--dask-scheduler", "127.0.0.1:87860"], "--dask-scheduler"),  # port > 65535
+    (["--dask-scheduler", "http://127.0.0.1:8786"], "--dask-scheduler"),  # not a Dask scheme
 ])
 def test_bad_flag_values_are_config_errors_naming_the_flag(argv: list[str], flag: str) -> None:
     with pytest.raises(ConfigError, match=flag):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,12 @@ OPTIMIZERS = ("cmaes", "de", "nelder-mead", "tpe", "random", "nsga2")
 
 class ConfigError(ValueError):
     """A bad flag or config value (the CLI prints it and exits with status 2)."""
+
+
+class ClusterError(RuntimeError):
+    """A batch the Dask cluster could not evaluate: no scheduler with a worker for
+    ``--dask-timeout`` s in total, or candidates that killed every worker evaluating them
+    (the CLI prints it and exits with status 1; the study can be resumed)."""
 
 
 def _opt(default: Any, help_text: str, choices: tuple[str, ...] | None = None,
@@ -67,7 +74,11 @@ class TuneConfig:
                       "of 0.3 um)")
     storage: str = _opt("", "optuna storage URL; default: a journal file in the run folder")
     study_name: str = _opt("", "study name (default: derived from the settings)")
-    dask_scheduler: str = _opt("", "evaluate batches on this Dask scheduler (host:port)")
+    dask_scheduler: str = _opt("", "evaluate batches on this Dask scheduler "
+                                   "([tcp://]host:port)")
+    dask_timeout: float = _opt(300.0, "s a batch waits in total for the Dask scheduler and "
+                                      "a worker to (re)appear before the run stops "
+                                      "(resumable)", minimum=1)
     out: str = _opt("runs/tune", "run folder")
     progress: bool = _opt(True, "show a progress bar")
 
@@ -87,6 +98,8 @@ class TuneConfig:
                 raise ConfigError(f"--{_flag(f.name)} = {v} must be >= {lo}")
         if not self.scenarios:
             raise ConfigError("--scenarios needs at least one scenario")
+        if self.dask_scheduler:
+            check_dask_address(self.dask_scheduler)
         if self.suite:
             self._check_suite()
 
@@ -133,6 +146,32 @@ class TuneConfig:
         import tomli_w
 
         return tomli_w.dumps(dataclasses.asdict(self))
+
+
+_DASK_ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss|ucx)://)?(?:[^\s:/\[\]]+|\[[0-9A-Fa-f:.]+\])"
+                           r":(\d{1,5})")
+
+
+def check_dask_address(address: str, flag: str = "--dask-scheduler") -> None:
+    """Raise :class:`ConfigError` unless ``address`` is ``[scheme://]host:port``.
+
+    Parameters
+    ----------
+    address : str
+        A Dask scheduler address, e.g. ``127.0.0.1:8786`` or ``tcp://sched.lan:8786``
+        (schemes tcp, tls, ws, wss, ucx; port 1-65535).
+    flag : str
+        The flag named in the error message.
+
+    Raises
+    ------
+    ConfigError
+        Naming the bad address and the expected form.
+    """
+    m = _DASK_ADDRESS.fullmatch(address)
+    if m is None or not 1 <= int(m.group(1)) <= 65535:
+        raise ConfigError(f"{flag} {address!r}: expected [scheme://]host:port with a port "
+                          "in 1-65535 (scheme tcp, tls, ws, wss or ucx), e.g. 127.0.0.1:8786")
 
 
 def _flag(name: str) -> str:
