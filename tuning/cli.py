@@ -6,7 +6,8 @@
     pneuma-tune compare --budget 1500 --results results      # the committed full version
 
 User errors (unknown flags or keys, bad values, missing files) print one line and exit
-with status 2.
+with status 2. A Dask cluster that stays away for ``--dask-timeout`` s prints one line and
+exits with status 1; the same command resumes the study.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pneuma_gym.errors import ParameterError, ScenarioError, did_you_mean
-from tuning.config import ConfigError, add_arguments, resolve_config
+from tuning.config import ClusterError, ConfigError, add_arguments, resolve_config
 
 if TYPE_CHECKING:
     from tuning.run import RunResult
@@ -80,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     -------
     int
         Exit status: 0 on success, 2 for a configuration, parameter or scenario error (the
-        message, with the valid choices, goes to stderr).
+        message, with the valid choices, goes to stderr), 1 when the Dask cluster stayed
+        away for ``--dask-timeout`` s (one line on stderr; the study is resumable).
     """
     parser = argparse.ArgumentParser(prog="pneuma-tune", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -146,6 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, ParameterError, ScenarioError, FileNotFoundError) as exc:
         print(f"pneuma-tune: error: {exc}", file=sys.stderr)
         return 2
+    except ClusterError as exc:
+        print(f"pneuma-tune: error: {exc}; the finished evaluations are kept in the study "
+              "(and in history.csv): run the same command again to resume", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("pneuma-tune: interrupted; finished evaluations are kept in the study "
               "(run the same command again to resume)", file=sys.stderr)

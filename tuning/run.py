@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import optuna
 
 from pneuma_gym import scenarios
 from pneuma_gym.controllers.defaults import hand_tuned
@@ -74,7 +75,7 @@ def make_objective(cfg: TuneConfig) -> Objective:
         solver=cfg.solver,
         randomization=DomainRandomization() if cfg.n_plants else None,
         threads=cfg.workers or None, dask_scheduler=cfg.dask_scheduler or None,
-        suite=cfg.suite)
+        dask_timeout=cfg.dask_timeout, suite=cfg.suite)
 
 
 def warm_start(cfg: TuneConfig) -> np.ndarray | None:
@@ -143,6 +144,10 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         For a bad warm start (before anything is written).
     ScenarioError, ParameterError
         For an unknown scenario or plant (before anything is written).
+    ClusterError
+        With ``cfg.dask_scheduler``: no scheduler with a worker for ``cfg.dask_timeout``
+        s during a batch. The batch's trials are FAIL, the outputs of the finished trials
+        are written, and running ``cfg`` again resumes the study.
     """
     z0 = warm_start(cfg)  # a bad input fails before anything is written:
     reference_case(cfg)   # the scenarios and the plant resolve (or raise)
@@ -172,20 +177,19 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
                    desc=f"{cfg.optimizer} {cfg.controller}", dynamic_ncols=True)
     try:
         search.run()
+    except Exception:
+        # e.g. ClusterError: what finished is in the study; write its outputs too
+        write_results(cfg, study, run_dir)
+        raise
     finally:
         if bar is not None:
             bar.close()
         objective.close()
     wall = time.perf_counter() - t0
-    layout = objective.gain_layout
-    hist = records(study, layout.size)
-    if not hist:
+    found = write_results(cfg, study, run_dir)
+    if found is None:
         raise ConfigError("the study holds no finished evaluation")
-    best = min(hist, key=lambda r: r.cost)
-    best_gains = GainSet(cfg.controller, cfg.layout,
-                         tuple(float(v) for v in layout.from_normalized(best.z)))
-    best_gains.save(run_dir / "best_gains.json")
-    write_history(run_dir / "history.csv", hist, layout)
+    hist, best, best_gains = found
     if not figures:
         return RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist)
     plot_convergence(run_dir / "convergence.png", hist, cfg)
@@ -199,6 +203,37 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     best_ro.plot(run_dir / "best_rollout")
     return RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist, best_ro,
                      hand_ro)
+
+
+def write_results(cfg: TuneConfig, study: optuna.Study,
+                  run_dir: Path) -> tuple[list[Record], Record, GainSet] | None:
+    """Write ``best_gains.json`` and ``history.csv`` of the study's finished trials.
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+    study : optuna.Study
+        The run's study.
+    run_dir : pathlib.Path
+        The run folder.
+
+    Returns
+    -------
+    tuple or None
+        (history in trial order, best record, best gains in physical units), or None
+        (and nothing written) when no trial has finished.
+    """
+    layout = layout_for(cfg.controller, cfg.layout)
+    hist = records(study, layout.size)
+    if not hist:
+        return None
+    best = min(hist, key=lambda r: r.cost)
+    best_gains = GainSet(cfg.controller, cfg.layout,
+                         tuple(float(v) for v in layout.from_normalized(best.z)))
+    best_gains.save(run_dir / "best_gains.json")
+    write_history(run_dir / "history.csv", hist, layout)
+    return hist, best, best_gains
 
 
 def reference_case(cfg: TuneConfig) -> tuple[Scenario, PlantParams, int]:
