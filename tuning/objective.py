@@ -161,18 +161,14 @@ class Objective:
         if self._client is not None and self._client.status != "running":
             self.close()  # lost between batches: it gave up reconnecting, or is trying
         deadline = time.monotonic() + budget_s
-        last: BaseException | None = None
         while self._client is None:
             left = deadline - time.monotonic()
             if left <= 0:
-                raise ClusterError(
-                    f"no Dask scheduler answered at {self.dask_scheduler!r} for "
-                    f"{self.dask_timeout:g} s (--dask-timeout; last: {last})")
-            try:
+                raise ClusterError(f"no Dask scheduler answered at {self.dask_scheduler!r} "
+                                   f"for {self.dask_timeout:g} s (--dask-timeout)")
+            with contextlib.suppress(OSError, TimeoutError):  # not (yet) there: again
                 self._client = Client(self.dask_scheduler, timeout=min(left, _CONNECT_S),
                                       set_as_default=False)
-            except (OSError, TimeoutError) as exc:
-                last = exc
         try:
             self._client.wait_for_workers(1, timeout=max(0.1, deadline - time.monotonic()))
         except TimeoutError:
