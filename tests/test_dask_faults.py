@@ -2,7 +2,7 @@
 mid-batch, and a scheduler that never comes back, during ``pneuma-tune run``.
 
 The cluster is real: a ``dask scheduler`` and a ``dask worker --nworkers 2`` process
-(nannies included) on 127.0.0.1, started by ``benchmarks/dask_faults.py``, which also
+(nannies included) on 127.0.0.1, started by ``reliability/dask_faults.py``, which also
 injects the faults (the victim is SIGSTOPped first, so the kill is known to land while a
 batch is in flight) and reproduces the figures of docs/reliability.md.
 """
@@ -22,7 +22,9 @@ import numpy as np
 import optuna
 import pytest
 
-from benchmarks.dask_faults import (
+from pneuma_gym.errors import ScenarioError
+from pneuma_gym.evaluation import PARTS
+from reliability.dask_faults import (
     START_TIMEOUT_S,
     ProcessCluster,
     fault_config,
@@ -32,8 +34,6 @@ from benchmarks.dask_faults import (
     run_with_fault,
     study_trials,
 )
-from pneuma_gym.errors import ScenarioError
-from pneuma_gym.evaluation import PARTS
 from tuning.cli import main
 from tuning.config import ClusterError, TuneConfig
 from tuning.objective import BatchResult, Objective

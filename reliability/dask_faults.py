@@ -1,6 +1,6 @@
 """Faults on the distributed path of ``pneuma-tune run --dask-scheduler`` (issue 13).
 
-Run with ``python benchmarks/dask_faults.py [--rounds N]`` (about 20 s per round on the
+Run with ``python reliability/dask_faults.py [--rounds N]`` (about 20 s per round on the
 shared 2-core machine; 5 rounds took 1 min 53 s). On one loopback cluster (a ``dask scheduler``
 and a ``dask worker --nworkers 2 --nthreads 1`` process, nannies included, on
 127.0.0.1), each round runs two studies of 24 candidates in batches of 8, each with one
