@@ -60,11 +60,14 @@ class Solver:
     fast, so that every Runge-Kutta segment satisfies rate * segment <= ``max_rate_dt``
     (:func:`split_count`); halving the step means halving both (:meth:`halved`).
 
-    ``max_rate_dt`` is the largest product of a segment and the fastest local rate of the
-    mechanics (the air spring's angular frequency, or the growth rate of the Stribeck
-    zone's negative damping). Default: 1 kHz control, one RK4 step of 1 ms per tick,
-    ``max_rate_dt`` 0.5: halving changes a 2 s trajectory by <= 0.3 um, and so does a
-    16-times finer solver, against the 1 um criterion (``tests/test_plant_convergence.py``).
+    ``max_rate_dt`` is the largest product of a segment and the fastest weighted local
+    rate of the state (:func:`split_count`: air spring, Stribeck zone, damping, chambers,
+    spool, supply line); the rates that could make RK4 unstable are also kept within its
+    stability interval whatever ``max_rate_dt`` is. Default: 1 kHz control, one RK4 step
+    of 1 ms per tick, ``max_rate_dt`` 0.5: halving changes a 2 s trajectory by <= 0.3 um,
+    and so does a 16-times finer solver, against the 1 um criterion
+    (``tests/test_plant_convergence.py``; across the declared ranges,
+    ``tests/test_integrator_stiffness.py``).
     """
 
     control_period: float = 1e-3
@@ -119,7 +122,8 @@ class Solver:
     @classmethod
     def fast(cls, control_period: float = 1e-3) -> Solver:
         """The quick solver of ``pneuma-tune --fast``: one RK4 step per control tick,
-        never split (``max_rate_dt`` so large that no segment is).
+        split only where a rate would make it unstable (``max_rate_dt`` so large that
+        accuracy never asks for a split).
 
         It skips the extra segments near the stops and through the Stribeck zone, at the
         price of accuracy: the 2 s test trajectories are then off a fine solver by 3-9 um
