@@ -10,6 +10,9 @@ kernels (numba's on-disk cache) and the imports with the tests of the same run.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 ROOT = Path(__file__).resolve().parent
 PACKAGES = tuple(ROOT / name for name in ("pneuma_gym", "tuning", "agents"))
@@ -33,3 +36,25 @@ def pytest_ignore_collect(collection_path: Path) -> bool | None:
             collection_path.is_relative_to(package) for package in PACKAGES):
         return None
     return True if ">>>" not in collection_path.read_text() else None
+
+
+@pytest.fixture
+def diverging_plant(monkeypatch: pytest.MonkeyPatch) -> Any:
+    """A plant that blows up within milliseconds, for the tests of what a failed run
+    returns (a flagged finite cost, the failure penalty, an early stop).
+
+    No valid plant does (docs/reliability.md), so this one is a plant
+    :func:`~pneuma_gym.plant.integrator.check_stiffness` refuses (a 1 mm^3 supply line fed
+    through a 10 cm^2 orifice: a sub-nanosecond time scale), with the check switched off
+    where runs start. It fails in the first control tick.
+    """
+    import pneuma_gym.envs.episodes
+    import pneuma_gym.evaluation
+    import pneuma_gym.plant.openloop
+    import pneuma_gym.run_inputs
+    from pneuma_gym.params import preset
+
+    for module in (pneuma_gym.envs.episodes, pneuma_gym.evaluation, pneuma_gym.plant.openloop,
+                   pneuma_gym.run_inputs):
+        monkeypatch.setattr(module, "check_stiffness", lambda packed, solver: None)
+    return preset("ideal").replace(supply={"line_volume": 1e-9, "feed_area": 1e-3})

@@ -15,8 +15,6 @@ from pneuma_gym.cost import CostWeights
 from pneuma_gym.envs.episodes import EpisodeCase
 from pneuma_gym.envs.features import preview_names
 from pneuma_gym.errors import ParameterError
-from pneuma_gym.params import preset
-from pneuma_gym.plant import Solver
 from pneuma_gym.rollout import simulate
 
 SHORT = scenarios.get_scenario("paper-heave", duration_s=0.6)
@@ -53,24 +51,22 @@ def test_return_of_a_fixed_gain_episode_is_minus_the_rollout_cost(env_id, kwargs
     assert _episode(scaled, action)[0] == pytest.approx(0.01 * ret, rel=1e-12)
 
 
-def _diverging() -> dict:
-    """A 20 ms explicit step never split: the plant diverges within 0.1 s."""
-    plant = preset("ideal").replace(sensors={"position_rate": 50.0})
-    return dict(scenario=scenarios.get_scenario("paper-heave", duration_s=2.0), plant=plant,
-                solver=Solver(control_period=0.02, physics_dt=0.02, max_rate_dt=1e3),
-                decision_interval_s=0.02)
-
-
 @pytest.mark.parametrize(("env_id", "kwargs"), [("PneumaGym/GainScheduling-v0", {}),
                                                  ("PneumaGym/ValveControl-v0",
                                                   {"mode": "residual"})])
-def test_a_failure_costs_failure_penalty_times_two_minus_the_fraction_done(env_id,
-                                                                          kwargs) -> None:
-    env = gym.make(env_id, **_diverging(), **kwargs)
+def test_a_failure_costs_failure_penalty_times_two_minus_the_fraction_done(
+        env_id, kwargs, diverging_plant) -> None:
+    scenario = scenarios.get_scenario("paper-heave", duration_s=2.0)
+    env = gym.make(env_id, scenario=scenario, plant=diverging_plant, decision_interval_s=0.02,
+                   **kwargs)
     n_act = env.action_space.shape[0]
     ret, infos = _episode(env, np.zeros(n_act, np.float32))
     assert infos[-1]["failed"]
-    done = infos[-1]["t"] / 2.0
+    # the fraction done is the time of the ticks completed, as simulate() counts it
+    failed_at = simulate("cooperative", scenario=scenario, plant=diverging_plant
+                         ).info["failed_at_s"]
+    assert 0.0 < failed_at <= infos[-1]["t"]
+    done = failed_at / 2.0
     penalty = CostWeights().failure_penalty
     assert ret == pytest.approx(-penalty * (2.0 - done), rel=1e-9)
     assert ret < -penalty  # any finished episode costs less than failure_penalty

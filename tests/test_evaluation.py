@@ -66,16 +66,13 @@ def test_several_scenarios_average() -> None:
     assert both.cost[0] == pytest.approx(np.mean(each), rel=1e-12)
 
 
-def test_diverging_rollouts_get_a_finite_flagged_cost() -> None:
-    """A 20 ms explicit step is far beyond the chamber dynamics' stability limit: the
-    rollout diverges (the step is never split: max_rate_dt 1e3), stops early and is
-    charged a finite penalty, never NaN."""
-    from pneuma_gym.plant import Solver
-
+def test_diverging_rollouts_get_a_finite_flagged_cost(diverging_plant) -> None:
+    """A rollout that diverges stops early and is charged a finite penalty, never NaN;
+    the same gains on a sound plant are not."""
     gains = [[1000.0, 2000.0, 5.0], [40.0, 20.0, 0.3]]
-    coarse = evaluate("pid", gains, scenario=SHORT, solver=Solver(0.02, 0.02, max_rate_dt=1e3))
-    assert np.all(np.isfinite(coarse.cost)) and coarse.failed.all()
-    assert np.all(coarse.cost >= 1000.0)
+    broken = evaluate("pid", gains, scenario=SHORT, plant=diverging_plant)
+    assert np.all(np.isfinite(broken.cost)) and broken.failed.all()
+    assert np.all(broken.cost >= 1000.0)
     fine = evaluate("pid", gains, scenario=SHORT)
     assert not fine.failed.any() and np.all(fine.cost < 10.0)
 

@@ -16,7 +16,6 @@ from pneuma_gym.controllers.protocol import PythonPID
 from pneuma_gym.cost import CostWeights
 from pneuma_gym.errors import ParameterError, ScenarioError, SimulationError
 from pneuma_gym.params import preset
-from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.rollout import Rollout, simulate
 
 SHORT = scenarios.get_scenario("paper-heave", duration_s=1.0)
@@ -159,37 +158,30 @@ def test_paper_heave_hand_tuned_settles_below_1mm(heave, controller: str) -> Non
 # ----------------------------------------------------------------- failure
 
 
-def _coarse():
-    """A 20 ms explicit step (one RK4 step per tick, never split): the plant diverges
-    within 0.1 s."""
-    plant = preset("ideal").replace(sensors={"position_rate": 50.0})
-    return dict(plant=plant, solver=Solver(control_period=0.02, physics_dt=0.02, max_rate_dt=1e3))
-
-
-def test_diverging_rollout_stops_with_finite_flagged_cost() -> None:
+def test_diverging_rollout_stops_with_finite_flagged_cost(diverging_plant) -> None:
     sc = scenarios.get_scenario("paper-heave", duration_s=2.0)
-    ro = simulate("pid", scenario=sc, **_coarse())
+    ro = simulate("pid", scenario=sc, plant=diverging_plant)
     w = CostWeights()
     assert ro.cost.failed
     assert math.isfinite(ro.cost.total) and ro.cost.total >= w.failure_penalty
     assert len(ro.t) < 100                                 # stopped early
     t_fail = ro.info["failed_at_s"]
-    assert t_fail == pytest.approx(ro.t[-1] + 0.02)
+    assert t_fail == pytest.approx(ro.t[-1] + 0.001)
     done = t_fail / 2.0
     assert ro.cost.total == pytest.approx(w.failure_penalty * (2.0 - done))
     assert ro.x.shape == (len(ro.t), 3)
 
 
-def test_diverging_rollout_raises_on_request() -> None:
+def test_diverging_rollout_raises_on_request(diverging_plant) -> None:
     sc = scenarios.get_scenario("paper-heave", duration_s=2.0)
     with pytest.raises(SimulationError, match=r"t = \d"):
-        simulate("pid", scenario=sc, raise_on_failure=True, **_coarse())
+        simulate("pid", scenario=sc, raise_on_failure=True, plant=diverging_plant)
 
 
-def test_diverging_plugin_rollout_is_flagged_too() -> None:
+def test_diverging_plugin_rollout_is_flagged_too(diverging_plant) -> None:
     sc = scenarios.get_scenario("paper-heave", duration_s=2.0)
-    comp = simulate("pid", (40.0, 20.0, 0.3), scenario=sc, **_coarse())
-    plug = simulate(PythonPID(40.0, 20.0, 0.3), scenario=sc, **_coarse())
+    comp = simulate("pid", (40.0, 20.0, 0.3), scenario=sc, plant=diverging_plant)
+    plug = simulate(PythonPID(40.0, 20.0, 0.3), scenario=sc, plant=diverging_plant)
     assert plug.cost.failed and plug.info == comp.info
     assert plug.cost.total == comp.cost.total
     np.testing.assert_array_equal(plug.x, comp.x)
