@@ -66,13 +66,23 @@ def _check_ranges(obj: Any) -> None:
         lo, hi = rng
         name = f"{type(obj).__name__}.{f.name}"
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f"{name} must be a number, got {value!r}")
-        if not math.isfinite(value) or not lo <= value <= hi:
+            raise ParameterError(f"{name} must be a number, got {_short(value)}")
+        try:
+            number = float(value)
+        except OverflowError:  # an int beyond the float range (e.g. from a TOML file)
+            number = math.inf
+        if not math.isfinite(number) or not lo <= number <= hi:
             raise ParameterError(
-                f"{name} = {value!r} is outside its valid range [{lo}, {hi}] "
+                f"{name} = {_short(value)} is outside its valid range [{lo}, {hi}] "
                 f"{f.metadata.get('unit', '')}".rstrip()
             )
-        object.__setattr__(obj, f.name, float(value))
+        object.__setattr__(obj, f.name, number)
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a 400-digit number from a file)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit - 3]}..."
 
 
 class _Checked:
@@ -195,7 +205,8 @@ class Valve(_Checked):
     damping_ratio: float = _f(0.7, "-", 0.05, 5.0)
 
     def _check(self) -> None:
-        if self.flow_model not in ("sanville", "iso6358"):
+        if not isinstance(self.flow_model, str) or self.flow_model not in ("sanville",
+                                                                           "iso6358"):
             raise ParameterError(unknown_choice("Valve.flow_model", self.flow_model,
                                                 ("sanville", "iso6358")))
 
@@ -344,6 +355,11 @@ class Plate(_Checked):
     inertia_xx: float = _f(1.3e-3, "kg m^2", 0.0, 1e3, "uniform triangle, side 144 mm")
     inertia_yy: float = _f(1.3e-3, "kg m^2", 0.0, 1e3, "uniform triangle, side 144 mm")
 
+    def _check(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ParameterError(
+                f"Plate.enabled must be true or false, got {_short(self.enabled)}")
+
 
 @dataclass(frozen=True)
 class Branch(_Checked):
@@ -479,7 +495,7 @@ def to_dict(params: PlantParams) -> dict[str, Any]:
 
 def _build(cls: type, values: Any, where: str) -> Any:
     if not isinstance(values, dict):
-        raise ParameterError(f"[{where}] must be a table of fields, got {values!r}")
+        raise ParameterError(f"[{where}] must be a table of fields, got {_short(values)}")
     valid = [f.name for f in fields(cls)]
     for key in values:
         if key not in valid:
@@ -517,7 +533,7 @@ def from_dict(data: dict[str, Any]) -> PlantParams:
         branches = data["branches"]
         if not isinstance(branches, list) or len(branches) != 3:
             raise ParameterError(
-                f"[branches] must be a list of exactly 3 tables, got {branches!r}"
+                f"[branches] must be a list of exactly 3 tables, got {_short(branches)}"
             )
         kwargs["branches"] = tuple(
             _build(Branch, b, f"branches[{i}]") for i, b in enumerate(branches)
@@ -590,7 +606,8 @@ def load(path: str | Path) -> PlantParams:
     data = read_toml(path, "parameter file", ParameterError)
     base_name = data.pop("preset", "ideal")
     if not isinstance(base_name, str):
-        raise ParameterError(f"'preset' in {str(path)!r} must be a string, got {base_name!r}")
+        raise ParameterError(f"'preset' in {str(path)!r} must be a string, got "
+                             f"{_short(base_name)}")
     return from_dict(_merge_params(to_dict(preset(base_name)), data))
 
 

@@ -14,12 +14,20 @@ The example counts are small for CI and deterministic (``derandomize=True``);
 
 from __future__ import annotations
 
+import contextlib
+import math
 import os
+import re
+from dataclasses import fields
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, settings
+import tomli_w
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
+from pneuma_gym import params
+from pneuma_gym.errors import ParameterError
 from pneuma_gym.toml_files import MAX_TEXT_BYTES, check_output_dir, read_text, read_toml
 
 _EXAMPLES = int(os.environ.get("PNEUMA_FUZZ_EXAMPLES", "0"))
@@ -79,3 +87,122 @@ def test_check_output_dir(tmp_path: Path) -> None:
         with pytest.raises(ValueError, match=match):
             check_output_dir(bad, "--out", ValueError)
     assert not (tmp_path / "new").exists()  # nothing created
+
+
+# =========================================================================== plant TOML
+
+def _ranges(cls: type) -> dict[str, tuple[float, float]]:
+    return {f.name: f.metadata["range"] for f in fields(cls) if "range" in f.metadata}
+
+
+_ANY_VALUE = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**400, 10**400),
+    st.booleans(), st.text(max_size=6), st.lists(st.integers(0, 3), max_size=3),
+    st.dictionaries(st.text(max_size=3), st.integers(0, 3), max_size=2),
+    st.sampled_from(["sanville", "iso6358", "true"]),
+)
+
+
+@st.composite
+def plant_tables(draw: st.DrawFn) -> dict:
+    """A random plant document: known and unknown sections and fields, values of any
+    type, in and out of range, sometimes a preset and a branch list."""
+    doc: dict = {}
+    if draw(st.booleans()):
+        doc["preset"] = draw(st.sampled_from(["ideal", "paper-rig", "rig", 3]))
+    names = [*params._SECTIONS, "branches", "valves", "gass"]
+    for section in draw(st.lists(st.sampled_from(names), max_size=4, unique=True)):
+        if section == "branches":
+            doc[section] = draw(st.one_of(
+                st.lists(st.dictionaries(st.sampled_from(
+                    [f.name for f in fields(params.Branch)] + ["scale"]), _ANY_VALUE, max_size=2),
+                    max_size=4),
+                _ANY_VALUE))
+            continue
+        cls = params._SECTIONS.get(section, params.Gas)
+        keys = [f.name for f in fields(cls)] + ["bogus", "Temperature"]
+        table = {}
+        for key in draw(st.lists(st.sampled_from(keys), max_size=3, unique=True)):
+            rng = _ranges(cls).get(key)
+            if rng is not None and draw(st.booleans()):
+                lo, hi = rng
+                table[key] = draw(st.floats(lo, hi) if draw(st.booleans())
+                                  else st.floats(allow_nan=True).filter(
+                                      lambda v, lo=lo, hi=hi: not lo <= v <= hi))
+            else:
+                table[key] = draw(_ANY_VALUE)
+        doc[section] = table if draw(st.integers(0, 9)) else draw(_ANY_VALUE)
+    return doc
+
+
+def _toml_text(doc: dict) -> str | None:
+    try:
+        return tomli_w.dumps(doc)
+    except (TypeError, ValueError):  # not representable in TOML (e.g. a top-level list)
+        return None
+
+
+@fuzz(400)
+@given(doc=plant_tables())
+def test_plant_toml_random_documents(tmp_path: Path, doc: dict) -> None:
+    text = _toml_text(doc)
+    if text is None:
+        return
+    path = _write(tmp_path, ".toml", text)
+    try:
+        plant = params.load(path)
+    except ParameterError as exc:
+        msg = str(exc)
+        assert len(msg) < 600, msg
+        found = re.search(r"(\w+)\.(\w+) = .* is outside its valid range \[(\S+), (\S+)\]", msg)
+        if found:  # the range named is the field's own
+            classes = (*params._SECTIONS.values(), params.Branch)
+            cls = {c.__name__: c for c in classes}[found.group(1)]
+            lo, hi = _ranges(cls)[found.group(2)]
+            assert (float(found.group(3)), float(found.group(4))) == (lo, hi)
+        return
+    assert isinstance(plant, params.PlantParams)
+    assert params.from_dict(params.to_dict(plant)) == plant
+
+
+@fuzz(150)
+@given(data=st.one_of(st.binary(max_size=200),
+                      st.text(max_size=200).map(lambda s: s.encode("utf-8", "surrogatepass"))))
+def test_plant_toml_random_bytes(tmp_path: Path, data: bytes) -> None:
+    with contextlib.suppress(ParameterError):
+        params.load(_write(tmp_path, ".toml", data))
+
+
+@fuzz(150)
+@given(section=st.sampled_from([*params._SECTIONS, "branches"]), data=st.data())
+def test_plant_out_of_range_names_the_field_and_range(tmp_path: Path, section, data) -> None:
+    cls = params.Branch if section == "branches" else params._SECTIONS[section]
+    rng = _ranges(cls)
+    if not rng:
+        return
+    key = data.draw(st.sampled_from(sorted(rng)))
+    lo, hi = rng[key]
+    value = data.draw(st.one_of(
+        st.floats(max_value=lo, exclude_max=True, allow_infinity=True) if lo > -math.inf
+        else st.nothing(),
+        st.floats(min_value=hi, exclude_min=True, allow_infinity=True),
+        st.just(math.nan), st.integers(min_value=10**309)))
+    table = {key: value}
+    doc = {"branches": [table, {}, {}]} if section == "branches" else {section: table}
+    path = _write(tmp_path, ".toml", tomli_w.dumps(doc))
+    with pytest.raises(ParameterError) as info:
+        params.load(path)
+    assert f"{cls.__name__}.{key} = " in str(info.value)
+    assert f"is outside its valid range [{lo}, {hi}]" in str(info.value)
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ('[plate]\nenabled = "yes"\n', "Plate.enabled must be true or false, got 'yes'"),
+    ("[plate]\nenabled = 1\n", "Plate.enabled must be true or false, got 1"),
+    ("[valve]\nflow_model = 3\n", "unknown Valve.flow_model 3; valid choices"),
+    ("[gas]\ntemperature = 1" + "0" * 400 + "\n", r"Gas.temperature = 1000.*\.\.\. is outside"),
+    ("[gas]\ntemperature = 1979-05-27\n", "Gas.temperature must be a number"),
+])
+def test_plant_toml_wrong_types(tmp_path: Path, text: str, match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        params.load(_write(tmp_path, ".toml", text))
