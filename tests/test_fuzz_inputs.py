@@ -15,18 +15,22 @@ The example counts are small for CI and deterministic (``derandomize=True``);
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import re
 from dataclasses import fields
 from pathlib import Path
 
+import numpy as np
 import pytest
 import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pneuma_gym import params
+from pneuma_gym.controllers.gains import CONTROLLERS, LAYOUTS, GainLayout, GainSet
+from pneuma_gym.envs.controller_configs import resolve_base_gains
 from pneuma_gym.errors import ParameterError
 from pneuma_gym.toml_files import MAX_TEXT_BYTES, check_output_dir, read_text, read_toml
 
@@ -206,3 +210,86 @@ def test_plant_out_of_range_names_the_field_and_range(tmp_path: Path, section, d
 def test_plant_toml_wrong_types(tmp_path: Path, text: str, match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         params.load(_write(tmp_path, ".toml", text))
+
+
+# =========================================================================== gain JSON
+
+_JSON = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.floats(allow_nan=True), st.integers(-10**400, 10**400),
+              st.text(max_size=5)),
+    lambda children: st.one_of(st.lists(children, max_size=4),
+                               st.dictionaries(st.text(max_size=5), children, max_size=4)),
+    max_leaves=12,
+)
+
+
+@st.composite
+def gain_documents(draw: st.DrawFn):
+    """A gains document: valid, mutated (keys dropped or renamed, values replaced) or any
+    JSON value at all."""
+    controller = draw(st.sampled_from(CONTROLLERS))
+    layout = draw(st.sampled_from(LAYOUTS))
+    gl = GainLayout(controller, layout)
+    gains = {n: draw(st.floats(0, 1e4)) for n in gl.names}
+    doc = {"controller": controller, "layout": layout, "gains": gains}
+    for _ in range(draw(st.integers(0, 3))):
+        where = draw(st.sampled_from(["top", "gains"]))
+        target = doc if where == "top" or not isinstance(doc.get("gains"), dict) else doc["gains"]
+        key = draw(st.sampled_from([*sorted(target), "extra", "Kp ", "units"]))
+        action = draw(st.sampled_from(["drop", "set"]))
+        if action == "drop":
+            target.pop(key, None)
+        else:
+            target[key] = draw(_JSON)
+    return draw(st.one_of(st.just(doc), _JSON)) if draw(st.integers(0, 4)) == 0 else doc
+
+
+def _dump(doc) -> str:
+    return json.dumps(doc)  # NaN and Infinity as Python writes them
+
+
+@fuzz(400)
+@given(doc=gain_documents())
+def test_gain_json_random_documents(tmp_path: Path, doc) -> None:
+    path = _write(tmp_path, ".json", _dump(doc))
+    try:
+        gs = GainSet.load(path)
+    except ParameterError as exc:
+        assert str(path) in str(exc)
+        return
+    v = np.array(gs.values)
+    assert np.all(np.isfinite(v)) and np.all(v >= 0)
+    assert GainSet.load(_write(tmp_path, ".json", gs.to_json())) == gs
+
+
+@fuzz(100)
+@given(data=st.binary(max_size=200))
+def test_gain_json_random_bytes(tmp_path: Path, data: bytes) -> None:
+    with contextlib.suppress(ParameterError):
+        GainSet.load(_write(tmp_path, ".json", data))
+
+
+@fuzz(200)
+@given(values=st.one_of(
+    st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                       st.integers(-10**400, 10**400), st.text(max_size=3), st.none(),
+                       st.lists(st.floats(0, 1), max_size=2)), max_size=13),
+    _JSON), controller=st.sampled_from(CONTROLLERS))
+def test_env_base_gains_sequences(values, controller: str) -> None:
+    """The envs' ``base_gains`` as a sequence: the gains, or a ParameterError."""
+    gl = GainLayout(controller, "shared")
+    try:
+        out = resolve_base_gains(values, gl)
+    except ParameterError as exc:
+        assert f"{controller}/shared gain" in str(exc) or "gain" in str(exc)
+        return
+    assert out.shape == (gl.size,) and np.all(np.isfinite(out)) and np.all(out >= 0)
+
+
+def test_env_base_gains_files(tmp_path: Path) -> None:
+    gl = GainLayout("cooperative", "shared")
+    bad = _write(tmp_path, ".json", b"\xff\xfe")
+    for spec, match in ((str(bad), "not UTF-8"), (tmp_path, "is a folder"),
+                        (str(tmp_path / "none.json"), "does not exist")):
+        with pytest.raises(ParameterError, match=match):
+            resolve_base_gains(spec, gl)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from pneuma_gym.errors import ParameterError, unknown_choice
+from pneuma_gym.toml_files import read_text
 
 CONTROLLERS = ("pid", "cooperative")
 LAYOUTS = ("shared", "per-loop")
@@ -102,7 +103,14 @@ class GainLayout:
 
     def check(self, values: Any) -> np.ndarray:
         """Validate physical gains (shape (size,) or (M, size)); returns float64 array."""
-        v = np.asarray(values, dtype=float)
+        try:
+            v = np.asarray(values, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            text = repr(values)
+            raise ParameterError(
+                f"{self.controller}/{self.layout} gains must be {self.size} numbers "
+                f"({', '.join(self.names)}), got {text if len(text) <= 80 else text[:77] + '...'}"
+            ) from None
         if v.shape[-1:] != (self.size,) or v.ndim > 2:
             raise ParameterError(
                 f"{self.controller}/{self.layout} gains need {self.size} values "
@@ -203,18 +211,55 @@ class GainSet:
 
     @classmethod
     def load(cls, path: str | Path) -> GainSet:
+        """Read a gains file written by :meth:`save` (``best_gains.json`` of a tuning run).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            JSON object with ``controller`` (``pid`` | ``cooperative``), ``layout``
+            (``shared`` | ``per-loop``) and ``gains``, an object of the layout's gain names
+            to numbers (physical units; ``units`` is optional and not read).
+
+        Returns
+        -------
+        GainSet
+
+        Raises
+        ------
+        ParameterError
+            A missing, unreadable or non-JSON file, a missing key, an unknown controller,
+            layout or gain name, a gain that is missing or not a finite number >= 0; the
+            message names the file and the key.
+        """
+        where = f"gains file {str(path)!r}"
+        text = read_text(path, "gains file", ParameterError, max_bytes=1 << 20)
         try:
-            data = json.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise ParameterError(f"gains file {str(path)!r} does not exist") from None
+            data = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise ParameterError(f"gains file {str(path)!r} is not valid JSON: {exc}") from None
+            raise ParameterError(f"{where} is not valid JSON: {exc}") from None
+        except RecursionError:
+            raise ParameterError(f"{where} is nested too deeply") from None
+        if not isinstance(data, dict) or not {"controller", "layout", "gains"} <= set(data):
+            raise ParameterError(f"{where} needs keys 'controller', 'layout' and 'gains' "
+                                 "(one JSON object)")
+        for key, choices in (("controller", CONTROLLERS), ("layout", LAYOUTS)):
+            if not isinstance(data[key], str) or data[key] not in choices:
+                raise ParameterError(f"{where}: " + unknown_choice(key, data[key], choices))
+        gains = data["gains"]
+        if not isinstance(gains, dict):
+            raise ParameterError(f"{where}: 'gains' must be an object of gain names to "
+                                 f"numbers, got {type(gains).__name__}")
+        for name, value in gains.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f"{where}: gain {name!r} must be a number, got "
+                                     f"{json.dumps(value)[:40]}")
+            if isinstance(value, int) and abs(value) > 1e300:
+                raise ParameterError(f"{where}: gain {name!r} = {str(value)[:20]}... is "
+                                     "beyond the floating-point range")
         try:
-            return cls.from_dict(data["controller"], data["layout"], data["gains"])
-        except (KeyError, TypeError):
-            raise ParameterError(
-                f"gains file {str(path)!r} needs keys 'controller', 'layout' and 'gains'"
-            ) from None
+            return cls.from_dict(data["controller"], data["layout"], gains)
+        except ParameterError as exc:
+            raise ParameterError(f"{where}: {exc}") from None
 
     def with_layout(self, layout: str) -> GainSet:
         """Convert shared -> per-loop (repeat); per-loop -> shared needs equal loops."""

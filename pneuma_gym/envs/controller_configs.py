@@ -74,5 +74,5 @@ def resolve_base_gains(base_gains: GainsLike | None, gain_layout: GainLayout) ->
                 f"base_gains file {str(base_gains)!r} holds {gains.controller} gains; this env "
                 f"runs the {gain_layout.controller} controller")
     else:
-        return gain_layout.check(np.asarray(base_gains, dtype=float))
+        return gain_layout.check(base_gains)
     return np.asarray(gains.with_layout(gain_layout.layout).values, dtype=float)
