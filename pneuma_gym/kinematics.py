@@ -60,6 +60,7 @@ from pneuma_gym.params import Cylinder, Geometry
 __all__ = [
     "DEFAULT_HALF_STROKE",
     "DEFAULT_RADIUS",
+    "MAX_HALF_STROKE",
     "SIGNAL_NAMES",
     "A_inverse",
     "A_matrix",
@@ -82,6 +83,10 @@ DEFAULT_RADIUS: float = Geometry().radius
 
 DEFAULT_HALF_STROKE: float = Cylinder().half_stroke
 """Default leg limit |h_i| <= stroke/2, m (``Cylinder().half_stroke``, 0.05 m)."""
+
+MAX_HALF_STROKE: float = Cylinder.__dataclass_fields__["stroke"].metadata["range"][1] / 2.0
+"""The widest leg limit of any valid plant, m: half the largest stroke that
+:class:`~pneuma_gym.params.Cylinder` accepts (2.5 m). A demand beyond it fits no plant."""
 
 _SQRT3 = math.sqrt(3.0)
 

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import re
+import string
 from dataclasses import fields
 from pathlib import Path
 
@@ -29,9 +30,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pneuma_gym import params
+from pneuma_gym import scenarios as sc
 from pneuma_gym.controllers.gains import CONTROLLERS, LAYOUTS, GainLayout, GainSet
 from pneuma_gym.envs.controller_configs import resolve_base_gains
-from pneuma_gym.errors import ParameterError
+from pneuma_gym.errors import ParameterError, ScenarioError
+from pneuma_gym.kinematics import MAX_HALF_STROKE
 from pneuma_gym.toml_files import MAX_TEXT_BYTES, check_output_dir, read_text, read_toml
 
 _EXAMPLES = int(os.environ.get("PNEUMA_FUZZ_EXAMPLES", "0"))
@@ -91,6 +94,241 @@ def test_check_output_dir(tmp_path: Path) -> None:
         with pytest.raises(ValueError, match=match):
             check_output_dir(bad, "--out", ValueError)
     assert not (tmp_path / "new").exists()  # nothing created
+
+
+# =========================================================================== scenario CSV
+
+_HEADERS = ["t,x1,x2,x3", "t,alpha,beta,h", "t, x1 ,x2,x3", "x1,x2,x3", "t,x1,x2", "",
+            "T,X1,X2,X3", "t;x1;x2;x3", "t,alpha,beta,h,extra", "# comment"]
+_CELLS = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.floats(-0.06, 0.06).map(lambda v: f"{v:.6g}"),
+    st.integers(-10**30, 10**30).map(str),
+    st.sampled_from(["", "nan", "inf", "-inf", "1e400", "0x10", "1,5", '"', "NaN", " 0 "]),
+    st.text(max_size=8),
+)
+
+
+@st.composite
+def csv_texts(draw: st.DrawFn) -> str:
+    """A CSV-like text: some header, rows of random cells, comments and blank lines."""
+    lines = [draw(st.sampled_from(_HEADERS))]
+    for _ in range(draw(st.integers(0, 8))):
+        kind = draw(st.integers(0, 9))
+        if kind == 0:
+            lines.append(draw(st.sampled_from(["", "# note", "   "])))
+        else:
+            n = draw(st.sampled_from([4, 4, 4, 4, 3, 5, 1]))
+            lines.append(",".join(draw(_CELLS) for _ in range(n)))
+    return draw(st.sampled_from(["\n", "\r\n", "\r"])).join(lines)
+
+
+def _load_and_sample(path: Path) -> None:
+    """from_csv, then sample for the default plant: a Scenario and a Demand, or a
+    ScenarioError (anything else propagates and fails the test)."""
+    try:
+        s = sc.from_csv(path)
+    except ScenarioError as exc:
+        assert str(path) in str(exc) or "scenario" in str(exc), exc
+        return
+    try:
+        d = s.sample(1e-3)
+    except ScenarioError:
+        return
+    assert np.all(np.isfinite(d.legs)) and np.all(np.abs(d.legs) <= 0.05 + 1e-12)
+
+
+@fuzz(150)
+@given(data=st.binary(max_size=300))
+def test_csv_random_bytes(tmp_path: Path, data: bytes) -> None:
+    _load_and_sample(_write(tmp_path, ".csv", data))
+
+
+@fuzz(300)
+@given(text=csv_texts())
+def test_csv_random_documents(tmp_path: Path, text: str) -> None:
+    _load_and_sample(_write(tmp_path, ".csv", text))
+
+
+@st.composite
+def leg_tables(draw: st.DrawFn, bound: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Valid leg rows: strictly increasing times from 0 and legs within +-bound m."""
+    n = draw(st.integers(2, 12))
+    steps = draw(st.lists(st.integers(1, 2000), min_size=n - 1, max_size=n - 1))
+    t = np.concatenate([[0], np.cumsum(steps)]) * 1e-3  # on the 1 ms grid
+    x = np.array(draw(st.lists(st.lists(st.floats(-bound, bound), min_size=3, max_size=3),
+                               min_size=n, max_size=n)))
+    return t, x
+
+
+def _csv(t: np.ndarray, values: np.ndarray, header: str = "t,x1,x2,x3",
+         comment_every: int = 0) -> str:
+    rows = [header]
+    for k, (tk, v) in enumerate(zip(t, values, strict=True)):
+        if comment_every and k % comment_every == 0:
+            rows.append("# a comment line")
+        rows.append(",".join(repr(float(c)) for c in (tk, *v)))
+    return "\n".join(rows) + "\n"
+
+
+@fuzz(60)
+@given(table=leg_tables(), comments=st.integers(0, 3))
+def test_csv_valid_files_load_and_match_their_rows(tmp_path: Path, table, comments) -> None:
+    t, x = table
+    s = sc.from_csv(_write(tmp_path, ".csv", _csv(t, x, comment_every=comments)))
+    assert s.duration_s == pytest.approx(t[-1])
+    d = s.sample(1e-3)
+    ticks = np.round(t / 1e-3).astype(int)[:-1]  # every row but the last is a sample
+    assert len(d) == round(t[-1] / 1e-3)
+    np.testing.assert_array_equal(d.legs[ticks], x[:-1])
+
+
+def _line_of(message: str) -> int:
+    found = re.search(r"line (\d+)", message)
+    assert found, message
+    return int(found.group(1))
+
+
+@fuzz(80)
+@given(table=leg_tables(), column=st.integers(0, 2), row=st.integers(0, 11),
+       factor=st.sampled_from([1e3, 1e2, 25.4]))
+def test_csv_unit_slips_name_the_column_line_and_range(tmp_path: Path, table, column, row,
+                                                       factor) -> None:
+    """Millimetres (or centimetres, inches) in a metres column: one value scaled up beyond
+    the stroke. The error names the column, the line holding a value beyond the range,
+    and the range."""
+    t, x = table
+    row = row % len(t)
+    x = x.copy()
+    x[row, column] = (0.0301 + 0.02 * abs(x[row, column]) / 0.05) * factor  # > 30 mm
+    path = _write(tmp_path, ".csv", _csv(t, x))
+    with pytest.raises(ScenarioError) as info:
+        sc.from_csv(path).sample(1e-3)
+    msg = str(info.value)
+    lines = path.read_text().splitlines()
+    line = _line_of(msg)
+    cells = [float(c) for c in lines[line - 1].split(",")]
+    ch = re.search(r"column '(x\d)'", msg)
+    assert ch, msg
+    value = cells[int(ch.group(1)[1])]
+    if "every valid plant" in msg:  # on loading: no plant can reach it
+        assert abs(value) > MAX_HALF_STROKE and "(-2.5, 2.5) m" in msg
+        assert "millimetres in a metres column" in msg
+    else:  # on sampling for this plant
+        assert abs(value) > 0.05 and "the valid range is [-0.05, 0.05] m" in msg
+    assert str(path) in msg
+
+
+@fuzz(40)
+@given(table=leg_tables(), which=st.sampled_from(["alpha", "beta"]),
+       degrees=st.floats(5.0, 80.0))
+def test_csv_degrees_in_a_radians_column(tmp_path: Path, table, which, degrees) -> None:
+    t, _ = table
+    pose = np.zeros((len(t), 3))
+    pose[-1, ["alpha", "beta"].index(which)] = degrees  # meant as degrees
+    path = _write(tmp_path, ".csv", _csv(t, pose, header="t,alpha,beta,h"))
+    with pytest.raises(ScenarioError) as info:
+        sc.from_csv(path).sample(1e-3)
+    msg = str(info.value)
+    assert _line_of(msg) == len(t) + 1 and str(path) in msg
+    assert ("column " + repr(which) in msg and "(-1.5708, 1.5708) rad" in msg) or (
+        "beyond the stroke; the valid range is [-0.05, 0.05] m" in msg), msg
+    assert "Degrees" in msg or "degrees" in msg
+
+
+@fuzz(60)
+@given(table=leg_tables(), i=st.integers(1, 11), how=st.sampled_from(["dup", "back", "nan"]))
+def test_csv_bad_times_name_the_line(tmp_path: Path, table, i, how) -> None:
+    t, x = table
+    i = 1 + i % (len(t) - 1)
+    t = t.copy()
+    t[i] = {"dup": t[i - 1], "back": t[i - 1] - 0.5, "nan": math.nan}[how]
+    path = _write(tmp_path, ".csv", _csv(t, x))
+    with pytest.raises(ScenarioError, match=r"strictly increasing|not finite|start at 0") as info:
+        sc.from_csv(path)
+    assert f"line {i + 2}" in str(info.value)
+
+
+@pytest.mark.parametrize("cell", ["nan", "inf", "-inf", "1e400", "NaN"])
+def test_csv_non_finite_values(tmp_path: Path, cell: str) -> None:
+    path = _write(tmp_path, ".csv", f"t,x1,x2,x3\n0,0,0,0\n1,0,{cell},0\n")
+    with pytest.raises(ScenarioError, match=r"x2 is not finite at .*, line 3"):
+        sc.from_csv(path)
+
+
+def test_csv_time_in_milliseconds(tmp_path: Path) -> None:
+    path = _write(tmp_path, ".csv", "t,x1,x2,x3\n0,0,0,0\n20000,0.01,0,0\n")
+    with pytest.raises(ScenarioError, match=r"line 3 is beyond the 3600 s .*milliseconds"):
+        sc.from_csv(path)
+
+
+def test_csv_huge_file_loads_quickly_in_bounded_memory(tmp_path: Path) -> None:
+    """A 5 MB file (60 000 rows: a minute at 1 kHz) loads and samples in about a second;
+    the reader streams it (no copy of the whole text beside the arrays)."""
+    import time
+
+    n = 60_000
+    t = np.arange(n) * 1e-3
+    x = 0.02 * np.sin(t)[:, None] * np.ones(3)
+    path = tmp_path / "big.csv"
+    np.savetxt(path, np.column_stack([t, x]), fmt="%.17g", delimiter=",",
+               header="t,x1,x2,x3", comments="")
+    assert path.stat().st_size > 4e6
+    t0 = time.perf_counter()
+    d = sc.from_csv(path).sample(1e-3)
+    assert time.perf_counter() - t0 < 10.0
+    assert d.legs.shape == (n - 1, 3)
+    np.testing.assert_allclose(d.legs, x[:-1], atol=1e-15)
+
+
+def test_csv_over_the_size_limit(tmp_path: Path) -> None:
+    path = tmp_path / "huge.csv"
+    with open(path, "wb") as f:
+        f.truncate(MAX_TEXT_BYTES + 1)
+    with pytest.raises(ScenarioError, match=r"more than the 67108864 .*64 MiB"):
+        sc.from_csv(path)
+
+
+def test_long_scenarios_are_refused_before_they_fill_the_memory() -> None:
+    with pytest.raises(ScenarioError, match="longer than the 3600 s"):
+        sc.get_scenario("paper-heave", duration_s=1e6)
+    with pytest.raises(ScenarioError, match="more than the 4000000 accepted"):
+        sc.get_scenario("paper-heave").sample(1e-6)
+
+
+def test_scenario_path_without_suffix(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=r"must end in \.toml or \.csv"):
+        sc.resolve(str(tmp_path))
+
+
+# =========================================================================== scenario TOML
+
+_TOML_VALUES = st.one_of(
+    st.floats(allow_nan=True), st.integers(-10**20, 10**20), st.booleans(),
+    st.text(string.ascii_letters + "-_./", max_size=10),
+    st.lists(st.one_of(st.floats(-1, 1), st.text(max_size=3), st.integers(-3, 3)),
+             max_size=4),
+    st.sampled_from(["pose", "legs", "h", "alpha", "x1", "paper-heave", "missing.csv"]),
+)
+_SCENARIO_KEYS = ["type", "space", "channels", "amplitude", "amplitude_m", "amplitude_deg",
+                  "frequency_hz", "duration_s", "offset", "levels", "step_s", "seed",
+                  "scenario", "path", "components", "bogus", "name", "leg_bound_m"]
+
+
+@fuzz(250)
+@given(table=st.dictionaries(st.sampled_from(_SCENARIO_KEYS), _TOML_VALUES, max_size=7),
+       kind=st.sampled_from(["square", "sine", "steps", "multisine", "random-smooth", "csv",
+                             "named", "bogus", None]))
+def test_scenario_toml_random_tables(tmp_path: Path, table, kind) -> None:
+    if kind is not None:
+        table["type"] = kind
+    path = _write(tmp_path, ".toml", tomli_w.dumps(table))
+    try:
+        s = sc.from_toml(path)
+    except ScenarioError:
+        return
+    with contextlib.suppress(ScenarioError):
+        s.sample(1e-2)
 
 
 # =========================================================================== plant TOML

@@ -422,7 +422,9 @@ def test_csv_leaving_stroke_is_rejected_at_sample(tmp_path: Path) -> None:
     path = tmp_path / "far.csv"
     path.write_text("t,x1,x2,x3\n0,0,0,0\n1,0.08,0,0\n")
     s = sc.from_csv(path)
-    with pytest.raises(ScenarioError, match=r"'far' leaves the stroke: leg 1 demand \+50.40 mm"):
+    # the row beyond the stroke is named by its line and column, with the valid range
+    with pytest.raises(ScenarioError, match=r"far.csv, line 3, column 'x1': 0.08 m is beyond "
+                                            r"the stroke; the valid range is \[-0.05, 0.05\] m"):
         s.sample(0.01)
 
 

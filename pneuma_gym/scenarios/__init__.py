@@ -25,7 +25,10 @@ Validation
     Every sample is checked: a non-finite demand, or a leg demand beyond
     ``stroke_limit_m - margin_m`` (default: half-stroke 0.05 m, margin 0), raises
     :class:`~pneuma_gym.errors.ScenarioError` naming the leg, the time, the value and the
-    excess.
+    excess; a data row (CSV or arrays) beyond it is named by its line and column. A
+    scenario lasts at most :data:`MAX_DURATION_S` (one hour) and is sampled into at most
+    :data:`MAX_SAMPLES` samples; CSV values outside the range of every valid plant (a
+    unit slip: millimetres in metres, degrees in radians, ms in s) are refused on loading.
 Named scenarios
     :data:`SCENARIOS` (see :func:`list_scenarios`); :func:`get_scenario` takes overrides of
     ``duration_s`` and of the generator parameters (``Scenario.params``), e.g.
@@ -57,6 +60,8 @@ Example
 from pneuma_gym.scenarios.core import (
     CHANNELS,
     EVAL_SEED_START,
+    MAX_DURATION_S,
+    MAX_SAMPLES,
     SPACES,
     Demand,
     Generator,
@@ -78,6 +83,8 @@ from pneuma_gym.scenarios.specs import from_toml, resolve
 __all__ = [
     "CHANNELS",
     "EVAL_SEED_START",
+    "MAX_DURATION_S",
+    "MAX_SAMPLES",
     "SCENARIOS",
     "SPACES",
     "Demand",

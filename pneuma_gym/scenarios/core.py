@@ -35,6 +35,15 @@ EVAL_SEED_START = 1000
 
 _LIMIT_TOL = 1e-12  # m, absorbs round-off for demands exactly at the limit
 
+MAX_DURATION_S = 3600.0
+"""The longest scenario, s (one hour: 3.6 million control ticks at 1 kHz). Longer ones are
+refused, so that a time column in milliseconds, or a mistyped ``duration_s``, gives an
+error instead of a demand that fills the memory."""
+
+MAX_SAMPLES = 4_000_000
+"""The most samples :meth:`Scenario.sample` makes (``duration_s / dt``; 200 MB of demand
+arrays); more raise :class:`~pneuma_gym.errors.ScenarioError`."""
+
 
 # =========================================================================== containers
 
@@ -164,6 +173,11 @@ class Scenario:
         if self.space not in SPACES:
             raise ScenarioError(unknown_choice("scenario space", str(self.space), SPACES))
         duration = _number("duration_s", self.duration_s, positive=True, where=self.name)
+        if duration > MAX_DURATION_S:
+            raise ScenarioError(
+                f"scenario {self.name!r}: duration_s = {duration:g} s is longer than the "
+                f"{MAX_DURATION_S:g} s a scenario may last (a time in milliseconds?)"
+            )
         object.__setattr__(self, "duration_s", duration)
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
         self._values(np.zeros(1), DEFAULT_RADIUS)  # validate the parameters now
@@ -269,6 +283,14 @@ class Scenario:
                 f"scenario {self.name!r}: dt = {dt} s gives no sample in "
                 f"duration_s = {self.duration_s} s"
             )
+        if n > MAX_SAMPLES:
+            raise ScenarioError(
+                f"scenario {self.name!r}: dt = {dt:g} s over duration_s = "
+                f"{self.duration_s:g} s gives {n} samples, more than the {MAX_SAMPLES} "
+                "accepted; use a longer dt or a shorter scenario"
+            )
+        if "values_data" in self.params:
+            _check_data_limits(self, radius, stroke_limit_m, margin_m)
         t = np.arange(n) * dt
         values = self._values(t, radius)
         _check_finite(self.name, t, values, CHANNELS[self.space])
@@ -342,13 +364,68 @@ def _check_limits(
     )
 
 
+def _check_data_limits(
+    scenario: Scenario, radius: float, stroke_limit_m: float, margin_m: float
+) -> None:
+    """The sample rows of a data scenario (:func:`~pneuma_gym.scenarios.from_csv`,
+    :func:`~pneuma_gym.scenarios.from_arrays`) against the leg limit, naming the row.
+
+    Linear interpolation between rows that are all within the limit stays within it on
+    leg channels, so for a leg-space file this check finds every excess at its source line
+    (with its column); pose rows are checked through the inverse kinematics.
+    """
+    stroke = _number("stroke_limit_m", stroke_limit_m, positive=True, where=scenario.name)
+    margin = _number("margin_m", margin_m, nonneg=True, where=scenario.name)
+    limit = stroke - margin
+    if limit <= 0.0:
+        return  # _check_limits says so
+    values = np.asarray(scenario.params["values_data"], dtype=float)
+    lines = scenario.params.get("data_lines")
+    if scenario.space == "pose":
+        with np.errstate(all="ignore"):
+            legs = inverse(values[:, 0], values[:, 1], values[:, 2], radius)
+    else:
+        legs = values
+    excess = np.abs(legs) - limit
+    over = ~(excess <= _LIMIT_TOL)  # NaN counts as over
+    if not over.any():
+        return
+    k, i = (int(v) for v in np.argwhere(over)[0])
+    where = (f"{scenario.source}, line {lines[k]}" if lines is not None
+             else f"scenario {scenario.name!r}, row {k}")
+    valid = (f"the valid range is [{-limit:g}, {limit:g}] m (this plant's stroke limit "
+             f"{stroke:g} m - margin {margin:g} m)")
+    if scenario.space == "legs":
+        hint = " Millimetres in a metres column?" if abs(legs[k, i]) > 10 * limit else ""
+        raise ScenarioError(
+            f"{where}, column 'x{i + 1}': {legs[k, i]:g} m is beyond the stroke; {valid} "
+            f"({int(over.sum())} values exceed it).{hint}"
+        )
+    alpha, beta, h = values[k]
+    hint = (" Millimetres in the h column (metres)?" if abs(h) > 10 * limit
+            else " Degrees in an alpha/beta column (radians)?"
+            if max(abs(alpha), abs(beta)) > 0.5 else "")
+    raise ScenarioError(
+        f"{where}: the pose alpha = {alpha:g} rad, beta = {beta:g} rad, h = {h:g} m puts "
+        f"leg {i + 1} at {legs[k, i]:g} m, beyond the stroke; {valid}.{hint}"
+    )
+
+
 def _channel_list(space: str, channels: str | Iterable[str] | None) -> tuple[str, ...]:
     if space not in SPACES:
         raise ScenarioError(unknown_choice("scenario space", str(space), SPACES))
     valid = CHANNELS[space]
     if channels is None:
         return ("h",) if space == "pose" else valid
-    names = (channels,) if isinstance(channels, str) else tuple(channels)
+    if isinstance(channels, str):
+        names: tuple[str, ...] = (channels,)
+    elif isinstance(channels, (list, tuple)) and all(isinstance(c, str) for c in channels):
+        names = tuple(channels)
+    else:
+        raise ScenarioError(
+            f"channels must be a name or a list of names of {', '.join(valid)}, got "
+            f"{channels!r}"
+        )
     if not names:
         raise ScenarioError(f"channels must name at least one of {', '.join(valid)}")
     for ch in names:

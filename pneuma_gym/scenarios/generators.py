@@ -256,9 +256,12 @@ def _random_smooth_gen(
 
 
 def _interp_gen(
-    t: np.ndarray, *, space: str, radius: float, t_data: np.ndarray, values_data: np.ndarray
+    t: np.ndarray, *, space: str, radius: float, t_data: np.ndarray, values_data: np.ndarray,
+    data_lines: np.ndarray | None = None,
 ) -> np.ndarray:
-    del space, radius
+    """Linear interpolation of the rows ``(t_data, values_data)``; ``data_lines`` (the
+    file line of each row, for the messages of the stroke check) is not used here."""
+    del space, radius, data_lines
     td = np.asarray(t_data, dtype=float)
     vd = np.asarray(values_data, dtype=float)
     return np.column_stack([np.interp(t, td, vd[:, i]) for i in range(3)])

@@ -171,7 +171,7 @@ def list_scenarios() -> list[str]:
     return list(SCENARIOS)
 
 
-def get_scenario(name: str, **overrides: Any) -> Scenario:
+def get_scenario(name: str, /, **overrides: Any) -> Scenario:
     """A named scenario, optionally with overrides of ``duration_s`` or its parameters.
 
     Example: ``get_scenario("random-smooth", seed=1003, duration_s=30)``.

@@ -19,7 +19,7 @@ from pneuma_gym.errors import ScenarioError, unknown_choice
 from pneuma_gym.scenarios.core import Scenario, _channel_list
 from pneuma_gym.scenarios.files import from_csv
 from pneuma_gym.scenarios.generators import multisine, random_smooth, sine, square_wave, steps
-from pneuma_gym.scenarios.registry import get_scenario
+from pneuma_gym.scenarios.registry import SCENARIOS, get_scenario
 from pneuma_gym.toml_files import read_toml
 
 _ANGLES = {"alpha", "beta"}
@@ -113,12 +113,15 @@ def from_toml(path: str | Path) -> Scenario:
     if kind not in types:
         raise ScenarioError(f"{path}: " + unknown_choice("scenario type", str(kind), types))
     if kind == "named":
-        if "scenario" not in table:
+        if not isinstance(table.get("scenario"), str):
             raise ScenarioError(f"{path}: type 'named' needs key 'scenario' (a registry name)")
         return get_scenario(table.pop("scenario"), **table)
     if kind == "csv":
         if "path" not in table:
             raise ScenarioError(f"{path}: type 'csv' needs key 'path'")
+        if not isinstance(table["path"], str):
+            raise ScenarioError(f"{path}: 'path' must be the path of a CSV file (a string), "
+                                f"got {table['path']!r}")
         csv_path = Path(table.pop("path"))
         table["path"] = csv_path if csv_path.is_absolute() else path.parent / csv_path
     if kind in ("square", "sine", "steps"):
@@ -141,7 +144,7 @@ def from_toml(path: str | Path) -> Scenario:
     return func(**table)
 
 
-def resolve(spec: str | Path | Scenario, **overrides: Any) -> Scenario:
+def resolve(spec: str | Path | Scenario, /, **overrides: Any) -> Scenario:
     """Accept a :class:`Scenario`, a registry name, or a ``.toml`` / ``.csv`` path.
 
     Parameters
@@ -167,9 +170,21 @@ def resolve(spec: str | Path | Scenario, **overrides: Any) -> Scenario:
         p = Path(spec)
         scenario = from_toml(p) if p.suffix == ".toml" else from_csv(p)
     elif isinstance(spec, str):
+        if spec not in SCENARIOS and "\x00" not in spec and _exists(spec):
+            raise ScenarioError(
+                f"scenario {spec!r} is a file or folder, not a registered name; a scenario "
+                "file must end in .toml or .csv"
+            )
         return get_scenario(spec, **overrides)
     else:
         raise ScenarioError(
             f"scenario must be a name, a .toml/.csv path or a Scenario, got {spec!r}"
         )
     return scenario.with_overrides(**overrides) if overrides else scenario
+
+
+def _exists(path: str) -> bool:
+    try:
+        return Path(path).exists()
+    except OSError:  # e.g. a name too long for a path
+        return False
