@@ -46,11 +46,15 @@ def _summary(res: RunResult) -> str:
 
 def _bench(args: argparse.Namespace, command: str) -> str:
     """Run ``pneuma-tune bench``; returns what it prints."""
+    from pneuma_gym.toml_files import check_output_dir
     from tuning.bench import run_bench, total_evaluations
     from tuning.bench_plan import get_plan
     from tuning.bench_report import write_report
 
     plan = get_plan(args.suite)
+    check_output_dir(args.out, "--out", ConfigError)  # before any study runs
+    if args.results is not None:
+        check_output_dir(args.results, "--results", ConfigError)
     bar = None
     if args.progress:
         from tqdm import tqdm
@@ -133,8 +137,6 @@ def main(argv: list[str] | None = None) -> int:
         else:
             from tuning.compare import compare
 
-            if args.eval_plants < 1:
-                raise ConfigError("--eval-plants must be >= 1")
             shown = argv if argv is not None else sys.argv[1:]
             results = args.results or Path(cfg.out)
             report = compare(cfg, args.eval_plants, results,

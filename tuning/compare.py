@@ -15,8 +15,9 @@ from pneuma_gym.paper import PAPER_REPORTED, QUANTITIES, markdown_table, paper_q
 from pneuma_gym.params import resolve
 from pneuma_gym.randomization import randomized_plants
 from pneuma_gym.rollout import simulate
-from tuning.config import TuneConfig
-from tuning.run import RunResult, tune
+from pneuma_gym.toml_files import check_output_dir
+from tuning.config import MAXIMA, ConfigError, TuneConfig
+from tuning.run import RunResult, reference_case, tune
 
 
 def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = None,
@@ -45,9 +46,15 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
     -------
     str
         The Markdown report (also written to ``compare.md``).
+
+    Raises
+    ------
+    ConfigError, ParameterError, ScenarioError
+        See :func:`check_compare` (raised before anything is tuned or written).
     """
     out = Path(cfg.out)
     results_dir = results_dir or out
+    check_compare(cfg, n_eval_plants, results_dir)
     runs: dict[str, RunResult] = {}
     for controller in ("pid", "cooperative"):
         c = dataclasses.replace(cfg, controller=controller, out=str(out / controller),
@@ -110,3 +117,29 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
                 w.writerow([name, i, f"{costs[name][i]:.6g}",
                             *(f"{columns[name][k][i]:.6g}" for k in QUANTITIES)])
     return report
+
+
+def check_compare(cfg: TuneConfig, n_eval_plants: int, results_dir: Path) -> None:
+    """Everything :func:`compare` needs, checked before the first of its two studies runs.
+
+    Raises
+    ------
+    ConfigError
+        ``n_eval_plants`` not a whole number in [1, 1000] (the ``n_plants`` limit of
+        :data:`~tuning.config.MAXIMA`);
+        a gains file as ``--warm-start`` (compare tunes both controllers, a file holds
+        one's gains); an ``--out`` or ``--results`` that cannot be a folder.
+    ParameterError, ScenarioError
+        An unknown or invalid plant or scenario.
+    """
+    most = MAXIMA["n_plants"]
+    if isinstance(n_eval_plants, bool) or not isinstance(n_eval_plants, int) or not (
+            1 <= n_eval_plants <= most):
+        raise ConfigError(f"--eval-plants = {n_eval_plants!r} must be a whole number in "
+                          f"[1, {most}]")
+    if cfg.warm_start not in ("hand-tuned", "none"):
+        raise ConfigError(f"--warm-start {cfg.warm_start!r}: compare tunes both controllers "
+                          "and a gains file holds one's; use 'hand-tuned' or 'none'")
+    check_output_dir(cfg.out, "--out", ConfigError)
+    check_output_dir(results_dir, "--results", ConfigError)
+    reference_case(cfg)

@@ -21,6 +21,14 @@ from pneuma_gym.toml_files import read_toml
 
 OPTIMIZERS = ("cmaes", "de", "nelder-mead", "tpe", "random", "nsga2")
 
+#: the largest value of each count flag. ``seed``: CMA-ES seeds itself with seed * 100 +
+#: restart + 1, which numpy's legacy seeding needs below 2**32 (a round number well
+#: inside). The others: beyond them a run would take years or fill the memory (a batch
+#: is evaluated at once; n_plants randomised plants per candidate; every CMA-ES restart
+#: doubles the population) rather than finish.
+MAXIMA: dict[str, int] = {"seed": 10_000_000, "budget": 10_000_000, "batch": 10_000,
+                          "n_plants": 1000, "restarts": 10}
+
 
 class ConfigError(ValueError):
     """A bad flag or config value (the CLI prints it and exits with status 2)."""
@@ -85,10 +93,28 @@ class TuneConfig:
             lo = f.metadata.get("min")
             if lo is not None and not isinstance(v, bool) and v < lo:
                 raise ConfigError(f"--{_flag(f.name)} = {v} must be >= {lo}")
+        self._check_values()
+
         if not self.scenarios:
             raise ConfigError("--scenarios needs at least one scenario")
         if self.suite:
             self._check_suite()
+
+    def _check_values(self) -> None:
+        """Finite numbers, counts within :data:`MAXIMA`, seeds >= 0, no NUL in a text."""
+        import math
+
+        for f in fields(self):
+            v = getattr(self, f.name)
+            flag = f"--{_flag(f.name)}"
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ConfigError(f"{flag} = {v} must be a finite number")
+            if f.name in MAXIMA and not 0 <= v <= MAXIMA[f.name]:
+                raise ConfigError(f"{flag} = {v} must be in [0, {MAXIMA[f.name]}]"
+                                  if v < 0 else f"{flag} = {v} must be <= {MAXIMA[f.name]}")
+            for text in (v if isinstance(v, list) else [v]):
+                if isinstance(text, str) and "\x00" in text:
+                    raise ConfigError(f"{flag} {text!r} holds a NUL character")
 
     def _check_suite(self) -> None:
         """A known suite, and no other source of cases beside it."""
@@ -150,6 +176,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, help="TOML file with any of the keys below")
     for f in fields(TuneConfig):
         help_text = f"{f.metadata['help']} (default: {f.default if f.default is not dataclasses.MISSING else f.default_factory()})"  # noqa: E501
+        if f.name in MAXIMA:
+            help_text = f"{help_text[:-1]}; at most {MAXIMA[f.name]})"
         kw: dict[str, Any] = {"default": None, "help": help_text, "dest": f.name}
         if f.type in ("bool", bool):
             kw["action"] = argparse.BooleanOptionalAction

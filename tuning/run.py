@@ -25,6 +25,7 @@ from pneuma_gym.params import resolve as resolve_plant
 from pneuma_gym.randomization import DomainRandomization
 from pneuma_gym.rollout import Rollout, simulate
 from pneuma_gym.scenarios import Scenario
+from pneuma_gym.toml_files import check_output_dir
 from tuning.config import ConfigError, TuneConfig
 from tuning.objective import Objective
 from tuning.search import Record, Search, open_study, records
@@ -148,11 +149,13 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     reference_case(cfg)   # the scenarios and the plant resolve (or raise)
     for scenario in cfg.scenarios[1:]:
         scenarios.resolve(scenario)
-    run_dir = Path(cfg.out)
+    # so does an --out in the way of a file (ConfigError), and a --storage that cannot be
+    # opened (ConfigError from open_study): config.toml is written last
+    run_dir = check_output_dir(cfg.out, "--out", ConfigError)
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.toml").write_text(cfg.to_toml())
     objective = make_objective(cfg)
     study = open_study(cfg, run_dir)
+    (run_dir / "config.toml").write_text(cfg.to_toml())
     bar = None
     t0 = time.perf_counter()
 

@@ -16,6 +16,7 @@ kept exactly once.
 from __future__ import annotations
 
 import datetime
+import json
 import os
 import socket
 from collections.abc import Callable
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import optuna
 
-from tuning.config import TuneConfig
+from tuning.config import ConfigError, TuneConfig
 from tuning.objective import BatchResult, Objective
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -91,20 +92,62 @@ def open_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study:
     optuna.Study
         The study named ``cfg.name`` (loaded if it exists), with the sampler of
         ``cfg.optimizer``; two objectives for ``nsga2``.
+
+    Raises
+    ------
+    ConfigError
+        A ``cfg.storage`` that cannot be opened, a journal file that is not one, a study
+        of that name with other directions.
     """
     if cfg.storage:
-        storage: str | optuna.storages.BaseStorage = cfg.storage
+        try:
+            storage: str | optuna.storages.BaseStorage = optuna.storages.get_storage(
+                cfg.storage)
+        except Exception as exc:  # sqlalchemy's and the drivers' errors are many
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ConfigError(f"--storage {cfg.storage!r} cannot be opened: "
+                              f"{type(exc).__name__}: {first}") from None
     else:
         from optuna.storages import JournalStorage
         from optuna.storages.journal import JournalFileBackend
 
         run_dir.mkdir(parents=True, exist_ok=True)
+        _check_journal(run_dir / "study.journal")  # optuna would append to any file
         storage = JournalStorage(JournalFileBackend(str(run_dir / "study.journal")))
-    sampler = _sampler(cfg, _count_trials(cfg, storage))
     kw = {"directions": ["minimize", "minimize"]} if cfg.optimizer == "nsga2" else {
         "direction": "minimize"}
-    return optuna.create_study(study_name=cfg.name, storage=storage, load_if_exists=True,
-                               sampler=sampler, **kw)
+    try:
+        sampler = _sampler(cfg, _count_trials(cfg, storage))
+        return optuna.create_study(study_name=cfg.name, storage=storage,
+                                   load_if_exists=True, sampler=sampler, **kw)
+    except Exception as exc:  # a journal that is not one, a study of other directions
+        where = (f"--storage {cfg.storage!r}" if cfg.storage else
+                 f"the study journal {str(run_dir / 'study.journal')!r}")
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"{where} holds no usable study {cfg.name!r}: "
+                          f"{type(exc).__name__}: {first}") from None
+
+
+def _check_journal(path: Path) -> None:
+    """An existing ``study.journal`` must start with an optuna journal record (a JSON
+    object with an ``op_code``): optuna would append a study to any file, and fail after.
+
+    Raises
+    ------
+    ConfigError
+        The file is not an optuna journal (or cannot be read), naming it.
+    """
+    try:
+        if not path.exists() or path.stat().st_size == 0:
+            return
+        with path.open("rb") as f:
+            first = f.readline(1 << 20)
+        record = json.loads(first)
+    except (OSError, ValueError, RecursionError):
+        record = None
+    if not isinstance(record, dict) or "op_code" not in record:
+        raise ConfigError(f"the study journal {str(path)!r} is not an optuna journal; move "
+                          "it away or choose another --out")
 
 
 class TrialSeededRandomSampler(optuna.samplers.RandomSampler):
