@@ -200,6 +200,36 @@ def run_benchmark(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | 
                         wall_s=time.perf_counter() - t0, tuner_csv=tuner_csv)
 
 
+def check_inputs(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | None,
+                 tuner_csv: Path | None) -> None:
+    """What :func:`run_benchmark` reads and writes, checked before anything runs.
+
+    Raises
+    ------
+    ValueError
+        An ``out`` or ``results`` that cannot be a folder; a ``fixed_from`` without a
+        ``cmaes-s<seed>/best_gains.json`` of cooperative/shared gains for every fixed
+        seed of the plan; a ``tuner_csv`` that exists but is not a tuner benchmark CSV.
+    """
+    from agents.benchmark_report import tuner_rows
+    from pneuma_gym.errors import ParameterError
+    from pneuma_gym.toml_files import check_output_dir
+
+    check_output_dir(out, "--out", ValueError)
+    check_output_dir(results, "--results", ValueError)
+    if fixed_from is not None:
+        try:
+            for path in _fixed_paths(plan, out, fixed_from, progress=False):
+                g = GainSet.load(path)
+                if (g.controller, g.layout) != (FIXED_CONTROLLER, FIXED_LAYOUT):
+                    raise ValueError(f"{path} holds {g.controller}/{g.layout} gains; the "
+                                     f"agents work around {FIXED_CONTROLLER}/{FIXED_LAYOUT}")
+        except (FileNotFoundError, ParameterError) as exc:
+            raise ValueError(str(exc)) from None
+    if tuner_csv is not None and (tuner_csv.exists() or "\x00" in str(tuner_csv)):
+        tuner_rows(tuner_csv, plan.test_suite)
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command line of ``python -m agents.benchmark``; returns the exit status."""
     p = argparse.ArgumentParser(prog="python -m agents.benchmark", description=__doc__,
@@ -219,11 +249,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         plan = get_plan(args.suite)
+        out = args.out or Path(f"runs/agents-bench-{plan.name}")
+        results = args.results or out
+        check_inputs(plan, out, results, args.fixed_from, args.tuner_csv)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = args.out or Path(f"runs/agents-bench-{plan.name}")
-    results = args.results or out
     command = "python -m agents.benchmark " + " ".join(
         sys.argv[1:] if argv is None else argv)
     try:

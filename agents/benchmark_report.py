@@ -80,15 +80,40 @@ def tuner_rows(csv_path: Path, test_suite: str, controller: str = "cooperative",
                layout: str = "shared") -> list[dict[str, object]]:
     """The tuner benchmark's rows of ``controller``/``layout`` at its largest budget, from
     its CSV (``results/benchmark.csv``): (method, IQM of J / hand-tuned with interval).
-    Empty when the file is absent or scored other cases than ``test_suite``'s."""
-    if not csv_path.is_file():
+    Empty when the file is absent or scored other cases than ``test_suite``'s.
+
+    Raises
+    ------
+    ValueError
+        A file that exists but cannot be read, is not UTF-8 CSV or lacks the tuner
+        benchmark's columns (naming the file)."""
+    if "\x00" not in str(csv_path) and not csv_path.exists():
         return []
-    with csv_path.open() as f:
-        rows = [r for r in csv.DictReader(f)
-                if (r["controller"], r["layout"]) == (controller, layout)]
+    from pneuma_gym.toml_files import decode_error, open_text
+
+    need = {"controller", "layout", "case", "budget", "method", "seed", "test_j_over_hand"}
+    what = "tuner benchmark CSV"
+    with open_text(csv_path, what, ValueError) as f:
+        try:
+            reader = csv.DictReader(f)
+            if not need <= set(reader.fieldnames or ()):
+                raise ValueError(f"{what} {str(csv_path)!r} lacks the columns "
+                                 f"{', '.join(sorted(need - set(reader.fieldnames or ())))}")
+            rows = [r for r in reader
+                    if (r["controller"], r["layout"]) == (controller, layout)]
+        except UnicodeDecodeError as exc:
+            raise decode_error(csv_path, what, ValueError, exc) from None
+        except csv.Error as exc:
+            raise ValueError(f"{what} {str(csv_path)!r} is not valid CSV: {exc}") from None
     if {r["case"] for r in rows} != set(protocol.get_suite(test_suite).case_ids):
         return []
-    top = max(int(r["budget"]) for r in rows)
+    try:
+        top = max(int(r["budget"]) for r in rows)
+        for r in rows:
+            float(r["test_j_over_hand"])
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} {str(csv_path)!r}: a budget or test_j_over_hand is not "
+                         "a number") from None
     out = []
     for method in dict.fromkeys(r["method"] for r in rows):
         sel = [r for r in rows if r["method"] == method

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.train import TrainError, eval_env_kwargs, load_config
+from agents.train import TrainError, TrainSpec, eval_env_kwargs, load_config
 
 WHICH = ("best", "final")
 #: model and statistics file of each choice of ``which``
@@ -152,8 +152,13 @@ def load_agent(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any]
     if not model_file.is_file():
         hint = " (trained without evaluations? try --which final)" if which == "best" else ""
         raise TrainError(f"{run} has no {model_file.name}{hint}")
-    algo = config["spec"]["algo"]
-    model = getattr(sb3, algo.upper()).load(str(model_file), device="cpu")
+    algo = TrainSpec.from_json(config["spec"]).algo
+    try:
+        model = getattr(sb3, algo.upper()).load(str(model_file), device="cpu")
+    except Exception as exc:  # a truncated or foreign zip: zipfile's, torch's, pickle's
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise TrainError(f"{model_file} cannot be loaded: {type(exc).__name__}: "
+                         f"{first}") from None
     if not stats_file.is_file():
         return config, lambda obs: model.predict(obs, deterministic=True)[0]
     import pickle
@@ -219,6 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         case_ids = get_suite(args.suite).case_ids
         config = load_config(args.run)
+        TrainSpec.from_json(config["spec"])  # an env id and algorithm it knows
+        if not isinstance(config["hyperparams"].get("env_kwargs", {}), dict):
+            raise TrainError(f"{args.run}: env_kwargs of its config.json is not a mapping")
         agent = evaluate_run(args.run, args.suite, args.which)
     except (TrainError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -133,14 +133,25 @@ def main(argv: list[str] | None = None) -> int:
                    help="the fixed gains of the agent benchmark (default "
                         "results/agents/fixed_gains.json)")
     args = p.parse_args(argv)
-    if not args.fixed.is_file():
+    if "\x00" not in str(args.fixed) and not args.fixed.exists():
         print(f"error: {args.fixed} does not exist: run python -m agents.benchmark first",
               file=sys.stderr)
         return 2
     from pneuma_gym import protocol
     from pneuma_gym.controllers.gains import GainSet
+    from pneuma_gym.errors import ParameterError
+    from pneuma_gym.toml_files import check_output_dir
 
-    gains = GainSet.load(args.fixed)
+    try:
+        gains = GainSet.load(args.fixed)
+        if (gains.controller, gains.layout) != ("cooperative", "shared"):
+            raise ParameterError(f"{args.fixed} holds {gains.controller}/{gains.layout} "
+                                 "gains; the experiments work around cooperative/shared")
+        check_output_dir(args.out, "--out", ParameterError)
+        check_output_dir(args.results, "--results", ParameterError)
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     base = args.out / "fixed_gains.json"
     args.out.mkdir(parents=True, exist_ok=True)
     gains.save(base)

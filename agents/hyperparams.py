@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import ast
 import copy
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +57,28 @@ NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
 
 class HyperparamError(ValueError):
     """A hyperparameter file, entry or value that cannot be used (one-line message)."""
+
+
+#: the range of each common hyperparameter, checked before anything is built:
+#: key -> (whole number?, lowest, highest, lowest excluded?); None: no bound
+RANGES: dict[str, tuple[bool, float | None, float | None, bool]] = {
+    "learning_rate": (False, 0.0, None, True), "clip_range": (False, 0.0, None, True),
+    "clip_range_vf": (False, 0.0, None, True), "delta_std": (False, 0.0, None, True),
+    "gamma": (False, 0.0, 1.0, False), "gae_lambda": (False, 0.0, 1.0, False),
+    "tau": (False, 0.0, 1.0, True), "vf_coef": (False, 0.0, None, False),
+    "max_grad_norm": (False, 0.0, None, True), "target_kl": (False, 0.0, None, True),
+    "target_policy_noise": (False, 0.0, None, False),
+    "target_noise_clip": (False, 0.0, None, False),
+    "n_steps": (True, 1, None, False), "batch_size": (True, 1, None, False),
+    "n_epochs": (True, 1, None, False), "buffer_size": (True, 1, None, False),
+    "learning_starts": (True, 0, None, False), "policy_delay": (True, 1, None, False),
+    "gradient_steps": (True, -1, None, False), "sde_sample_freq": (True, -1, None, False),
+    "target_update_interval": (True, 1, None, False),
+    "stats_window_size": (True, 1, None, False),
+}
+#: keys of a model's constructor that the training sets itself
+SET_BY_TRAINING = ("policy", "env", "seed", "device", "verbose", "tensorboard_log",
+                   "action_noise", "_init_setup_model")
 
 
 def default_conf_file(algo: str) -> Path:
@@ -81,11 +104,14 @@ def read_conf_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """
     import yaml
 
+    from pneuma_gym.toml_files import read_text
+
     path = Path(path)
-    if not path.is_file():
-        raise HyperparamError(f"hyperparameter file {path} does not exist")
+    text = read_text(path, "hyperparameter file", HyperparamError, max_bytes=1 << 20)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(text)
+    except RecursionError:
+        raise HyperparamError(f"{path} is nested too deeply") from None
     except yaml.YAMLError as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise HyperparamError(f"{path} is not valid YAML: {first}") from None
@@ -329,6 +355,45 @@ class Resolved:
     model_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
+def check_model_kwargs(algo: str, kwargs: Mapping[str, Any]) -> None:
+    """The arguments of ``algo``'s constructor (after :func:`resolve`'s parsing): known
+    names, finite numbers, and the ranges of :data:`RANGES`.
+
+    Raises
+    ------
+    HyperparamError
+        An argument the algorithm does not take (with the closest name), a NaN or an
+        infinity, or a value outside its range -- before any env or model is built.
+    """
+    import inspect
+
+    import stable_baselines3 as sb3
+
+    from pneuma_gym.errors import did_you_mean
+
+    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
+    valid = [n for n in inspect.signature(cls.__init__).parameters
+             if n not in ("self", *SET_BY_TRAINING)]
+    for key, value in kwargs.items():
+        if key not in valid:
+            raise HyperparamError(f"{algo}: no hyperparameter {key!r}"
+                                  f"{did_you_mean(key, valid)}; valid: {', '.join(valid)}")
+        start = getattr(value, "initial_value", getattr(value, "start", value))  # schedules
+        if isinstance(start, float) and not math.isfinite(start):
+            raise HyperparamError(f"{key} must be finite, got {start!r}")
+        if key not in RANGES or start is None or (key == "ent_coef"):
+            continue
+        whole, lo, hi, lo_open = RANGES[key]
+        kind = "a whole number" if whole else "a number"
+        if isinstance(start, bool) or not isinstance(start, int if whole else (int, float)):
+            raise HyperparamError(f"{key} must be {kind}, got {start!r}")
+        if (lo is not None and (start < lo or (lo_open and start == lo))) or (
+                hi is not None and start > hi):
+            low = "" if lo is None else f"{'(' if lo_open else '['}{lo:g}, "
+            high = "inf)" if hi is None else f"{hi:g}]"
+            raise HyperparamError(f"{key} = {start!r} is outside its range {low}{high}")
+
+
 def _positive_int(key: str, value: Any) -> int:
     value = _number(value)
     if isinstance(value, float) and value.is_integer():
@@ -391,7 +456,10 @@ def resolve(hp: Mapping[str, Any], algo: str) -> Resolved:
             hp[key] = parse_schedule(key, hp[key])
     for key in KWARGS_KEYS:
         if key in hp:
-            hp[key] = parse_kwargs(hp[key])
+            try:
+                hp[key] = parse_kwargs(hp[key])
+            except HyperparamError as exc:
+                raise HyperparamError(f"{key}: {exc}") from None
     if isinstance(hp.get("train_freq"), list):  # as rl-zoo3: [1, "episode"] -> tuple
         hp["train_freq"] = tuple(hp["train_freq"])
     for key, value in list(hp.items()):

@@ -1406,8 +1406,98 @@ DEFAULT_CASES = ("heave-steps", "paper-single-0.5", "roll", "pitch-square", "rol
                  "random-smooth-a")
 
 
-def _ints(text: str) -> tuple[int, ...]:
-    return tuple(int(v) for v in text.split(",") if v.strip())
+#: the largest --seed: CMA-ES seeds itself with seed + 1, below 2**32 (numpy's legacy seeding)
+MAX_SEED = 2**32 - 2
+
+
+class OracleArgsError(ValueError):
+    """A bad command-line value of ``python -m agents.oracle`` (exit status 2)."""
+
+
+def _ints(text: str, flag: str = "--segments", lo: int = 1) -> tuple[int, ...]:
+    """The comma-separated whole numbers ``text`` of ``flag``, each >= ``lo``."""
+    values = []
+    for item in text.split(","):
+        if not item.strip():
+            continue
+        try:
+            value = int(item)
+        except ValueError:
+            raise OracleArgsError(f"{flag} {text!r}: {item.strip()!r} is not a whole "
+                                  "number") from None
+        if value < lo:
+            raise OracleArgsError(f"{flag} {text!r}: {value} must be >= {lo}")
+        values.append(value)
+    if not values:
+        raise OracleArgsError(f"{flag} {text!r} holds no number")
+    return tuple(values)
+
+
+def check_args(args: argparse.Namespace) -> tuple[Settings, list[str], list[str]]:
+    """Every argument of ``main``, checked before anything is evaluated or written.
+
+    Returns
+    -------
+    settings : Settings
+    cases : list of str
+        The case ids of ``--cases`` in ``--suite``.
+    residual_cases : list of str
+        The case ids of ``--residual-cases`` in ``--quick-suite`` (empty for 'none').
+
+    Raises
+    ------
+    OracleArgsError
+        A value that is not a whole number, a count < 1 (a population < 2), lists of
+        different lengths, repeated segments, a seed outside [0, MAX_SEED], an unknown
+        suite or case, a --schedule-case that is not one of --cases, a --fixed-dir
+        without valid cooperative/shared gains, an --out or --results that cannot be a
+        folder.
+    """
+    from pneuma_gym.errors import ParameterError
+    from pneuma_gym.toml_files import check_output_dir
+
+    segments = _ints(args.segments)
+    budgets = _ints(args.schedule_budget, "--schedule-budget")
+    pops = _ints(args.schedule_popsize, "--schedule-popsize", lo=2)
+    if not (len(segments) == len(budgets) == len(pops)):
+        raise OracleArgsError("--segments, --schedule-budget and --schedule-popsize need "
+                              "one value each per schedule")
+    if len(set(segments)) != len(segments):
+        raise OracleArgsError(f"--segments {args.segments!r} repeats a value")
+    for flag, value in (("--fixed-budget", args.fixed_budget),
+                        ("--residual-budget", args.residual_budget)):
+        if value < 1:
+            raise OracleArgsError(f"{flag} = {value} must be >= 1")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise OracleArgsError(f"--seed = {args.seed} must be in [0, {MAX_SEED}]")
+    try:
+        for flag in ("--suite", "--quick-suite", "--val-suite"):
+            get_suite(getattr(args, flag[2:].replace("-", "_")))
+        suite = get_suite(args.suite)
+        cases = [suite.case_ids[case_index(suite, c.strip())]
+                 for c in args.cases.split(",") if c.strip()]
+        if not cases:
+            raise OracleArgsError(f"--cases {args.cases!r} names no case")
+        quick = get_suite(args.quick_suite)
+        residual = [] if args.residual_cases.strip().lower() == "none" else [
+            quick.case_ids[case_index(quick, c.strip())]
+            for c in args.residual_cases.split(",") if c.strip()]
+        if args.schedule_case is not None and args.schedule_case not in cases:
+            raise OracleArgsError(f"--schedule-case {args.schedule_case!r} is not one of "
+                                  f"--cases: {', '.join(cases)}")
+        load_fixed_candidates(args.fixed_dir)
+        check_output_dir(args.out, "--out", OracleArgsError)
+        check_output_dir(args.results, "--results", OracleArgsError)
+    except (ParameterError, FileNotFoundError) as exc:
+        raise OracleArgsError(str(exc)) from None
+    except ValueError as exc:  # case_index, load_fixed_candidates
+        raise OracleArgsError(str(exc)) from None
+    settings = Settings(seed=args.seed, fixed_budget=args.fixed_budget,
+                        segments=tuple(sorted(segments)),
+                        schedule_budget=dict(zip(segments, budgets, strict=True)),
+                        schedule_popsize=dict(zip(segments, pops, strict=True)),
+                        residual_budget=args.residual_budget)
+    return settings, cases, residual
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -1440,23 +1530,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the oracles the arguments ask for (reusing cached results) and write the report."""
+    """Run the oracles the arguments ask for (reusing cached results) and write the report.
+
+    Returns the exit status: 0, or 2 for a bad argument (one line on stderr, nothing
+    evaluated or written; :func:`check_args`)."""
     args = build_parser().parse_args(argv)
     t0 = time.perf_counter()
 
     def log(line: str) -> None:
         print(f"{time.perf_counter() - t0:7.0f} s  {line}", flush=True)
 
-    segments = _ints(args.segments)
-    budgets, pops = _ints(args.schedule_budget), _ints(args.schedule_popsize)
-    if not (len(segments) == len(budgets) == len(pops)):
-        raise SystemExit("--segments, --schedule-budget and --schedule-popsize need one "
-                         "value each per schedule")
-    settings = Settings(seed=args.seed, fixed_budget=args.fixed_budget,
-                        segments=tuple(sorted(segments)),
-                        schedule_budget=dict(zip(segments, budgets, strict=True)),
-                        schedule_popsize=dict(zip(segments, pops, strict=True)),
-                        residual_budget=args.residual_budget)
+    try:
+        settings, cases, residual_cases = check_args(args)
+    except OracleArgsError as exc:
+        print(f"python -m agents.oracle: error: {exc}", file=sys.stderr)
+        return 2
     candidates = load_fixed_candidates(args.fixed_dir)
     choice = choose_fixed(candidates, args.val_suite)
     from pneuma_gym.stats import iqm
@@ -1477,17 +1565,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return out
 
     study = Study(args.suite, choice.gains, args.out, settings, log)
-    cases = [c for c in args.cases.split(",") if c.strip()]
     main_res = run_all(study, cases, [*gain_methods, "floor"])
     whole = (run_all(study, list(get_suite(args.suite).case_ids),
                      ["fixed", "oracle-fixed", "floor"])
              if args.whole_suite else {})
     study.close()
     quick: dict[str, dict[str, Any]] = {}
-    if args.residual_cases.strip().lower() != "none":
+    if residual_cases:
         qstudy = Study(args.quick_suite, choice.gains, args.out, settings, log)
-        quick = run_all(qstudy, [c for c in args.residual_cases.split(",") if c.strip()],
-                        [*gain_methods, "residual", "floor"])
+        quick = run_all(qstudy, residual_cases, [*gain_methods, "residual", "floor"])
         qstudy.close()
     command = "python -m agents.oracle " + " ".join(sys.argv[1:] if argv is None else argv)
     md = write_report(args.results, suite=args.suite, main=main_res, whole=whole,

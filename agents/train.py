@@ -53,11 +53,13 @@ from agents.hyperparams import (
     ALGOS,
     HyperparamError,
     Resolved,
+    check_model_kwargs,
     load_hyperparams,
     merge_env_kwargs,
     parse_overrides,
     resolve,
 )
+from pneuma_gym.toml_files import check_output_dir, read_text
 
 #: algorithms with a replay buffer (saved in every checkpoint)
 OFF_POLICY = ("sac", "td3")
@@ -68,6 +70,13 @@ RESUME_FREE = ("progress",)
 #: complete checkpoints kept in ``checkpoints/`` (older ones are deleted)
 KEEP_CHECKPOINTS = 2
 CONFIG, RESULT, EVALUATIONS, BEST = "config.json", "result.json", "evaluations.csv", "best.json"
+#: the largest seed: SB3 seeds numpy's legacy generator with it, which needs < 2**32
+MAX_SEED = 2**32 - 1
+#: the most training sub-envs (each is a row of the native vector env, evaluated at once)
+MAX_N_ENVS = 1024
+#: the most env steps of a training, and the largest evaluation and checkpoint period
+#: (10**12 steps: about six years at 5000 steps/s)
+MAX_TIMESTEPS = 10**12
 
 
 class TrainError(ValueError):
@@ -143,10 +152,14 @@ class TrainSpec:
             value = getattr(self, name)
             if value is None and name in ("timesteps", "n_envs"):
                 continue
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise TrainError(f"{name} must be a whole number >= 1, got {value!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise TrainError(f"seed must be a whole number >= 0, got {self.seed!r}")
+            _check_count(name, value, 1, MAX_N_ENVS if name == "n_envs" else MAX_TIMESTEPS)
+        _check_count("seed", self.seed, 0, MAX_SEED)
+        for name in ("conf_file", "out"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, str | Path):
+                raise TrainError(f"{name} must be a path, got {value!r}")
+            if value is not None and "\x00" in str(value):
+                raise TrainError(f"{name} {str(value)!r} holds a NUL character")
         if self.eval_suite is not None:
             from pneuma_gym.errors import ParameterError
             from pneuma_gym.protocol import get_suite
@@ -182,11 +195,23 @@ class TrainSpec:
         extra = sorted(set(data) - names)
         if extra:
             raise TrainError(f"unknown spec keys {extra}")
+        missing = [k for k in ("env_id", "algo") if k not in data]
+        if missing:
+            raise TrainError(f"the spec lacks {', '.join(missing)}")
         kw = dict(data)
         for key in ("conf_file", "out"):
-            if kw.get(key) is not None:
+            if isinstance(kw.get(key), str):
                 kw[key] = Path(kw[key])
-        return cls(**kw)
+        try:
+            return cls(**kw)
+        except TypeError as exc:  # a required key missing
+            raise TrainError(f"spec: {exc}") from None
+
+
+def _check_count(name: str, value: Any, lo: int, hi: int) -> None:
+    """``value`` must be a whole number in [lo, hi]; else :class:`TrainError` naming it."""
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise TrainError(f"{name} must be a whole number in [{lo}, {hi}], got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -255,9 +280,30 @@ def resolve_spec(spec: TrainSpec) -> tuple[dict[str, Any], Resolved]:
             raw["n_timesteps"] = spec.timesteps
         if spec.n_envs is not None:
             raw["n_envs"] = spec.n_envs
-        return raw, resolve(raw, spec.algo)
+        r = resolve(raw, spec.algo)
+        check_model_kwargs(spec.algo, r.model_kwargs)
     except HyperparamError as exc:
         raise TrainError(str(exc)) from None
+    _check_count("n_timesteps", r.n_timesteps, 1, MAX_TIMESTEPS)
+    _check_count("n_envs", r.n_envs, 1, MAX_N_ENVS)
+    return raw, r
+
+
+def check_env_kwargs(spec: TrainSpec, r: Resolved) -> None:
+    """Build the training env with one sub-env (the same native vector env, arguments
+    and seed) and close it: an argument the env rejects fails here, before the training
+    envs, the model or any file of the run are made.
+
+    Raises
+    ------
+    TrainError
+        An env argument the env rejects (unknown, wrong type, out of range, a missing or
+        malformed ``base_gains`` file, ...), naming it.
+    """
+    from agents.sb3_vec import make_sb3_vec_env
+
+    with _env_errors():
+        make_sb3_vec_env(spec.env_id, n_envs=1, seed=spec.seed, **r.env_kwargs).close()
 
 
 def eval_env_kwargs(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
@@ -575,7 +621,15 @@ def load_config(run_dir: str | Path) -> dict[str, Any]:
     path = Path(run_dir) / CONFIG
     if not path.is_file():
         raise TrainError(f"{run_dir} has no {CONFIG} (not a run folder of agents.train)")
-    return json.loads(path.read_text())
+    text = read_text(path, "run config", TrainError)
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        raise TrainError(f"{path} is not valid JSON (not written by agents.train?)") from None
+    if not isinstance(data, dict) or not isinstance(data.get("spec"), dict) or not \
+            isinstance(data.get("hyperparams"), dict):
+        raise TrainError(f"{path} lacks the 'spec' and 'hyperparams' of agents.train")
+    return data
 
 
 def _config_differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> list[str]:
@@ -641,8 +695,8 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         Bad hyperparameters or env arguments; a run folder that already holds a run
         (without ``resume``); nothing to resume or a saved config that differs (with).
     """
+    run = check_output_dir(spec.run_dir, "--out", TrainError)
     raw, r = resolve_spec(spec)
-    run = spec.run_dir
     config = config_record(spec, raw)
     checkpoint: dict[str, Any] | None = None
     if resume:
@@ -667,6 +721,7 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         raise TrainError(f"{run} already holds a run; pass --resume to continue it, or "
                          "choose another --out")
     _check_optional_packages(spec)
+    check_env_kwargs(spec, r)
     import agents
 
     if agents.OMP_POLICY_LATE:
@@ -703,8 +758,9 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         try:
             model = cls(r.policy, venv, seed=spec.seed, device="cpu", verbose=0,
                         tensorboard_log=tb, **kw)
-        except TypeError as exc:
-            raise TrainError(f"{spec.algo}: {exc}") from None
+        except (TypeError, ValueError, AssertionError, KeyError) as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise TrainError(f"{spec.algo}: {first}") from None
     else:
         n = checkpoint["timesteps"]
         model = cls.load(str(ckpt_dir / f"rl_model_{n}_steps.zip"), env=venv, device="cpu",

@@ -26,6 +26,8 @@ import io
 import json
 import math
 import os
+import subprocess
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -250,7 +252,7 @@ def test_tune_run_text_flags(tmp_path: Path, tune_main, flag: str, text: str) ->
                  "--plant": ("ideal", "paper-rig"), "--warm-start": ("hand-tuned", "none"),
                  }.get(flag)
         assert valid is None or text in valid, (flag, text)
-        assert flag != "--suite" or text in ("train-v0", "train-v0-quick", "val-v0",
+        assert flag != "--suite" or text in ("", "train-v0", "train-v0-quick", "val-v0",
                                              "val-v0-quick", "test-v0", "test-v0-quick")
         assert "\x00" not in text
         return
@@ -305,6 +307,38 @@ def test_tune_run_other_flags(tmp_path: Path, tune_main, argv: list[str], named:
     assert_rejected(call(tune_main, _tune_argv("run", out, *argv)), [named], out, before)
 
 
+_CONFIG_KEYS = ["controller", "layout", "scenarios", "plant", "suite", "n_plants", "optimizer",
+                "budget", "batch", "restarts", "seed", "worker", "workers", "warm_start",
+                "w_tracking", "w_sync", "fast", "storage", "study_name", "progress",
+                "bogus", "budgett", "out"]
+_CONFIG_VALUES = st.one_of(
+    st.integers(-10**20, 10**20), st.integers(-2, 20), st.floats(allow_nan=True),
+    st.booleans(), st.text(max_size=6), st.lists(st.text(max_size=4), max_size=2),
+    st.sampled_from(["pid", "shared", "paper-heave", "ideal", "tpe", "none", "train-v0"]),
+    st.lists(st.sampled_from(["paper-heave", "steps"]), min_size=1, max_size=2))
+
+
+@fuzz(100)
+@given(doc=st.dictionaries(st.sampled_from(_CONFIG_KEYS), _CONFIG_VALUES, max_size=5))
+def test_tune_run_config_files(tmp_path: Path, tune_main, doc: dict) -> None:
+    """A random --config TOML document (known and unknown keys, any TOML type, in and
+    out of range): the run starts, or exit 2 naming the file or the key; never a
+    traceback, nothing written."""
+    import tomli_w
+
+    out = fresh_out(tmp_path)
+    doc.pop("out", None)
+    config = tmp_path / f"config{next(_COUNTER)}.toml"
+    config.write_text(tomli_w.dumps(doc))
+    before = snapshot(out)
+    res = call(tune_main, ["run", "--config", str(config), "--out", str(out),
+                           "--no-progress"])
+    event("accepted" if res.heavy else "rejected")
+    if not res.heavy:
+        assert_rejected(res, [str(config), *doc, *(f"--{k.replace('_', '-')}" for k in doc),
+                              "scenario", "plant", "suite"], out, before)
+
+
 def test_tune_run_corrupt_journal(tmp_path: Path, tune_main) -> None:
     """An --out whose study.journal is not an optuna journal: exit 2 naming it, the file
     kept as it was."""
@@ -348,3 +382,384 @@ def test_tune_errors_go_to_stderr(tmp_path: Path, tune_main,
     captured = capsys.readouterr()
     assert captured.out == ""
     assert captured.err == "pneuma-tune: error: --seed = -1 must be in [0, 10000000]\n"
+
+
+# =========================================================================== agents.train
+
+
+@pytest.fixture
+def train_main(monkeypatch: pytest.MonkeyPatch) -> Callable[[list[str]], int]:
+    """``agents.train``'s main with the training envs replaced by the sentinel: the
+    spec, the hyperparameters, the env arguments (one env is built) and the run folder
+    are checked before it."""
+    import agents.train
+
+    monkeypatch.setattr(agents.train, "make_train_env", _heavy)
+    return agents.train.main
+
+
+_TRAIN_INTS = {"--seed": (0, 2**32 - 1), "--timesteps": (1, 10**12), "--n-envs": (1, 1024),
+               "--eval-freq": (1, 10**12), "--checkpoint-freq": (1, 10**12)}
+
+
+def _train_argv(out: Path, *flags: str) -> list[str]:
+    return ["--out", str(out), "--no-progress", *flags]
+
+
+@fuzz(100)
+@given(flag=st.sampled_from(list(_TRAIN_INTS)), text=_VALUES)
+def test_train_numeric_flags(tmp_path: Path, train_main, flag: str, text: str) -> None:
+    out = fresh_out(tmp_path)
+    before = snapshot(out)
+    res = call(train_main, _train_argv(out, f"{flag}={text}"))
+    parsed = _as_int(text)
+    lo, hi = _TRAIN_INTS[flag]
+    event("valid" if parsed is not None and lo <= parsed <= hi else "rejected")
+    if parsed is not None and lo <= parsed <= hi:
+        assert res.heavy, (flag, text, res.err)
+    else:
+        assert_rejected(res, _names(text, parsed), out, before)
+
+
+# hyperparameters: key -> (values that must be rejected, values that must be accepted)
+_HYPERPARAMS = {
+    "learning_rate": (["nan", "inf", "-1e-3", "0", "abc", "lin_nan", "lin_-1"],
+                      ["1e-4", "lin_3e-4"]),
+    "gamma": (["1.5", "-0.1", "nan", "abc", "[1]"], ["0.9", "1"]),
+    "n_steps": (["-1", "0", "2.5", "nan", "x"], ["64"]),
+    "batch_size": (["0", "-64", "inf"], ["32"]),
+    "clip_range": (["0", "-0.2", "nan"], ["0.1", "lin_0.2"]),
+    "max_grad_norm": (["0", "-1", "inf"], ["0.5"]),
+    "vf_coef": (["-0.5", "nan"], ["0.5"]),
+    "gae_lambda": (["1.01", "nan"], ["0.95"]),
+    "ent_coef": (["nan", "inf"], ["0.01"]),
+    "no_such_key": (["1"], []), "learning_rat": (["1e-3"], []), "seed": (["3"], []),
+    "policy_kwargs": (["__import__('os')", "dict(a=os.system)", "[1, 2]"],
+                      ["dict(net_arch=[32])"]),
+}
+
+
+@pytest.mark.parametrize(("key", "value", "valid"), [
+    (k, v, ok) for k, (bad, good) in _HYPERPARAMS.items()
+    for ok, values in ((False, bad), (True, good)) for v in values])
+def test_train_hyperparams(tmp_path: Path, train_main, key: str, value: str,
+                           valid: bool) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("keep")
+    before = snapshot(out)
+    res = call(train_main, _train_argv(out, "--hyperparams", f"{key}:{value}"))
+    if valid:
+        assert res.heavy, res.err
+    else:
+        assert_rejected(res, [key], out, before)
+
+
+# decision_interval_s is left to tests/test_fuzz_envs.py (the envs' own arguments): a
+# huge interval allocates its window of ticks (IntervalRows.window) when the env is built
+@fuzz(60)
+@given(key=st.sampled_from(["suite", "scenario", "plant", "base_gains", "max_scale",
+                            "preview_intervals", "reward_scale", "action_mode",
+                            "controller", "render_mode", "suit", "bogus"]),
+       text=st.one_of(_VALUES, st.sampled_from(["train-v0", "paper-heave", "ideal", "2.0",
+                                                "scale", "pid", "missing.json", "none"])))
+def test_train_env_kwargs(tmp_path: Path, train_main, key: str, text: str) -> None:
+    """Any env argument: rejected (exit 2, naming the argument or its value, nothing
+    written) or accepted by the env; never a traceback."""
+    out = tmp_path / f"run{next(_COUNTER)}"
+    out.mkdir()
+    (out / "keep.txt").write_text("keep")
+    before = snapshot(out)
+    res = call(train_main, _train_argv(out, "--env-kwargs", f"{key}:{text}"))
+    event("accepted" if res.heavy else "rejected")
+    if not res.heavy:
+        assert_rejected(res, [key, text.strip(), "env argument"], out, before)
+        assert "env argument" in res.err or "--env-kwargs" in res.err, res.err
+
+
+@pytest.mark.parametrize("kind", ["missing", "folder", "bytes", "empty", "under-a-file"])
+@pytest.mark.parametrize("what", ["conf-file", "base_gains", "out", "resume-config"])
+def test_train_files(tmp_path: Path, train_main, kind: str, what: str) -> None:
+    files = _bad_files(tmp_path)
+    path = files[kind]
+    inputs = tmp_path / "inputs"
+    out = tmp_path / "run"
+    if what == "out":
+        if kind in ("missing", "folder"):
+            assert call(train_main, ["--out", str(path), "--no-progress"]).heavy
+            return  # a new run folder, an empty one: valid
+        argv, watched = ["--out", str(path), "--no-progress"], inputs
+    elif what == "conf-file":
+        argv, watched = _train_argv(out, "--conf-file", str(path)), inputs
+    elif what == "base_gains":
+        argv, watched = _train_argv(out, "--env-kwargs", f"base_gains:{path}"), inputs
+    else:  # --resume of a run folder whose config.json is this file
+        if kind in ("missing", "under-a-file", "folder"):
+            return
+        out.mkdir()
+        (out / "config.json").write_bytes(path.read_bytes())
+        argv, watched = _train_argv(out, "--resume"), out
+    before = snapshot(watched)
+    res = call(train_main, argv)
+    if what == "conf-file" and kind == "empty":
+        assert_rejected(res, ["must map env ids"], watched, before)
+        return
+    assert_rejected(res, [str(path), str(out), "config.json"], watched, before)
+    assert not (what != "resume-config" and out.exists())
+
+
+# =========================================================================== agents.evaluate
+
+
+def _run_folder(tmp_path: Path, config: object | bytes | None, model: bytes | None) -> Path:
+    run = tmp_path / f"run{next(_COUNTER)}"
+    run.mkdir()
+    if config is not None:
+        (run / "config.json").write_bytes(
+            config if isinstance(config, bytes) else json.dumps(config).encode())
+    if model is not None:
+        (run / "best_model.zip").write_bytes(model)
+    return run
+
+
+_SPEC = {"env_id": "PneumaGym/GainScheduling-v0", "algo": "ppo", "seed": 0}
+
+
+@pytest.mark.parametrize(("config", "model", "named"), [
+    (None, None, "has no config.json"),
+    (bytes(range(256)), None, "not UTF-8"),
+    (b"{not json", None, "not valid JSON"),
+    ([1, 2], None, "lacks the 'spec'"),
+    ({"spec": {**_SPEC, "env_id": "x"}, "hyperparams": {}}, None, "env id"),
+    ({"spec": {"algo": "ppo"}, "hyperparams": {}}, None, "lacks env_id"),
+    ({"spec": {**_SPEC, "algo": "a2c"}, "hyperparams": {}}, None, "algorithm"),
+    ({"spec": {**_SPEC, "seed": -3}, "hyperparams": {}}, None, "seed"),
+    ({"spec": _SPEC, "hyperparams": {"env_kwargs": 3}}, None, "env_kwargs"),
+    ({"spec": _SPEC, "hyperparams": {}}, None, "has no best_model.zip"),
+    ({"spec": _SPEC, "hyperparams": {}}, b"not a zip", "cannot be loaded"),
+])
+def test_evaluate_run_folders(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, config,
+                              model, named: str) -> None:
+    import agents.evaluate
+
+    monkeypatch.setattr(agents.evaluate, "play_suite", _heavy)
+    run = _run_folder(tmp_path, config, model)
+    before = snapshot(run)
+    assert_rejected(call(agents.evaluate.main, [str(run)]), [named], run, before)
+
+
+@fuzz(40)
+@given(text=st.one_of(st.text(max_size=8), st.sampled_from(["test-v0", "val-v0", "x"])),
+       which=st.sampled_from(["best", "final", "worst"]))
+def test_evaluate_flags(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, text: str,
+                        which: str) -> None:
+    import agents.evaluate
+
+    monkeypatch.setattr(agents.evaluate, "load_agent", _heavy)
+    run = _run_folder(tmp_path, {"spec": _SPEC, "hyperparams": {}}, None)
+    before = snapshot(run)
+    res = call(agents.evaluate.main, [str(run), f"--suite={text}", f"--which={which}"])
+    from pneuma_gym.protocol import list_suites
+
+    if text in list_suites() and which != "worst":
+        assert res.heavy, res.err
+    else:
+        assert_rejected(res, [repr(text), repr(which)], run, before)
+
+
+# =========================================================================== agents.benchmark
+
+
+def _gains_dir(tmp_path: Path, controller: str = "cooperative", seeds=range(5),
+               bad: bytes | None = None) -> Path:
+    folder = tmp_path / f"fixed{next(_COUNTER)}"
+    gains = ({"Kp_a": 40, "Ki_a": 20, "Kp_d": 40, "Ki_d": 10} if controller == "cooperative"
+             else {"Kp": 40, "Ki": 20, "Kd": 0.3})
+    for s in seeds:
+        (folder / f"cmaes-s{s}").mkdir(parents=True)
+        (folder / f"cmaes-s{s}" / "best_gains.json").write_bytes(bad or json.dumps(
+            {"controller": controller, "layout": "shared", "gains": gains}).encode())
+    return folder
+
+
+@pytest.fixture
+def bench_main(monkeypatch: pytest.MonkeyPatch) -> Callable[[list[str]], int]:
+    import agents.benchmark
+
+    monkeypatch.setattr(agents.benchmark, "fixed_baseline", _heavy)
+    return agents.benchmark.main
+
+
+def test_benchmark_flags(tmp_path: Path, bench_main) -> None:
+    files = _bad_files(tmp_path)
+    csv_cols = tmp_path / "inputs" / "cols.csv"
+    csv_cols.write_text("a,b\n1,2\n")
+    cases = [
+        (["--suite", "nope"], "'nope'"), (["--suite", ""], "''"),
+        (["--out", str(files["bytes"])], "bytes.bin"),
+        (["--out", str(files["under-a-file"])], "afile"),
+        (["--results", str(files["bytes"])], "bytes.bin"),
+        (["--fixed-from", str(files["missing"])], "missing"),
+        (["--fixed-from", str(files["folder"])], "folder"),
+        (["--fixed-from", str(_gains_dir(tmp_path, seeds=[0]))], "cmaes-s1"),
+        (["--fixed-from", str(_gains_dir(tmp_path, "pid"))], "pid/shared"),
+        (["--fixed-from", str(_gains_dir(tmp_path, bad=b"\xff"))], "not UTF-8"),
+        (["--tuner-csv", str(files["bytes"])], "bytes.bin"),
+        (["--tuner-csv", str(files["folder"])], "folder"),
+        (["--tuner-csv", str(csv_cols)], "lacks the columns"),
+    ]
+    for argv, named in cases:
+        out = fresh_out(tmp_path)
+        before = snapshot(out)
+        full = ["--out", str(out), *argv] if "--out" not in argv else argv
+        assert_rejected(call(bench_main, [*full, "--no-progress"]), [named], out, before)
+    out = fresh_out(tmp_path)
+    for argv in ([], ["--fixed-from", str(_gains_dir(tmp_path))],
+                 ["--tuner-csv", str(files["missing"])], ["--suite", "full"]):
+        assert call(bench_main, ["--out", str(out), "--no-progress", *argv]).heavy
+
+
+# =========================================================================== agents.oracle
+
+
+@pytest.fixture
+def oracle_main(monkeypatch: pytest.MonkeyPatch) -> Callable[[list[str]], int]:
+    import agents.oracle
+
+    monkeypatch.setattr(agents.oracle, "choose_fixed", _heavy)
+    return agents.oracle.main
+
+
+_ITEMS = st.one_of(st.integers(-2, 40).map(str), st.sampled_from(["a", "", " 3", "1.5",
+                                                                   "1e3", "0"]))
+
+
+@st.composite
+def _number_lists(draw: st.DrawFn, n: int, lo: int) -> str:
+    """A comma-separated list: mostly ``n`` valid whole numbers >= ``lo``, sometimes
+    anything."""
+    if draw(st.integers(0, 3)):
+        values = draw(st.lists(st.integers(lo, 40), min_size=n, max_size=n, unique=True))
+        return ",".join(map(str, values))
+    return ",".join(draw(st.lists(_ITEMS, max_size=4)))
+
+
+@st.composite
+def _oracle_lists(draw: st.DrawFn) -> tuple[str, str, str]:
+    n = draw(st.integers(1, 3))
+    return (draw(_number_lists(n, 1)), draw(_number_lists(n, 1)), draw(_number_lists(n, 2)))
+
+
+@fuzz(150)
+@given(lists=_oracle_lists(),
+       ints=st.dictionaries(st.sampled_from(["--seed", "--fixed-budget", "--residual-budget"]),
+                            _VALUES, max_size=2),
+       cases=st.sampled_from(["roll", "0,1", "nope", "roll,17", "", "heave-steps,roll"]))
+def test_oracle_flags(tmp_path: Path, oracle_main, lists: tuple[str, str, str],
+                      ints: dict[str, str], cases: str) -> None:
+    """Random lists of numbers, counts and cases: the oracle starts only if every value
+    obeys its rule (whole numbers, segments and budgets >= 1, populations >= 2, equal
+    lengths, no repeated segment, seed in [0, 2**32 - 2], known cases), else exit 2."""
+    segments, budgets, pops = lists
+    out = fresh_out(tmp_path)
+    before = snapshot(out)
+    argv = ["--segments", segments, "--schedule-budget", budgets, "--schedule-popsize", pops,
+            "--cases", cases, "--fixed-dir", str(_gains_dir(tmp_path)), "--out", str(out),
+            "--results", str(out / "results"),
+            *(f"{k}={v}" for k, v in ints.items())]
+    res = call(oracle_main, argv)
+    event("started" if res.heavy else "rejected")
+    if not res.heavy:
+        assert_rejected(res, ["--segments", "--schedule", "--cases", "case", *ints, "--seed",
+                              "--fixed-budget", "--residual-budget", "argument"], out, before)
+        return
+
+    def numbers(text: str) -> list[int]:
+        items = [i for i in text.split(",") if i.strip()]
+        return [int(i) for i in items]  # raises if the oracle accepted a non-number
+
+    seg, bud, pop = numbers(segments), numbers(budgets), numbers(pops)
+    assert seg and len(seg) == len(bud) == len(pop) and len(set(seg)) == len(seg)
+    assert min(seg) >= 1 and min(bud) >= 1 and min(pop) >= 2
+    for k, v in ints.items():
+        value = int(v)
+        assert value >= (0 if k == "--seed" else 1) and (k != "--seed" or value < 2**32 - 1)
+    assert cases in ("roll", "0,1", "heave-steps,roll")
+
+
+@pytest.mark.parametrize(("argv", "named"), [
+    (["--suite", "nope"], "nope"), (["--quick-suite", "x"], "'x'"),
+    (["--val-suite", ""], "''"), (["--residual-cases", "nope"], "nope"),
+    (["--schedule-case", "pitch"], "--schedule-case"),
+    (["--fixed-dir", "MISSING"], "MISSING"), (["--fixed-dir", "PID"], "pid/shared"),
+    (["--fixed-dir", "BYTES"], "not UTF-8"), (["--out", "FILE"], "FILE"),
+    (["--results", "UNDER"], "afile"), (["--seed", "-1"], "--seed"),
+    (["--seed", "4294967295"], "--seed"), (["--fixed-budget", "abc"], "'abc'"),
+])
+def test_oracle_other_flags(tmp_path: Path, oracle_main, argv: list[str], named: str) -> None:
+    files = _bad_files(tmp_path)
+    subst = {"MISSING": str(files["missing"]), "PID": str(_gains_dir(tmp_path, "pid")),
+             "BYTES": str(_gains_dir(tmp_path, bad=bytes(range(256)))),
+             "FILE": str(files["bytes"]), "UNDER": str(files["under-a-file"])}
+    argv = [subst.get(a, a) for a in argv]
+    named = subst.get(named, named)
+    out = fresh_out(tmp_path)
+    before = snapshot(out)
+    base = ["--fixed-dir", str(_gains_dir(tmp_path)), "--out", str(out), "--results",
+            str(out / "results"), "--cases", "roll"]
+    assert_rejected(call(oracle_main, [*base, *argv]), [named], out, before)
+    assert call(oracle_main, base).heavy  # the same without the bad flag starts
+
+
+# =========================================================================== agents.experiments
+
+
+@pytest.mark.parametrize("kind", ["missing", "folder", "bytes", "empty", "pid", "out-file",
+                                  "results-under-a-file"])
+def test_experiments_flags(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, kind: str) -> None:
+    import agents.experiments
+    import pneuma_gym.protocol
+
+    monkeypatch.setattr(pneuma_gym.protocol, "evaluate_suite", _heavy)
+    monkeypatch.setattr(agents.experiments, "run_experiment", _heavy)
+    files = _bad_files(tmp_path)
+    good = _gains_dir(tmp_path, seeds=[0]) / "cmaes-s0" / "best_gains.json"
+    out = fresh_out(tmp_path)
+    fixed = {"pid": _gains_dir(tmp_path, "pid", seeds=[0]) / "cmaes-s0" / "best_gains.json",
+             "out-file": good, "results-under-a-file": good}.get(kind, files.get(kind))
+    argv = ["--fixed", str(fixed), "--out", str(files["bytes"] if kind == "out-file" else out),
+            "--results", str(files["under-a-file"] if kind.startswith("results") else out)]
+    before = snapshot(out)
+    named = {"pid": "pid/shared", "out-file": "bytes.bin",
+             "results-under-a-file": "afile"}.get(kind, str(fixed))
+    assert_rejected(call(agents.experiments.main, argv), [named], out, before)
+    assert call(agents.experiments.main, ["--fixed", str(good), "--out", str(out),
+                                          "--results", str(out)]).heavy
+
+
+# =========================================================================== subprocess smoke
+
+
+def _python() -> str:
+    return sys.executable
+
+
+@pytest.mark.parametrize("argv", [
+    ["-m", "tuning.cli", "run", "--seed", "-1", "--out", "{out}"],
+    ["-m", "agents.oracle", "--segments", "a", "--out", "{out}"],
+    ["-m", "agents.train", "--out", "{file}", "--no-progress"],
+])
+def test_real_entry_points_exit_2_without_a_traceback(tmp_path: Path, argv: list[str]) -> None:
+    out = fresh_out(tmp_path)
+    file = tmp_path / "afile"
+    file.write_text("x")
+    before = snapshot(out)
+    argv = [a.format(out=out, file=file) for a in argv]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([_python(), *argv], capture_output=True, text=True, cwd=tmp_path,
+                          env=env, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0], proc.stderr
+    assert snapshot(out) == before and file.read_text() == "x"
