@@ -487,9 +487,30 @@ def _dump(doc) -> str:
 
 
 @fuzz(400)
-@given(doc=gain_documents())
-def test_gain_json_random_documents(tmp_path: Path, doc) -> None:
+@given(doc=gain_documents(), controller=st.sampled_from(CONTROLLERS),
+       layout=st.sampled_from(LAYOUTS))
+def test_gain_json_random_documents(tmp_path: Path, doc, controller: str, layout: str) -> None:
+    """GainSet.load, an env's base_gains and pneuma-tune's --warm-start on the same file
+    (for a controller and layout that may not be the file's): the gains, or the
+    documented error naming the file."""
+    from tuning.config import ConfigError, TuneConfig
+    from tuning.run import warm_start
+
     path = _write(tmp_path, ".json", _dump(doc))
+    gl = GainLayout(controller, layout)
+    try:
+        base = resolve_base_gains(str(path), gl)
+    except ParameterError:
+        pass
+    else:
+        assert base.shape == (gl.size,) and np.all(np.isfinite(base)) and np.all(base >= 0)
+    try:
+        z0 = warm_start(TuneConfig(controller=controller, layout=layout,
+                                   warm_start=str(path)))
+    except (ConfigError, ParameterError) as exc:
+        assert str(path) in str(exc) or "per-loop gains differ" in str(exc), exc
+    else:
+        assert z0.shape == (gl.size,) and np.all(np.abs(z0) <= 1.0)
     try:
         gs = GainSet.load(path)
     except ParameterError as exc:
