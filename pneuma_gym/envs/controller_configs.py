@@ -63,7 +63,8 @@ def resolve_base_gains(base_gains: GainsLike | None, gain_layout: GainLayout) ->
     Raises
     ------
     ParameterError
-        A missing or malformed file, a file of another controller, gains out of range.
+        A missing or malformed file, a file of another controller, not G numbers
+        (shape (G,)), gains negative or not finite.
     """
     if base_gains is None:
         gains = hand_tuned(gain_layout.controller)
@@ -74,5 +75,18 @@ def resolve_base_gains(base_gains: GainsLike | None, gain_layout: GainLayout) ->
                 f"base_gains file {str(base_gains)!r} holds {gains.controller} gains; this env "
                 f"runs the {gain_layout.controller} controller")
     else:
-        return gain_layout.check(base_gains)
+        try:
+            values = np.asarray(base_gains, dtype=float)
+        except (TypeError, ValueError, OverflowError):  # OverflowError: a 400-digit int
+            values = None
+        flags = base_gains if isinstance(base_gains, list | tuple) else ()
+        if values is None or values.shape != (gain_layout.size,) or any(
+                isinstance(v, bool | np.bool_) for v in flags):
+            shown = repr(base_gains)
+            shown = shown if len(shown) <= 80 else shown[:77] + "..."
+            raise ParameterError(
+                f"base_gains must be {gain_layout.size} numbers "
+                f"({', '.join(gain_layout.names)}) or the path of a best_gains.json, "
+                f"got {shown}")
+        return gain_layout.check(values)
     return np.asarray(gains.with_layout(gain_layout.layout).values, dtype=float)
