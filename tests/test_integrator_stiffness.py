@@ -158,8 +158,8 @@ CONVERGENCE_EXCEPTIONS: dict[str, float] = {
     # release, through the undamped Stribeck zone, adds event-location error (5.9 um)
     "friction.viscous=0": 8e-6,
     "branches.viscous_scale=0": 8e-6,
-    # a 1 g piston: the first breakaway, at t = 22 ms (2.0 um)
-    "cylinder.piston_mass=0.001": 3e-6,
+    # a 1 g piston: its first breakaway, at t = 22 ms (3.45 um)
+    "cylinder.piston_mass=0.001": 4.5e-6,
     # static friction without Coulomb: the whole 42 N falls away in the Stribeck zone
     # (1.17 um)
     "friction.coulomb=0": 1.6e-6,

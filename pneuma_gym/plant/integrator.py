@@ -286,13 +286,14 @@ def _leg_pace(y, mode, u, cp, gp, c: int, rate_dt: float, method: int) -> float:
         return pace  # a held leg has no mechanical dynamics
     inv_m = 1.0 / cp[c, plant_layout.C_MASS]
     vs = cp[c, plant_layout.C_STRIBECK_V]
-    damping = cp[c, plant_layout.C_VISCOUS]
+    viscous = cp[c, plant_layout.C_VISCOUS]
+    # the viscous decay, c / m, at the speeds where the Stribeck slope has faded
+    pace = max(pace, viscous * inv_m / decay)
+    damping = viscous  # net, at the steepest Stribeck slope ahead
     if speed < 3.0 * vs:
         damping -= _stribeck_slope(y, mode, c, cp, speed, v, vs)
-    if damping < 0.0:
-        pace = max(pace, -STRIBECK_WEIGHT * damping * inv_m / rate_dt)
-    else:
-        pace = max(pace, damping * inv_m / decay)
+        if damping < 0.0:
+            pace = max(pace, -STRIBECK_WEIGHT * damping * inv_m / rate_dt)
     k = a_vol * (y[b + plant_layout.S_P_CAP] * ad * ad * inv_vd
                  + y[b + plant_layout.S_P_ROD] * au * au * inv_vu)
     omega = math.sqrt(k * inv_m)
@@ -315,10 +316,10 @@ def split_count(y, mode, u, cp, gp, dt: float, rate_dt: float, method: int) -> i
     * a sliding leg's pneumatic spring, omega^2 = a (p_d A_d^2 / V_d + p_u A_u^2 / V_u) / m,
       which stiffens as the piston nears a stop and a chamber shrinks to its dead volume
       (~670 rad/s for ``paper-rig`` at the upper stop, against ~280 at mid-stroke);
-    * its net damping over its mass: while |v| < 3 v_s the falling Stribeck slope can beat
-      viscous damping, an instability (growth rate up to ((F_s - F_c) 0.86 / v_s - c) / m,
-      ~2000 1/s) that amplifies a force error of 10 mN entering a near-stick ~100-fold
-      (STRIBECK_WEIGHT); else a decay, c / m (DECAY_WEIGHT);
+    * its damping over its mass: the viscous decay c / m (DECAY_WEIGHT), and while
+      |v| < 3 v_s the falling Stribeck slope that can beat it, an instability (growth rate
+      up to ((F_s - F_c) 0.86 / v_s - c) / m, ~2000 1/s) that amplifies a force error of
+      10 mN entering a near-stick ~100-fold (STRIBECK_WEIGHT);
     * for every leg, held or sliding, its chambers' pressure relaxation through the open
       valve edges, a R T g (A_supply + A_exhaust) / V + a A |v| / V with g the laminar
       conductance per unit area (the steepest part of the flow law; ~2900 1/s for a
