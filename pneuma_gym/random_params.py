@@ -131,3 +131,29 @@ def perturbed_fields(params: PlantParams, base: str | PlantParams = "paper-rig"
         else:
             out.update({f"{name}.{k}": v for k, v in b[name].items() if a[name][k] != v})
     return out
+
+
+def from_fields(fields: dict[str, Any], base: str | PlantParams = "paper-rig") -> PlantParams:
+    """The inverse of :func:`perturbed_fields`: ``base`` with the dotted fields set (to
+    rebuild a case of a robustness report).
+
+    Raises
+    ------
+    ParameterError
+        For a name that is not ``section.field`` or ``branches[i].field``, or a value the
+        checks refuse.
+    """
+    tree = to_dict(preset(base) if isinstance(base, str) else base)
+    for name, value in fields.items():
+        section, _, key = name.partition(".")
+        if section.startswith("branches[") and section.endswith("]"):
+            index = section[len("branches["):-1]
+            if not index.isdigit() or int(index) > 2:
+                raise ParameterError(f"field {name!r}: branches[i] needs i in 0..2")
+            table = tree["branches"][int(index)]
+        elif section in tree and section != "branches":
+            table = tree[section]
+        else:
+            raise ParameterError(f"field {name!r} is not section.field or branches[i].field")
+        table[key] = value
+    return from_dict(tree)

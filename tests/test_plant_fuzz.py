@@ -20,8 +20,15 @@ from pneuma_gym.errors import ParameterError
 from pneuma_gym.params import from_dict, to_dict
 from pneuma_gym.plant import Solver, pack
 from pneuma_gym.plant.integrator import check_stiffness
-from pneuma_gym.random_params import draw_value, perturbed_fields, random_valid_params
+from pneuma_gym.random_params import (
+    draw_value,
+    from_fields,
+    perturbed_fields,
+    random_valid_params,
+)
 from pneuma_gym.robustness import fuzz, run_case
+from pneuma_gym.rollout import simulate
+from pneuma_gym.scenarios import get_scenario
 
 N_CASES = int(os.environ.get("PNEUMA_FUZZ_PLANTS", "120"))
 
@@ -90,3 +97,57 @@ def test_the_report_counts_refusals_and_failures() -> None:
         except ParameterError:
             refused += 1
     assert 0 < refused < 30
+
+
+#: Closed loops that once failed, as reliability/fuzz_plants.py reported them (the plant's
+#: differences from paper-rig, the controller, its gains and the scenario, run for 0.5 s).
+REGRESSIONS = {
+    # a light leg chattering between stick and slip past the event budget: the rest of
+    # the step was taken in one, unstable, segment
+    "event-budget": ({
+        "valve.effective_area": 7.928494176785067e-06, "valve.laminar_ratio": 0.9690051328693035,
+        "valve.iso_critical_ratio": 0.2742995133326021,
+        "valve.natural_frequency": 5.715238855480015, "valve.damping_ratio": 0.7771397137964517,
+        "cylinder.piston_mass": 0.0034709641322127286,
+        "sensors.position_resolution": 1.4676541757092263e-07,
+        "sensors.position_rate": 1795.1367970922977,
+        "branches[0].null_offset": 0.22381919895580682,
+        "branches[0].valve_area_scale": 0.00040457446778729614,
+        "branches[0].payload": 0.5677639100952033, "branches[1].null_offset": 0.039761059620802675,
+        "branches[1].payload": 0.21091456329572056,
+        "branches[2].friction_scale": 0.0844063356953803,
+    }, "cooperative", [936.0808686904248, 86.5484523901013, 1.0876426695858306,
+                       3.430439220269695], "multisine"),
+    # a 4 g piston whose Stribeck slope cancels its viscous damping at one speed
+    # (c/m = 2.8e5 1/s; the split looked only at the net damping)
+    "viscous-decay": ({
+        "valve.effective_area": 1.057860848670005e-05,
+        "valve.iso_critical_ratio": 0.010415122092997461,
+        "valve.natural_frequency": 36.32924282401733, "valve.damping_ratio": 0.10356594775907065,
+        "cylinder.rod_diameter": 6.489455701513805e-05,
+        "cylinder.piston_mass": 0.004137091414743771, "friction.viscous": 1150.4433912300583,
+        "sensors.position_resolution": 2.700814262662043e-06,
+        "branches[0].friction_scale": 0.4257574536715052,
+        "branches[0].valve_area_scale": 5.6609674610827364e-05,
+        "branches[2].viscous_scale": 0.08059668901515628,
+        "branches[2].dead_volume_scale": 8.071740194067255,
+    }, "cooperative", [19.91597073026783, 51.13970305001082, 2.9508412054266038,
+                       20.503350999859453], "paper-single-0.5"),
+}
+
+
+@pytest.mark.parametrize("name", list(REGRESSIONS))
+def test_closed_loops_that_once_failed_run(name: str) -> None:
+    fields, controller, gains, scenario = REGRESSIONS[name]
+    params = from_fields(fields)
+    assert perturbed_fields(params) == fields
+    ro = simulate(controller, gains, plant=params, seed=0, raise_on_failure=True,
+                  scenario=get_scenario(scenario).with_overrides(duration_s=0.5))
+    assert np.isfinite(ro.x).all() and not ro.cost.failed
+
+
+def test_from_fields_refuses_a_bad_name() -> None:
+    with pytest.raises(ParameterError, match=r"branches\[i\] needs i in 0..2"):
+        from_fields({"branches[3].payload": 1.0})
+    with pytest.raises(ParameterError, match=r"not section\.field"):
+        from_fields({"payload": 1.0})
