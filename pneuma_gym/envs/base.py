@@ -19,7 +19,7 @@ from pneuma_gym.envs.config import RENDER_MODES
 from pneuma_gym.envs.episodes import Episode
 from pneuma_gym.envs.render import PlatformRenderer
 from pneuma_gym.envs.rows import KernelRows, KernelState, info_row, run_closed_loop
-from pneuma_gym.envs.task import Task
+from pneuma_gym.envs.task import Task, action_array
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver
 
@@ -126,10 +126,18 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Run the closed loop for one decision with ``action``.
 
+        Parameters
+        ----------
+        action : array_like, shape ``action_space.shape``
+            Real numbers (bool, int or float; a list too); out-of-range values are
+            clipped to the box.
+
         Raises
         ------
-        ValueError
-            NaN/inf in ``action`` or a wrong shape (out-of-range values are clipped).
+        CommandError
+            (a ValueError) NaN/inf in ``action``, a wrong shape or not real numbers
+            (strings, complex numbers, None). The env's state is untouched: the episode
+            goes on with the next valid action as if the bad one had not been sent.
         RuntimeError
             Before the first reset, or (GainScheduling, ValveControl) after the episode
             ended; GainTuning's one-step episode replays with the new gains instead.
@@ -137,7 +145,8 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
         rows = self._rows
         if rows is None:
             raise RuntimeError("call reset() before step()")
-        self.task.prepare(rows, _ROW, np.asarray(action, dtype=np.float64)[None])
+        a = action_array(action, self.action_space.shape)
+        self.task.prepare(rows, _ROW, a[None])
         run_closed_loop(rows, self.task.solver)
         out = self.task.finish(rows, _ROW).row(0)
         if self.render_mode == "human":

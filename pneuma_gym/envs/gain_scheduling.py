@@ -9,8 +9,10 @@ Controller memory (integrators, filters) carries over, so a gain change is bumpl
 ``Box(-1, 1, (G,), float32)``, G as in GainTuning-v0. With ``action_mode="scale"``
 (default) the gains are ``base * max_scale ** action`` (action 0 = the base gains, by
 default the hand-tuned ones; ``max_scale`` default 4); with ``"absolute"`` the action is
-the normalised gain vector itself. Out-of-range actions are clipped; NaN/inf or a wrong
-shape raise ValueError.
+the normalised gain vector itself. Out-of-range actions are clipped; NaN/inf, a wrong
+shape or anything but real numbers raise :class:`~pneuma_gym.errors.CommandError` (a
+ValueError) and leave the env's state as it was (the episode goes on with the next valid
+action). A step after the episode ended raises RuntimeError: call ``reset()``.
 
 ## Observation Space
 ``Box(-10, 10, (27 + 3 P + G,), float32)`` (P = ``preview_intervals``, default 0):

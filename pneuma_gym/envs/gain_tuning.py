@@ -12,7 +12,9 @@ policies (the observation describes the plant and the scenario of this episode).
 to physical gains on a log scale by :meth:`~pneuma_gym.controllers.gains.GainLayout.
 from_normalized`; with ``action_mode="scale"`` the gains are ``base_gains * max_scale **
 action`` instead (:mod:`pneuma_gym.envs.gain_actions`). Out-of-range actions are
-clipped; NaN/inf or a wrong shape raise ValueError.
+clipped; NaN/inf, a wrong shape or anything but real numbers raise
+:class:`~pneuma_gym.errors.CommandError` (a ValueError) and leave the env's state as it
+was (the episode goes on with the next valid action).
 
 ## Observation Space
 ``Box(-10, 10, (20,), float32)``:

@@ -22,6 +22,7 @@ from pneuma_gym.controllers.config import Options
 from pneuma_gym.envs.config import EnvConfig
 from pneuma_gym.envs.episodes import Episode, EpisodeCase, EpisodeSource
 from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch
+from pneuma_gym.errors import CommandError
 
 #: the keys ``reset(options=...)`` accepts
 RESET_OPTION_KEYS = ("case", "suite_case")
@@ -143,8 +144,9 @@ class Task(ABC):
 
         Raises
         ------
-        ValueError
-            NaN/inf actions or a wrong shape.
+        CommandError
+            NaN/inf actions, a wrong shape or not real numbers (:func:`check_actions`);
+            nothing is written then.
         RuntimeError
             A row whose episode has ended.
         """
@@ -196,6 +198,59 @@ def reset_case(options: Mapping[str, Any] | None) -> EpisodeCase | None:
     return case
 
 
+#: numpy dtype kinds an action may have (bool, signed and unsigned int, float)
+REAL_KINDS = "biuf"
+
+
+def _shown(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def action_array(actions: Any, shape: tuple[int, ...], what: str = "action",
+                 batch: bool = False) -> np.ndarray:
+    """``actions`` as a float64 array of ``shape`` (``batch``: of shape (m, *shape) for any
+    m), or a clear error.
+
+    Parameters
+    ----------
+    actions : array_like
+        Real numbers (any bool, int or float dtype; lists and object arrays of numbers
+        too).
+    shape : tuple of int
+        The shape ``actions`` must have (``batch``: the shape of each of its rows).
+    what : str
+        What ``actions`` is, for the messages (``"action"``, ``"actions"``).
+    batch : bool
+        ``actions`` is a batch of m actions of ``shape``.
+
+    Returns
+    -------
+    ndarray, shape ``shape`` or (m, *shape), float64
+
+    Raises
+    ------
+    CommandError
+        Not an array of real numbers (strings, complex numbers, None, a ragged list) or
+        of the wrong shape; the message names the value (or its shape) and the shape
+        wanted.
+    """
+    try:
+        a = np.asarray(actions)
+        if a.dtype.kind == "O":
+            a = a.astype(np.float64)
+    except (TypeError, ValueError):
+        raise CommandError(f"{what} must be an array of real numbers of shape {shape}, "
+                           f"got {_shown(actions)}") from None
+    if a.dtype.kind not in REAL_KINDS:
+        raise CommandError(f"{what} must be real numbers (bool, int or float) of shape "
+                           f"{shape}, got dtype {a.dtype}: {_shown(actions)}")
+    got = a.shape[1:] if batch and a.ndim else a.shape
+    if got != shape or (batch and not a.ndim):
+        raise CommandError(f"{what} must have shape {shape}, got shape {got}")
+    return a.astype(np.float64, copy=False)
+
+
 def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Checked, clipped actions.
 
@@ -212,13 +267,13 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
 
     Raises
     ------
-    ValueError
-        NaN/inf (naming the first bad action) or a wrong shape.
+    CommandError
+        NaN/inf (naming the first bad action), a wrong shape or not real numbers
+        (:func:`action_array`). The check writes nothing, so a caller that checks first
+        leaves its state as it was.
     """
-    a = np.asarray(actions, dtype=np.float64)
-    if a.shape[1:] != shape:
-        raise ValueError(f"action must have shape {shape}, got {a.shape[1:]}")
+    a = action_array(actions, shape, batch=True)
     finite = np.isfinite(a).reshape(a.shape[0], -1).all(axis=1)
     if not finite.all():
-        raise ValueError(f"action must be finite, got {a[np.argmin(finite)]}")
+        raise CommandError(f"action must be finite, got {a[np.argmin(finite)]}")
     return np.clip(a, -1.0, 1.0)

@@ -10,8 +10,10 @@ controller). Commands are held over ``decision_interval_s`` (default 10 ms).
 
 ## Action Space
 ``Box(-1, 1, (3,), float32)``: valve commands u in [-1, 1] (0-10 V, u = (V - 5 V)/5 V;
-u > 0 extends) or residuals. Out-of-range actions are clipped; NaN/inf or a wrong shape
-raise ValueError.
+u > 0 extends) or residuals. Out-of-range actions are clipped; NaN/inf, a wrong shape or
+anything but real numbers raise :class:`~pneuma_gym.errors.CommandError` (a ValueError)
+and leave the env's state as it was (the episode goes on with the next valid action). A
+step after the episode ended raises RuntimeError: call ``reset()``.
 
 ## Observation Space
 ``Box(-10, 10, (30 + 3 P,), float32)``: indices 0-(26 + 3 P) as GainScheduling-v0 (P =

@@ -31,7 +31,7 @@ from pneuma_gym.envs.gain_scheduling import GainSchedulingEnv
 from pneuma_gym.envs.gain_tuning import GainTuningEnv
 from pneuma_gym.envs.render import PlatformRenderer
 from pneuma_gym.envs.rows import Rows, StepBatch, info_dicts, run_closed_loop
-from pneuma_gym.envs.task import Task
+from pneuma_gym.envs.task import Task, action_array
 from pneuma_gym.envs.valve_control import ValveControlEnv
 from pneuma_gym.plant.integrator import Solver
 
@@ -126,7 +126,23 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                  np.ndarray, dict[str, Any]]:
         """Step every sub-environment; those whose episode ended at the previous step are
-        reset instead (reward 0, flags False, the reset's info)."""
+        reset instead (reward 0, flags False, the reset's info).
+
+        Parameters
+        ----------
+        actions : array_like, shape (num_envs, *action shape)
+            Real numbers; out-of-range values are clipped to the box. The action of a
+            sub-environment that is being reset is ignored.
+
+        Raises
+        ------
+        CommandError
+            (a ValueError) A wrong shape, not real numbers, or NaN/inf in the action of
+            a sub-environment that steps. No sub-environment moves then: the next valid
+            step goes on as if the bad actions had not been sent.
+        RuntimeError
+            Before the first reset.
+        """
         actions = self._check(actions)
         n = self.num_envs
         done = self._done
@@ -169,6 +185,14 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         StepBatch
             ``obs`` (num_envs, O), ``reward``, ``terminated``, ``truncated`` (num_envs,),
             ``info`` key -> (num_envs,) array.
+
+        Raises
+        ------
+        CommandError
+            As :meth:`step`; no sub-environment moves then.
+        RuntimeError
+            Before the first reset, or a sub-environment whose episode ended (except
+            GainTuning-v0).
         """
         res = self._step_rows(self._check(actions), slice(None))
         self._done = res.terminated | res.truncated
@@ -226,13 +250,11 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return obs, info
 
     def _check(self, actions: Any) -> np.ndarray:
-        actions = np.asarray(actions)
-        if actions.shape != self.action_space.shape:
-            raise ValueError(f"actions must have shape {self.action_space.shape}, "
-                             f"got {actions.shape}")
+        """(num_envs, *action shape) float64 actions (finiteness is checked for the rows
+        that step: a row being autoreset ignores its action)."""
         if not self._rows.n_ticks.all():  # a row without an episode
             raise RuntimeError("call reset() before step()")
-        return actions
+        return action_array(actions, self.action_space.shape, "actions")
 
     def _step_rows(self, actions: np.ndarray, idx: Rows) -> StepBatch:
         """Step the sub-envs ``idx`` with ``actions`` (m, *action shape)."""
