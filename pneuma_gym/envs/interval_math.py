@@ -30,7 +30,11 @@ PREVIEW_SCALE_M = 0.03
 
 @njit(cache=True, error_model="numpy")
 def _clip10(v: float) -> float:
-    """``v`` clipped to [-10, 10]; NaN stays NaN (as np.clip)."""
+    """``v`` clipped to [-10, 10] (as np.clip); NaN reads 0, so that an observation stays
+    in its space even on the tick a diverging state became NaN (that step terminates the
+    episode with ``info["failed"]``)."""
+    if v != v:
+        return 0.0
     if v < -10.0:
         return -10.0
     if v > 10.0:
@@ -88,7 +92,7 @@ def observe_rows(sel, tick, n_ticks, y, demand, err_integral, global_params, fea
     demand change to the next tick (/30 mm), then for each of the next ``preview``
     decision intervals of ``ticks`` control ticks the leg demands at its end minus the
     current ones (/30 mm; the last tick of the episode beyond its end), then the action
-    features; all clipped to [-10, 10].
+    features; all clipped to [-10, 10], NaN (a state that diverged) read as 0.
     """
     for j in range(sel.shape[0]):
         _observe_row(sel[j], tick, n_ticks, y, demand, err_integral, global_params, features,
