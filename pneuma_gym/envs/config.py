@@ -28,6 +28,9 @@ ScenarioLike = str | Path | scenarios.Scenario
 RENDER_MODES = ("rgb_array", "human")
 #: the longest demand preview of the interval envs, decision intervals
 MAX_PREVIEW = 40
+#: the longest decision interval, s (a day: longer than any episode needs; an interval
+#: longer than the episode makes one decision for all of it)
+MAX_DECISION_INTERVAL_S = 86_400.0
 #: the arguments only the envs that decide every interval take
 INTERVAL_ONLY = ("decision_interval_s", "preview_intervals", "action_rate_penalty")
 
@@ -70,8 +73,9 @@ class EnvConfig:
     solver : Solver or None
         Integrator settings; None for the defaults.
     decision_interval_s : float or None
-        Time between decisions, s, a whole number (>= 1) of control periods; None for an
-        env that decides once per episode.
+        Time between decisions, s, a whole number (>= 1) of control periods, at most
+        :data:`MAX_DECISION_INTERVAL_S` (a day); None for an env that decides once per
+        episode.
     preview_intervals : int
         Interval envs: the observation previews the demand over the next this many
         decision intervals (3 channels each, :func:`~pneuma_gym.envs.features.preview_names`);
@@ -94,10 +98,11 @@ class EnvConfig:
     Raises
     ------
     TypeError
-        An argument of the wrong type.
+        An argument of the wrong type (a bool or a string where a number belongs too).
     ValueError
-        An empty scenario list, an unknown render mode or a decision interval that is not
-        a whole number of control periods.
+        An empty scenario list, an unknown render mode, a number outside its range (the
+        message names the value and the range) or a decision interval that is not a
+        whole number of control periods.
     """
 
     scenario: ScenarioLike | tuple[ScenarioLike, ...] = "paper-heave"
@@ -140,16 +145,10 @@ class EnvConfig:
             raise ValueError(f"preview_intervals = {self.preview_intervals!r} must be a whole "
                              f"number in [0, {MAX_PREVIEW}]")
         object.__setattr__(self, "preview_intervals", int(self.preview_intervals))
-        for name, lo_ok in (("action_rate_penalty", True), ("reward_scale", False)):
-            value = getattr(self, name)
-            try:
-                v = float(value)
-            except (TypeError, ValueError):
-                raise TypeError(f"{name} must be a number, got {value!r}") from None
-            if not (math.isfinite(v) and (v >= 0.0 if lo_ok else v > 0.0)):
-                raise ValueError(f"{name} = {value!r} must be a finite number "
-                                 f"{'>= 0' if lo_ok else '> 0'}")
-            object.__setattr__(self, name, v)
+        object.__setattr__(self, "action_rate_penalty",
+                           check_number("action_rate_penalty", self.action_rate_penalty, 0.0))
+        object.__setattr__(self, "reward_scale",
+                           check_number("reward_scale", self.reward_scale, 0.0, lo_open=True))
         if self.suite is not None:
             self._check_suite()
 
@@ -177,22 +176,24 @@ class EnvConfig:
 
         Raises
         ------
+        TypeError
+            A decision interval that is not a number (a bool or a string).
         ValueError
             No decision interval, or one that is not a whole number (>= 1) of control
-            periods.
+            periods or is longer than :data:`MAX_DECISION_INTERVAL_S`.
         """
         dt = self.decision_interval_s
         if dt is None:
             raise ValueError("this environment has no decision_interval_s")
-        try:
-            ticks = float(dt) / self.solver.control_period
-        except (TypeError, ValueError):
-            raise TypeError(f"decision_interval_s must be a number, got {dt!r}") from None
+        if not is_number(dt):
+            raise TypeError(f"decision_interval_s must be a number, got {dt!r}")
+        period = self.solver.control_period
+        ticks = float(dt) / period
         if not (math.isfinite(ticks) and ticks >= 1 - 1e-9
-                and abs(ticks - round(ticks)) < 1e-6):
+                and abs(ticks - round(ticks)) < 1e-6 and dt <= MAX_DECISION_INTERVAL_S):
             raise ValueError(
                 f"decision_interval_s = {dt} must be a whole number (>= 1) "
-                f"of control periods of {self.solver.control_period} s"
+                f"of control periods of {period} s, at most {MAX_DECISION_INTERVAL_S:g} s"
             )
         return round(ticks)
 
@@ -227,6 +228,60 @@ class EnvConfig:
         if decision_interval_s is not None:
             kwargs = {"decision_interval_s": decision_interval_s, **kwargs}
         return cls(**kwargs)
+
+
+def is_number(value: Any) -> bool:
+    """An int or float, numpy scalars included; not a bool."""
+    return not isinstance(value, bool | np.bool_) and isinstance(
+        value, int | float | np.integer | np.floating)
+
+
+def check_number(name: str, value: Any, lo: float = -math.inf, hi: float = math.inf, *,
+                 lo_open: bool = False, hi_open: bool = False) -> float:
+    """``value`` as a float, if it is a finite number in the interval from ``lo`` to ``hi``.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, for the messages.
+    value : Any
+        An int or float (numpy scalars too); a bool, a string, None or an array is not
+        a number here.
+    lo, hi : float
+        The bounds (infinite: none on that side).
+    lo_open, hi_open : bool
+        The bound itself is outside the interval.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    TypeError
+        Not a number: names the value.
+    ValueError
+        NaN, infinite or outside the interval: names the value and the interval.
+    """
+    if not is_number(value):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    inside = (math.isfinite(v) and (v > lo if lo_open else v >= lo)
+              and (v < hi if hi_open else v <= hi))
+    if not inside:
+        where = _interval(lo, hi, lo_open, hi_open)
+        raise ValueError(f"{name} = {v!r} must be a finite number{' ' if where else ''}"
+                         f"{where}")
+    return v
+
+
+def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    """``"> 1"``, ``">= 0"``, ``"in (0, 2]"``: the interval in words."""
+    if math.isinf(hi):
+        return f"{'>' if lo_open else '>='} {lo:g}" if math.isfinite(lo) else ""
+    if math.isinf(lo):
+        return f"{'<' if hi_open else '<='} {hi:g}"
+    return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
 def _check_type(name: str, value: Any, types: tuple[type, ...]) -> None:

@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from pneuma_gym.controllers.gains import GainLayout
-from pneuma_gym.errors import unknown_choice
+from pneuma_gym.envs.config import check_number
+from pneuma_gym.errors import ParameterError, unknown_choice
 
 ACTION_MODES = ("scale", "absolute")
 
@@ -38,19 +39,20 @@ class GainActions:
     Raises
     ------
     ValueError
-        An unknown mode, ``max_scale`` <= 1 or not finite, base gains out of range.
+        An unknown mode, ``max_scale`` <= 1 or not finite, base gains outside the
+        layout's bounds (ParameterError: action 0 could not play them).
+    TypeError
+        ``max_scale`` not a number.
     """
 
     def __init__(self, layout: GainLayout, mode: str, base_gains: np.ndarray,
                  max_scale: float) -> None:
         if mode not in ACTION_MODES:
             raise ValueError(unknown_choice("action_mode", mode, ACTION_MODES))
-        if not (np.isfinite(max_scale) and max_scale > 1.0):
-            raise ValueError(f"max_scale = {max_scale} must be a finite number > 1")
         self.layout = layout
         self.mode = mode
-        self.max_scale = float(max_scale)
-        self.base_gains = layout.check(np.asarray(base_gains, dtype=float))
+        self.max_scale = check_number("max_scale", max_scale, 1.0, lo_open=True)
+        self.base_gains = check_in_bounds(layout, base_gains)
 
     def gains_for(self, action: np.ndarray) -> np.ndarray:
         """Physical gains (..., G) for (clipped) actions (..., G)."""
@@ -65,3 +67,22 @@ class GainActions:
         if self.mode == "scale":
             return np.zeros(self.layout.size)
         return self.layout.to_normalized(self.base_gains)
+
+
+def check_in_bounds(layout: GainLayout, gains: np.ndarray) -> np.ndarray:
+    """Physical gains (G,) checked against the layout's bounds.
+
+    Raises
+    ------
+    ParameterError
+        A gain below its lower or above its upper bound (naming the gain, its value and
+        the bounds), or gains that are not G finite numbers >= 0.
+    """
+    g = layout.check(np.asarray(gains, dtype=float))
+    outside = (g < layout.lower) | (g > layout.upper)
+    if outside.any():
+        i = int(np.argmax(outside))
+        raise ParameterError(
+            f"base gain {layout.names[i]} = {g[i]:g} is outside its bounds "
+            f"[{layout.lower[i]:g}, {layout.upper[i]:g}] (controllers.gains)")
+    return g

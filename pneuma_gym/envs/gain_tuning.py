@@ -53,7 +53,10 @@ PlantParams), ``randomization`` (DomainRandomization or None), ``weights`` (Cost
 (``"rgb_array"`` | ``"human"``: the platform at the end of the rollout). The shared ones
 (all but ``controller`` and ``gain_layout``) are checked by
 :class:`~pneuma_gym.envs.config.EnvConfig`; an unknown name raises TypeError with a
-suggestion.
+suggestion. A value of the wrong type raises TypeError, one outside its range or choices
+ValueError (ParameterError, ScenarioError), naming the value and the range: e.g.
+``max_scale`` > 1, ``base_gains`` G numbers within the layout's bounds
+(:mod:`pneuma_gym.controllers.gains`), a scenario at least one control period long.
 
 ## Reset options
 ``reset(options={"case": EpisodeCase(scenario, plant_seed, sensor_seed)})`` plays that

@@ -24,9 +24,9 @@ class IntervalRows(KernelRows):
     ``features`` (b, F), the cost sums before the running interval ``sums_before``
     (b, N_ACC), the sum of the episode's rewards so far ``returned`` (b,), the last
     (clipped) action ``last_action`` (b, A) and the running interval's action-rate cost
-    ``action_cost`` (b,), and the kernel's inputs for one interval: ``window`` (b, ticks, 3)
+    ``action_cost`` (b,), and the kernel's inputs for one interval: ``window`` (b, W, 3)
     leg demands, m, gathered from ``demand`` for the batched call, and ``feedforward``
-    (b, ticks, 3) feed-forward commands."""
+    (b, W, 3) feed-forward commands, W = min(ticks, longest episode loaded)."""
 
     def __init__(self, b: int, ticks: int, n_features: int, n_actions: int) -> None:
         super().__init__(b)
@@ -37,9 +37,19 @@ class IntervalRows(KernelRows):
         self.returned = np.zeros(b)
         self.last_action = np.zeros((b, n_actions))
         self.action_cost = np.zeros(b)
-        self.window = np.zeros((b, ticks, 3))
-        self.feedforward = np.zeros((b, ticks, 3))
-        self._offsets = np.arange(ticks)
+        # the kernel's inputs are as wide as an interval can be: the decision interval,
+        # or the longest episode loaded if shorter (a long interval costs no memory)
+        self.window = np.zeros((b, 0, 3))
+        self.feedforward = np.zeros((b, 0, 3))
+        self._offsets = np.arange(0)
+
+    def _grow(self, n: int) -> None:
+        super()._grow(n)
+        width = min(self.ticks, n)
+        if width > self.window.shape[1]:
+            self.window = np.zeros((self.b, width, 3))
+            self.feedforward = np.zeros((self.b, width, 3))
+            self._offsets = np.arange(width)
 
     def interval_end(self, idx: Rows) -> np.ndarray:
         """(m,) tick at which the running interval of rows ``idx`` ends."""

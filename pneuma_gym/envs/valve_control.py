@@ -63,7 +63,7 @@ from gymnasium import spaces
 
 from pneuma_gym.controllers import kernel as controller_kernel
 from pneuma_gym.controllers.gains import layout_for
-from pneuma_gym.envs.config import EnvConfig, SharedArgs
+from pneuma_gym.envs.config import EnvConfig, SharedArgs, check_number
 from pneuma_gym.envs.controller_configs import ConfigPacker, GainsLike, resolve_base_gains
 from pneuma_gym.envs.interval import IntervalEnv, IntervalRows, IntervalTask
 from pneuma_gym.envs.rows import Rows
@@ -92,8 +92,11 @@ class ValveControl(IntervalTask):
     Raises
     ------
     ValueError
-        An unknown mode or controller, a residual scale out of range, base gains out of
-        range.
+        An unknown mode or base controller, a residual scale out of range, base gains
+        that are not the base controller's (checked in direct mode too, where they are
+        unused).
+    TypeError
+        A residual scale that is not a number.
     """
 
     title = "ValveControlEnv"
@@ -102,17 +105,17 @@ class ValveControl(IntervalTask):
                  base_gains: GainsLike | None, residual_scale: float) -> None:
         if mode not in MODES:
             raise ValueError(unknown_choice("mode", mode, MODES))
-        if not (np.isfinite(residual_scale) and 0.0 < residual_scale <= 2.0):
-            raise ValueError(f"residual_scale = {residual_scale} must be in (0, 2]")
         self.mode = mode
-        self.residual_scale = float(residual_scale)
+        self.residual_scale = check_number("residual_scale", residual_scale, 0.0, 2.0,
+                                           lo_open=True)
+        # checked in direct mode too, where they are unused: a wrong one is a mistake
+        layout = layout_for(base_controller, "shared")
+        gains = resolve_base_gains(base_gains, layout)
         self._ff_scale = self.residual_scale if mode == "residual" else 1.0
         super().__init__(config, tuple(f"action_valve{v}" for v in range(1, 4)),
                          config.options if mode == "residual" else None)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
         if mode == "residual":
-            layout = layout_for(base_controller, "shared")
-            gains = resolve_base_gains(base_gains, layout)
             packer = ConfigPacker(layout, config.options, self.solver.control_period)
             self._cfg = packer.pack(np.asarray(gains, dtype=float)[None])[0]
         else:

@@ -27,6 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from pneuma_gym.envs.base import PneumaEnv
+from pneuma_gym.envs.config import is_number
 from pneuma_gym.envs.gain_scheduling import GainSchedulingEnv
 from pneuma_gym.envs.gain_tuning import GainTuningEnv
 from pneuma_gym.envs.render import PlatformRenderer
@@ -44,7 +45,7 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     Parameters
     ----------
     num_envs : int
-        >= 1.
+        >= 1 (a numpy integer too).
     render_mode : {"rgb_array"} or None
         ``render()`` draws sub-environment 0.
     **kwargs
@@ -58,6 +59,14 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         The generator of each sub-environment (None until its first reset).
     observation_names : tuple of str
         One readable name per channel of a sub-environment's observation.
+
+    Raises
+    ------
+    TypeError
+        ``num_envs`` not a whole number (a bool, a float), or an argument of the env of
+        the wrong type.
+    ValueError
+        ``num_envs`` < 1, or an argument of the env out of its range.
     """
 
     env_class: ClassVar[type[PneumaEnv]] = GainTuningEnv
@@ -66,8 +75,11 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None,
                  **kwargs: Any) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+        if not is_number(num_envs) or not isinstance(num_envs, int | np.integer):
+            raise TypeError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        if num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} must be a whole number >= 1")
+        num_envs = int(num_envs)
         # the env constructor checks the arguments and builds the task (an env holds
         # nothing else until its first reset)
         self.task: Task = self.env_class(render_mode=render_mode, **kwargs).task
