@@ -114,13 +114,22 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
         Raises
         ------
         ValueError
-            An unknown option key (naming the valid ones).
+            An unknown option key (naming the valid ones), or an option the env cannot
+            play. The env is then as it was before the call (episode, generator).
+        TypeError
+            Options that are not a dict, a case that is not an EpisodeCase.
         """
+        before = self._np_random, self._np_random_seed
         super().reset(seed=seed)
         if self._rows is None:
             self._rows = self.task.make_rows(1)
             self._state = self._rows.state(0)
-        obs, info = self.task.reset_rows(self._rows, _ROW_INDEX, [self.np_random], [options])
+        try:
+            obs, info = self.task.reset_rows(self._rows, _ROW_INDEX, [self.np_random],
+                                             [options])
+        except Exception:
+            self._np_random, self._np_random_seed = before
+            raise
         return obs[0], info_row(info, 0)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

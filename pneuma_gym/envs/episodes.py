@@ -109,9 +109,11 @@ class EpisodeSource:
     Raises
     ------
     ScenarioError
-        An unknown scenario (with a suggestion).
+        An unknown scenario (with a suggestion), or one that cannot be sampled (shorter
+        than a control period, beyond the stroke); checked here for every scenario but
+        ``random-smooth``, whose seed is drawn per episode.
     ParameterError
-        An unknown plant preset.
+        An unknown plant preset, or a demand the controller options cannot run.
     """
 
     def __init__(self, scenario: Sequence[ScenarioLike], plant: str | Path | PlantParams,
@@ -127,6 +129,10 @@ class EpisodeSource:
         if suite is not None:
             self.suite_cases = tuple(get_suite(suite).realize_all())
         self._suite_episodes: dict[int, Episode] = {}
+        if suite is None:  # sample the fixed scenarios now: one that cannot run raises here
+            for i, scen in enumerate(self.scenarios):
+                if scen.name != "random-smooth":
+                    self._cache[i] = sample_demand(scen, self.base, self.solver, options)
 
     def draw(self, rng: np.random.Generator) -> Episode:
         """A new episode from ``rng``.

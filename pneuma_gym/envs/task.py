@@ -115,10 +115,25 @@ class Task(ABC):
         obs : ndarray, shape (m, O), float32
         info : dict of str to ndarray, shape (m,)
             ``"scenario"``: the scenario names (object).
+
+        Raises
+        ------
+        ValueError, TypeError
+            A bad option of any row (:meth:`episode`); no row is loaded then and every
+            generator is back at its state before the call.
         """
         opts = options if options is not None else [None] * len(idx)
-        for i, rng, opt in zip(idx.tolist(), rngs, opts, strict=True):
-            rows.load(i, self.episode(rng, opt))
+        # every episode first, then the rows: a bad option leaves every row, and every
+        # generator, as it was
+        saved = [rng.bit_generator.state for rng in rngs]
+        try:
+            episodes = [self.episode(rng, opt) for rng, opt in zip(rngs, opts, strict=True)]
+        except Exception:
+            for rng, state in zip(rngs, saved, strict=True):
+                rng.bit_generator.state = state
+            raise
+        for i, episode in zip(idx.tolist(), episodes, strict=True):
+            rows.load(i, episode)
         self.start(rows, idx)
         return self.observe(rows, idx), {"scenario": rows.scenario_names(idx)}
 

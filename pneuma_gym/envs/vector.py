@@ -251,13 +251,11 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                     options: list[ResetOptions]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         if len(seeds) != idx.size:
             raise ValueError(f"got {len(seeds)} seeds for {idx.size} envs")
-        for i, s in zip(idx.tolist(), seeds, strict=True):
-            if s is not None:
-                self.np_randoms[i] = seeding.np_random(s)[0]
-            elif self.np_randoms[i] is None:
-                self.np_randoms[i] = seeding.np_random()[0]
-        obs, info = self.task.reset_rows(self._rows, idx,
-                                         [self.np_randoms[i] for i in idx.tolist()], options)
+        rngs = [seeding.np_random(s)[0] if s is not None or self.np_randoms[i] is None
+                else self.np_randoms[i] for i, s in zip(idx.tolist(), seeds, strict=True)]
+        obs, info = self.task.reset_rows(self._rows, idx, rngs, options)
+        for i, rng in zip(idx.tolist(), rngs, strict=True):  # kept once the reset worked
+            self.np_randoms[i] = rng
         self._done[idx] = False
         return obs, info
 
