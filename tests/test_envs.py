@@ -247,7 +247,9 @@ def test_native_vector_env_is_exactly_independent_single_envs(env_id: str, steps
             assert (rew[i], term[i], trunc[i]) == (r, te, tr)
             for k in (k for k in infos if not k.startswith("_")):
                 assert infos[f"_{k}"][i] == (k in info)
-                if k in info:
+                if k in info and isinstance(info[k], dict):  # Gymnasium's nested form
+                    assert {g: infos[k][g][i] for g in info[k]} == info[k], k
+                elif k in info:
                     assert infos[k][i] == info[k], k
             if te or tr:
                 lengths.add(env.unwrapped.kernel_state.tick)

@@ -119,7 +119,8 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         -------
         obs : ndarray, shape (num_envs, O), float32
         info : dict
-            Gymnasium's vector info: key -> (num_envs,) array, plus ``_key`` masks.
+            Gymnasium's vector info: key -> (num_envs,) array, plus ``_key`` masks (a
+            dict-valued key, GainTuning's ``"gains"``, as a dict of them).
 
         Raises
         ------
@@ -279,13 +280,21 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
         ``parts``: (rows (m,), key -> values (m,) of those rows). A key's array is bool if
         all its values are, float64 if all are numbers, else object; rows without the
-        key hold False, 0.0 or None.
+        key hold False, 0.0 or None. A key whose values are dicts (GainTuning's
+        ``"gains"``) is a dict of such arrays and masks, one per dict key, as Gymnasium's
+        own vector envs give it.
         """
         keys = sorted({k for _, cols in parts for k in cols})
         whole = len(parts) == 1 and len(parts[0][0]) == n
         out: dict[str, Any] = {}
         for k in keys:
             chunks = [(rows, cols[k]) for rows, cols in parts if k in cols]
+            if all(isinstance(x, dict) for _, v in chunks for x in v):
+                out[k] = NativeVectorEnv._merge(n, _dict_parts(chunks))
+                out[f"_{k}"] = np.zeros(n, dtype=bool)
+                for rows, _ in chunks:
+                    out[f"_{k}"][rows] = True
+                continue
             dtype = _merged_dtype([v for _, v in chunks])
             if whole:
                 arr, mask = chunks[0][1].astype(dtype, copy=False), np.ones(n, dtype=bool)
@@ -313,6 +322,19 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _dict_parts(chunks: list[tuple[np.ndarray, np.ndarray]]
+                ) -> list[tuple[np.ndarray, dict[str, np.ndarray]]]:
+    """The parts of :meth:`NativeVectorEnv._merge` of dict values: (rows, key -> values)
+    per chunk (rows (m,), dicts (m,)) and dict key."""
+    out = []
+    for rows, dicts in chunks:
+        for key in sorted({key for d in dicts for key in d}):
+            have = np.array([key in d for d in dicts])
+            out.append((np.asarray(rows)[have],
+                        {key: np.asarray([d[key] for d in dicts if key in d])}))
+    return out
 
 
 def _merged_dtype(columns: list[np.ndarray]) -> type:
