@@ -70,7 +70,7 @@ class GainActions:
 
 
 def check_in_bounds(layout: GainLayout, gains: np.ndarray) -> np.ndarray:
-    """Physical gains (G,) checked against the layout's bounds.
+    """Physical gains (G,) checked against the layout's bounds (to a relative 1e-9).
 
     Raises
     ------
@@ -79,7 +79,9 @@ def check_in_bounds(layout: GainLayout, gains: np.ndarray) -> np.ndarray:
         the bounds), or gains that are not G finite numbers >= 0.
     """
     g = layout.check(np.asarray(gains, dtype=float))
-    outside = (g < layout.lower) | (g > layout.upper)
+    # a relative 1e-9 of slack: GainLayout.from_normalized(1.0) is exp(log(hi)), one ulp
+    # above hi, and tuned gains at a bound come back from a best_gains.json that way
+    outside = (g < layout.lower * (1 - 1e-9)) | (g > layout.upper * (1 + 1e-9))
     if outside.any():
         i = int(np.argmax(outside))
         raise ParameterError(
