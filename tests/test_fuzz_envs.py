@@ -341,11 +341,17 @@ def run(case: EnvCase, env: gym.Env, actions: list[Any], *, seed: int | None = N
             t_prev = info["t"]
         if terminated or truncated:
             trace.ended = True
-            event(f"{case.env_id}: episode {'failed' if info['failed'] else 'ended'}")
+            outcome(case.env_id, info, terminated, truncated)
             break
     else:
         event(f"{case.env_id}: cut at {MAX_STEPS} steps")
     return trace
+
+
+def outcome(env_id: str, info: dict[str, Any], terminated: bool, truncated: bool) -> None:
+    """Count an episode's end in the hypothesis statistics."""
+    if terminated or truncated:
+        event(f"{env_id}: episode {'failed' if info['failed'] else 'ended'}")
 
 
 def assert_same(a: Trace, b: Trace) -> None:
@@ -418,6 +424,7 @@ def test_a_single_env_is_the_row_of_the_native_vector_env(case: EnvCase,
         batch = np.stack([np.asarray(other, dtype=np.float64), np.asarray(a, np.float64)])
         obs, rew, term, trunc, infos = venv.step(batch)
         o, r, te, tr, inf = single.step(a)
+        outcome(case.env_id, inf, te, tr)
         assert rew.dtype == np.float64 and term.dtype == bool and trunc.dtype == bool
         assert obs[1].tobytes() == o.tobytes()
         assert np.float64(rew[1]).tobytes() == np.float64(r).tobytes()
@@ -466,6 +473,7 @@ def _drive_as_the_adapter(case: EnvCase, actions: list[Any]) -> None:
         for i, env in enumerate(singles):
             o, r, te, tr, info = env.step(batch[i])
             check_step(case.env_id, env, (o, r, te, tr, info))
+            outcome(case.env_id, info, te, tr)
             assert res.obs[i].tobytes() == o.tobytes()
             assert (float(res.reward[i]), bool(res.terminated[i]), bool(res.truncated[i])) \
                 == (r, te, tr)
