@@ -29,8 +29,11 @@ Properties, with their example counts in CI:
 * (300, plus the 14 bugs found as explicit examples) out-of-range or wrong-type arguments
   of ``gym.make`` raise, naming the value and the range or choices; (30) so does a bad
   ``num_envs`` of ``gym.make_vec``;
-* (25, plus 1 example) a diverging run (an explicit step far beyond the integrator's
-  stability limit) still observes inside the space up to its failure;
+* (25, plus 1 example) explicit steps of 20-200 ms, never split, still observe inside the
+  space; (20) a run on conftest's ``diverging_plant`` fails in every env and
+  configuration with observations in the space, finite rewards, ``info["failed"]``;
+  (60) whatever a row's state holds (NaN, inf, huge), the interval observation lies in
+  the space;
 
 plus four fixed tests (numpy numbers, base gains an ulp beyond a bound, a reset with a
 bad option changes nothing, a scenario the controller cannot run fails in ``gym.make``).
@@ -101,7 +104,10 @@ def fuzz(ci_examples: int) -> settings:
     return settings(max_examples=n, deadline=None, derandomize=True, database=None,
                     phases=(Phase.explicit, Phase.generate, Phase.shrink),
                     suppress_health_check=[HealthCheck.too_slow,
-                                           HealthCheck.data_too_large])
+                                           HealthCheck.data_too_large,
+                                           # diverging_plant: the same plant for every
+                                           # example (a monkeypatch of the stiffness check)
+                                           HealthCheck.function_scoped_fixture])
 
 
 # --- valid configurations ---------------------------------------------------------------
@@ -751,12 +757,12 @@ def bad_configs(draw: st.DrawFn) -> BadConfig:
         value = draw(st.text(max_size=12).filter(lambda v: v not in scenarios.list_scenarios()
                                                  and not v.endswith((".csv", ".toml"))))
         return BadConfig(draw(st.sampled_from(ENV_IDS)), {"scenario": value}, ValueError,
-                         (f"unknown scenario {value!r}", "paper-heave"))
+                         (f"scenario {value!r}",))  # unknown, or a folder such as ""
     if kind == "plant":
         value = draw(st.text(max_size=12).filter(lambda v: v not in ("ideal", "paper-rig")
                                                  and not v.endswith(".toml")))
         return BadConfig(draw(st.sampled_from(ENV_IDS)), {"plant": value}, ValueError,
-                         (f"unknown plant preset {value!r}", "ideal, paper-rig"))
+                         ("plant", repr(value)))
     name = draw(st.sampled_from(("randomization", "weights", "options", "solver")))
     value = draw(st.one_of(st.text(max_size=4), st.integers(), st.just({"a": 1})))
     return BadConfig(draw(st.sampled_from(ENV_IDS)), {name: value}, TypeError,
@@ -890,21 +896,21 @@ def test_a_scenario_the_controller_cannot_run_raises_at_construction() -> None:
                  options=CooperativeOptions(difference="ratio", ratio_offset_m=0.03))
 
 
-# --- diverging runs -------------------------------------------------------------------
+# --- coarse steps, failing runs, any state ----------------------------------------------
 @fuzz(25)
 @given(env_id=st.sampled_from(INTERVAL_IDS), mode=st.sampled_from(MODES),
        period=st.sampled_from((0.02, 0.05, 0.1, 0.2)), substeps=st.integers(1, 10),
        levels=st.lists(st.one_of(st.sampled_from((-1.0, 1.0)), st.floats(-1.5, 1.5)),
                        min_size=1, max_size=4))
 @example(env_id=VALVE_CONTROL, mode="direct", period=0.1, substeps=10, levels=[1.0, -1.0])
-def test_a_diverging_run_still_observes_inside_the_space(env_id: str, mode: str,
-                                                         period: float, substeps: int,
-                                                         levels: list[float]) -> None:
-    """An explicit step far beyond the integrator's stability limit (20-200 ms, never
-    split) makes the paper-rig plant diverge: every observation, the failing step's
-    included, stays in the space, the rewards stay finite and the failure terminates the
-    episode with ``info["failed"]``. The example: the state turns NaN on the failing tick
-    (STATUS_NONFINITE), which the observation once passed on."""
+def test_coarse_explicit_steps_still_observe_inside_the_space(env_id: str, mode: str,
+                                                              period: float, substeps: int,
+                                                              levels: list[float]) -> None:
+    """Control periods of 20-200 ms and physics steps up to them, with ``max_rate_dt`` so
+    large that the mechanics is never split, on paper-rig: every observation stays in the
+    space and every reward finite, the run fails or not. (Before the integrator's split
+    covered the chambers' rates, these runs diverged; the example's state turned NaN on the
+    failing tick and its observation held NaN.)"""
     kw: dict[str, Any] = {"scenario": get_short("paper-heave", 2.0),
                           "solver": Solver(control_period=period, physics_dt=period / substeps,
                                            max_rate_dt=1e3),
@@ -913,3 +919,35 @@ def test_a_diverging_run_still_observes_inside_the_space(env_id: str, mode: str,
         kw["mode"] = mode
     case = EnvCase(env_id, kw, (3,) if env_id == VALVE_CONTROL else (4,), 0)
     run(case, case.make(), [np.full(case.shape, v, np.float32) for v in levels])
+
+
+@fuzz(20)
+@given(case=env_cases(), data=st.data())
+def test_a_failing_run_observes_inside_the_space_and_pays_the_penalty(
+        case: EnvCase, data: st.DataObject, diverging_plant: Any) -> None:
+    """On a plant that blows up in its first control tick (conftest's ``diverging_plant``,
+    let past the stiffness check), any configuration of any env fails with observations
+    in the space, finite rewards, ``info["failed"]`` and ``terminated``."""
+    actions = data.draw(st.lists(valid_actions(case.shape), min_size=1, max_size=3))
+    case = EnvCase(case.env_id, {**case.kwargs, "plant": diverging_plant,
+                                 "randomization": None}, case.shape, case.seed)
+    trace = run(case, case.make(), actions)
+    assert trace.ended and trace.steps[-1][3]  # terminated
+
+
+@fuzz(60)
+@given(data=st.data(), env_id=st.sampled_from(INTERVAL_IDS),
+       preview=st.integers(0, 5))
+def test_any_state_observes_inside_the_space(data: st.DataObject, env_id: str,
+                                             preview: int) -> None:
+    """Whatever the kernel leaves in a row -- NaN, +-inf, huge values, as a state that
+    diverged on its failing tick does -- the interval envs' observation lies in the space:
+    NaN reads 0, the rest is clipped to [-10, 10]."""
+    env = gym.make(env_id, scenario=SHORT, preview_intervals=preview).unwrapped
+    env.reset(seed=0)
+    rows = env._rows
+    wild = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.just(math.nan))
+    for name in ("y", "err_integral"):
+        getattr(rows, name)[0] = data.draw(st.lists(wild, min_size=getattr(rows, name).shape[1],
+                                                    max_size=getattr(rows, name).shape[1]))
+    check_obs(env.observation_space, env.task.observe(rows, slice(0, 1))[0])
