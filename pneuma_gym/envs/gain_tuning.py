@@ -12,7 +12,9 @@ policies (the observation describes the plant and the scenario of this episode).
 to physical gains on a log scale by :meth:`~pneuma_gym.controllers.gains.GainLayout.
 from_normalized`; with ``action_mode="scale"`` the gains are ``base_gains * max_scale **
 action`` instead (:mod:`pneuma_gym.envs.gain_actions`). Out-of-range actions are
-clipped; NaN/inf or a wrong shape raise ValueError.
+clipped; NaN/inf, a wrong shape or anything but real numbers raise
+:class:`~pneuma_gym.errors.CommandError` (a ValueError) and leave the env's state as it
+was (the episode goes on with the next valid action).
 
 ## Observation Space
 ``Box(-10, 10, (20,), float32)``:
@@ -51,7 +53,10 @@ PlantParams), ``randomization`` (DomainRandomization or None), ``weights`` (Cost
 (``"rgb_array"`` | ``"human"``: the platform at the end of the rollout). The shared ones
 (all but ``controller`` and ``gain_layout``) are checked by
 :class:`~pneuma_gym.envs.config.EnvConfig`; an unknown name raises TypeError with a
-suggestion.
+suggestion. A value of the wrong type raises TypeError, one outside its range or choices
+ValueError (ParameterError, ScenarioError), naming the value and the range: e.g.
+``max_scale`` > 1, ``base_gains`` G numbers within the layout's bounds
+(:mod:`pneuma_gym.controllers.gains`), a scenario at least one control period long.
 
 ## Reset options
 ``reset(options={"case": EpisodeCase(scenario, plant_seed, sensor_seed)})`` plays that

@@ -27,11 +27,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from pneuma_gym.envs.base import PneumaEnv
+from pneuma_gym.envs.config import is_number
 from pneuma_gym.envs.gain_scheduling import GainSchedulingEnv
 from pneuma_gym.envs.gain_tuning import GainTuningEnv
 from pneuma_gym.envs.render import PlatformRenderer
 from pneuma_gym.envs.rows import Rows, StepBatch, info_dicts, run_closed_loop
-from pneuma_gym.envs.task import Task
+from pneuma_gym.envs.task import Task, action_array
 from pneuma_gym.envs.valve_control import ValveControlEnv
 from pneuma_gym.plant.integrator import Solver
 
@@ -44,7 +45,7 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     Parameters
     ----------
     num_envs : int
-        >= 1.
+        >= 1 (a numpy integer too).
     render_mode : {"rgb_array"} or None
         ``render()`` draws sub-environment 0.
     **kwargs
@@ -58,6 +59,14 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         The generator of each sub-environment (None until its first reset).
     observation_names : tuple of str
         One readable name per channel of a sub-environment's observation.
+
+    Raises
+    ------
+    TypeError
+        ``num_envs`` not a whole number (a bool, a float), or an argument of the env of
+        the wrong type.
+    ValueError
+        ``num_envs`` < 1, or an argument of the env out of its range.
     """
 
     env_class: ClassVar[type[PneumaEnv]] = GainTuningEnv
@@ -66,8 +75,11 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None,
                  **kwargs: Any) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+        if not is_number(num_envs) or not isinstance(num_envs, int | np.integer):
+            raise TypeError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        if num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} must be a whole number >= 1")
+        num_envs = int(num_envs)
         # the env constructor checks the arguments and builds the task (an env holds
         # nothing else until its first reset)
         self.task: Task = self.env_class(render_mode=render_mode, **kwargs).task
@@ -107,7 +119,8 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         -------
         obs : ndarray, shape (num_envs, O), float32
         info : dict
-            Gymnasium's vector info: key -> (num_envs,) array, plus ``_key`` masks.
+            Gymnasium's vector info: key -> (num_envs,) array, plus ``_key`` masks (a
+            dict-valued key, GainTuning's ``"gains"``, as a dict of them).
 
         Raises
         ------
@@ -126,7 +139,23 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                  np.ndarray, dict[str, Any]]:
         """Step every sub-environment; those whose episode ended at the previous step are
-        reset instead (reward 0, flags False, the reset's info)."""
+        reset instead (reward 0, flags False, the reset's info).
+
+        Parameters
+        ----------
+        actions : array_like, shape (num_envs, *action shape)
+            Real numbers; out-of-range values are clipped to the box. The action of a
+            sub-environment that is being reset is ignored.
+
+        Raises
+        ------
+        CommandError
+            (a ValueError) A wrong shape, not real numbers, or NaN/inf in the action of
+            a sub-environment that steps. No sub-environment moves then: the next valid
+            step goes on as if the bad actions had not been sent.
+        RuntimeError
+            Before the first reset.
+        """
         actions = self._check(actions)
         n = self.num_envs
         done = self._done
@@ -169,6 +198,14 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         StepBatch
             ``obs`` (num_envs, O), ``reward``, ``terminated``, ``truncated`` (num_envs,),
             ``info`` key -> (num_envs,) array.
+
+        Raises
+        ------
+        CommandError
+            As :meth:`step`; no sub-environment moves then.
+        RuntimeError
+            Before the first reset, or a sub-environment whose episode ended (except
+            GainTuning-v0).
         """
         res = self._step_rows(self._check(actions), slice(None))
         self._done = res.terminated | res.truncated
@@ -215,24 +252,20 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                     options: list[ResetOptions]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         if len(seeds) != idx.size:
             raise ValueError(f"got {len(seeds)} seeds for {idx.size} envs")
-        for i, s in zip(idx.tolist(), seeds, strict=True):
-            if s is not None:
-                self.np_randoms[i] = seeding.np_random(s)[0]
-            elif self.np_randoms[i] is None:
-                self.np_randoms[i] = seeding.np_random()[0]
-        obs, info = self.task.reset_rows(self._rows, idx,
-                                         [self.np_randoms[i] for i in idx.tolist()], options)
+        rngs = [seeding.np_random(s)[0] if s is not None or self.np_randoms[i] is None
+                else self.np_randoms[i] for i, s in zip(idx.tolist(), seeds, strict=True)]
+        obs, info = self.task.reset_rows(self._rows, idx, rngs, options)
+        for i, rng in zip(idx.tolist(), rngs, strict=True):  # kept once the reset worked
+            self.np_randoms[i] = rng
         self._done[idx] = False
         return obs, info
 
     def _check(self, actions: Any) -> np.ndarray:
-        actions = np.asarray(actions)
-        if actions.shape != self.action_space.shape:
-            raise ValueError(f"actions must have shape {self.action_space.shape}, "
-                             f"got {actions.shape}")
+        """(num_envs, *action shape) float64 actions (finiteness is checked for the rows
+        that step: a row being autoreset ignores its action)."""
         if not self._rows.n_ticks.all():  # a row without an episode
             raise RuntimeError("call reset() before step()")
-        return actions
+        return action_array(actions, self.action_space.shape, "actions")
 
     def _step_rows(self, actions: np.ndarray, idx: Rows) -> StepBatch:
         """Step the sub-envs ``idx`` with ``actions`` (m, *action shape)."""
@@ -247,13 +280,21 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
         ``parts``: (rows (m,), key -> values (m,) of those rows). A key's array is bool if
         all its values are, float64 if all are numbers, else object; rows without the
-        key hold False, 0.0 or None.
+        key hold False, 0.0 or None. A key whose values are dicts (GainTuning's
+        ``"gains"``) is a dict of such arrays and masks, one per dict key, as Gymnasium's
+        own vector envs give it.
         """
         keys = sorted({k for _, cols in parts for k in cols})
         whole = len(parts) == 1 and len(parts[0][0]) == n
         out: dict[str, Any] = {}
         for k in keys:
             chunks = [(rows, cols[k]) for rows, cols in parts if k in cols]
+            if all(isinstance(x, dict) for _, v in chunks for x in v):
+                out[k] = NativeVectorEnv._merge(n, _dict_parts(chunks))
+                out[f"_{k}"] = np.zeros(n, dtype=bool)
+                for rows, _ in chunks:
+                    out[f"_{k}"][rows] = True
+                continue
             dtype = _merged_dtype([v for _, v in chunks])
             if whole:
                 arr, mask = chunks[0][1].astype(dtype, copy=False), np.ones(n, dtype=bool)
@@ -281,6 +322,19 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _dict_parts(chunks: list[tuple[np.ndarray, np.ndarray]]
+                ) -> list[tuple[np.ndarray, dict[str, np.ndarray]]]:
+    """The parts of :meth:`NativeVectorEnv._merge` of dict values: (rows, key -> values)
+    per chunk (rows (m,), dicts (m,)) and dict key."""
+    out = []
+    for rows, dicts in chunks:
+        for key in sorted({key for d in dicts for key in d}):
+            have = np.array([key in d for d in dicts])
+            out.append((np.asarray(rows)[have],
+                        {key: np.asarray([d[key] for d in dicts if key in d])}))
+    return out
 
 
 def _merged_dtype(columns: list[np.ndarray]) -> type:
