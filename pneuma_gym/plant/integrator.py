@@ -202,21 +202,24 @@ def rk_step(y, mode, u, cp, gp, mass, coupled: bool, dt: float, method: int, sta
 #: at 0.7 the test trajectories stay within 0.3 um of a 16-times finer solver, as at 1.0,
 #: and the open-loop benchmark runs 8 % faster; at 0.3 paper-rig is off by 1.1 um.
 STRIBECK_WEIGHT = 0.7
-#: Weight of the real, decaying rates: a sliding leg's net damping (viscous minus the
-#: Stribeck slope) over its mass, and a chamber's or the supply line's pressure
-#: relaxation. These modes die out, so their error does not accumulate: at the default
-#: ``max_rate_dt`` 0.5 a segment keeps rate * segment <= 2.
+#: Weight of the real, decaying rates: a sliding leg's viscous decay c / m, and a
+#: chamber's or the supply line's pressure relaxation. These modes die out, so their
+#: error does not accumulate: at the default ``max_rate_dt`` 0.5 a segment keeps
+#: rate * segment <= 2.
 DECAY_WEIGHT = 0.25
 #: Damping ratio above which the air spring's weight is 1; it rises to 2 for an undamped
 #: spring, whose phase error accumulates over its cycles instead of dying out.
 WELL_DAMPED = 0.5
 #: Weight of the spool's natural frequency while the spool is moving. The spool follows
 #: its exact solution, but the flow it meters is integrated by the Runge-Kutta stages, so
-#: a spool much faster than the step is sampled too coarsely (a 2 kHz spool moved a 1 ms
-#: trajectory by 10.7 um against its quartered step). At 0.75 the default 100 Hz spool
-#: (w dt = 0.63) still takes one segment per step.
+#: a spool much faster than the step is sampled too coarsely (a 2 kHz spool moved the 2 s
+#: test trajectory by 6.7 um against its quartered step). At 0.75 the default 100 Hz
+#: spool (w dt = 0.63) still takes one segment per step.
 SPOOL_WEIGHT = 0.75
 #: The spool counts as moving while |u - s| + |s'|/w exceeds this (fraction of travel).
+#: At 1e-3 the tail of a 2 kHz spool's transient, left to 1 ms segments, still moved the
+#: test trajectory by 6 um; at 1e-6, 0.00 um. It costs the default spool nothing (its
+#: weighted rate asks for one segment either way).
 SPOOL_SETTLED = 1e-6
 #: Largest rate * segment for a decaying rate and for an oscillation, per method (rk4,
 #: heun, rk3), whatever ``max_rate_dt`` is (so the quick solver, which splits for nothing
