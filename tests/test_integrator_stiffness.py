@@ -151,8 +151,8 @@ def test_the_kernel_still_reports_a_blow_up_it_is_not_protected_from() -> None:
 
 #: One-at-a-time corners where halving the default step moves the 2 s trajectory by more
 #: than 0.3 um, with the bound the test holds them to (measured + margin) and why; each
-#: still converges (the next halving at least halves the change; the one after shrinks
-#: it 10- to 200-fold, reaching 0.3 um at Solver().halved(4)).
+#: still converges (the next halving at least halves the change; halving
+#: Solver().halved(4) changes it by at most 0.06 um).
 CONVERGENCE_EXCEPTIONS: dict[str, float] = {
     # no viscous damping: the pistons stick-slip all along (a cycle every ~30 ms) and each
     # release, through the undamped Stribeck zone, adds event-location error (5.9 um)
@@ -161,8 +161,11 @@ CONVERGENCE_EXCEPTIONS: dict[str, float] = {
     # a 1 g piston: its first breakaway, at t = 22 ms (3.45 um)
     "cylinder.piston_mass=0.001": 4.5e-6,
     # static friction without Coulomb: the whole 42 N falls away in the Stribeck zone
-    # (1.17 um)
-    "friction.coulomb=0": 1.6e-6,
+    # (1.74 um)
+    "friction.coulomb=0": 2.4e-6,
+    # the volume term adiabatic, with k = 2 (PARTNERS): the stiffest air springs of the
+    # ranges (0.56 um)
+    "gas.alpha_volume=2": 0.8e-6,
     # a gas seven times heavier than air (0.41 um) and a flow law linear over its last
     # 10 % of pressure ratio (0.36 um)
     "gas.gas_constant=50": 0.6e-6,

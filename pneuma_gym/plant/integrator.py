@@ -35,7 +35,6 @@ from pneuma_gym.plant.dynamics import (
     rhs,
     update_modes,
 )
-from pneuma_gym.plant.valve import edge_opening
 
 METHODS = {"rk4": 0, "heun": 1, "rk3": 2}
 
@@ -208,8 +207,11 @@ STRIBECK_WEIGHT = 0.7
 #: rate * segment <= 2.
 DECAY_WEIGHT = 0.25
 #: Damping ratio above which the air spring's weight is 1; it rises to 2 for an undamped
-#: spring, whose phase error accumulates over its cycles instead of dying out.
-WELL_DAMPED = 0.5
+#: spring, whose phase error accumulates over its cycles instead of dying out (a
+#: horizontal rig's 0.13 um under halving, against 5.2 um at weight 1). At 0.25 paper-rig's
+#: springs (0.28 at a stop, 0.67 mid-stroke) keep weight 1; at 0.5 the open-loop benchmark
+#: ran 19 % slower.
+WELL_DAMPED = 0.25
 #: Weight of the spool's natural frequency while the spool is moving. The spool follows
 #: its exact solution, but the flow it meters is integrated by the Runge-Kutta stages, so
 #: a spool much faster than the step is sampled too coarsely (a 2 kHz spool moved the 2 s
@@ -229,6 +231,8 @@ SPOOL_SETTLED = 1e-6
 #: and 1.73.
 DECAY_LIMIT = np.array([2.0, 1.5, 1.8])
 OSCILLATION_LIMIT = np.array([2.5, 0.5, 1.5])
+INV_DECAY_LIMIT = 1.0 / DECAY_LIMIT
+INV_OSCILLATION_LIMIT = 1.0 / OSCILLATION_LIMIT
 #: Most equal parts a physics step is split into. Reached only far from the defaults (a
 #: chamber of a few mm^3 behind a wide valve, a gram-light piston on a stiff air spring);
 #: a plant whose rates would make even these parts unstable is refused before a run
@@ -256,10 +260,13 @@ def _stribeck_slope(y, mode, c: int, cp, speed: float, v: float, vs: float) -> f
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _leg_pace(y, mode, u, cp, gp, c: int, rate_dt: float, method: int) -> float:
+def _leg_pace(y, mode, u, cp, gp, c: int, inv_rate_dt: float, inv_decay: float,
+              inv_oscillation: float) -> float:
     """Segments per second (1/s) that branch ``c`` needs: its chambers and spool always,
-    its mechanics (air spring, damping, Stribeck) while it slides. See :func:`split_count`.
-    """
+    its mechanics (air spring, damping, Stribeck) while it slides. See :func:`split_count`
+    (``inv_rate_dt`` = 1 / max_rate_dt; ``inv_decay`` and ``inv_oscillation``: segments
+    per unit of a decaying and of an oscillating rate). Written with one division, as it
+    runs once per segment beside the four right-hand sides."""
     b = c * plant_layout.N_CYL_STATE
     a_vol = gp[plant_layout.G_ALPHA_VOL]
     x = y[b + plant_layout.S_X]
@@ -267,43 +274,45 @@ def _leg_pace(y, mode, u, cp, gp, c: int, rate_dt: float, method: int) -> float:
     hs = cp[c, plant_layout.C_HALF_STROKE]
     ad = cp[c, plant_layout.C_AREA_CAP]
     au = cp[c, plant_layout.C_AREA_ROD_SIDE]
-    inv_vd = 1.0 / (cp[c, plant_layout.C_V0_CAP] + ad * (hs + x))
-    inv_vu = 1.0 / (cp[c, plant_layout.C_V0_ROD] + au * (hs - x))
-    decay = min(rate_dt / DECAY_WEIGHT, DECAY_LIMIT[method])  # rate * segment allowed
-    # chambers: both edges of a chamber (one to supply, one to exhaust) are open by
-    # amax (edge(s) + edge(-s)) <= amax, each at most at the laminar conductance
+    vd = cp[c, plant_layout.C_V0_CAP] + ad * (hs + x)
+    vu = cp[c, plant_layout.C_V0_ROD] + au * (hs - x)
+    inv_vv = 1.0 / (vd * vu)
+    inv_vd = vu * inv_vv
+    inv_vu = vd * inv_vv
+    # chambers: a chamber's two edges (one to supply, one to exhaust) are open by
+    # amax (edge(s) + edge(-s)) = amax min(1, (max(|s|, w) + w) / (1 + w)), each at most
+    # at the laminar conductance
     s = y[b + plant_layout.S_SPOOL]
-    se = s + cp[c, plant_layout.C_NULL_OFFSET]
+    se = abs(s + cp[c, plant_layout.C_NULL_OFFSET])
     w = cp[c, plant_layout.C_UNDERLAP]
-    open_area = cp[c, plant_layout.C_VALVE_AREA] * (edge_opening(se, w) + edge_opening(-se, w))
-    flow = (gp[plant_layout.G_R] * gp[plant_layout.G_T]
-            * max(gp[plant_layout.G_ALPHA_IN], gp[plant_layout.G_ALPHA_OUT])
-            * gp[plant_layout.G_CONDUCTANCE] * open_area)
+    opening = (max(se, w) + w) * cp[c, plant_layout.C_INV_1P_UNDERLAP]
+    flow = cp[c, plant_layout.C_CHAMBER_FLOW] * min(1.0, opening)
     speed = abs(v)
     chamber = max((flow + a_vol * ad * speed) * inv_vd, (flow + a_vol * au * speed) * inv_vu)
-    pace = chamber / decay
+    pace = chamber * inv_decay
     om = cp[c, plant_layout.C_SPOOL_OMEGA]
-    if abs(u[c] - s) + abs(y[b + plant_layout.S_SPOOL_RATE]) / om > SPOOL_SETTLED:
-        pace = max(pace, SPOOL_WEIGHT * om / rate_dt)
+    if (abs(u[c] - s) * om + abs(y[b + plant_layout.S_SPOOL_RATE])) > SPOOL_SETTLED * om:
+        pace = max(pace, SPOOL_WEIGHT * om * inv_rate_dt)
     if is_held(mode[c]):
         return pace  # a held leg has no mechanical dynamics
-    inv_m = 1.0 / cp[c, plant_layout.C_MASS]
+    inv_m = cp[c, plant_layout.C_INV_MASS]
     vs = cp[c, plant_layout.C_STRIBECK_V]
     viscous = cp[c, plant_layout.C_VISCOUS]
     # the viscous decay, c / m, at the speeds where the Stribeck slope has faded
-    pace = max(pace, viscous * inv_m / decay)
+    pace = max(pace, viscous * inv_m * inv_decay)
     damping = viscous  # net, at the steepest Stribeck slope ahead
     if speed < 3.0 * vs:
         damping -= _stribeck_slope(y, mode, c, cp, speed, v, vs)
         if damping < 0.0:
-            pace = max(pace, -STRIBECK_WEIGHT * damping * inv_m / rate_dt)
+            pace = max(pace, -STRIBECK_WEIGHT * damping * inv_m * inv_rate_dt)
     k = a_vol * (y[b + plant_layout.S_P_CAP] * ad * ad * inv_vd
                  + y[b + plant_layout.S_P_ROD] * au * au * inv_vu)
     omega = math.sqrt(k * inv_m)
-    # a lightly damped spring accumulates its phase error, a well-damped one forgets it
-    zeta = max(0.0, damping) * inv_m / (2.0 * omega + 1e-300)
-    weight = 2.0 - min(1.0, zeta / WELL_DAMPED)
-    return max(pace, omega / min(rate_dt / weight, OSCILLATION_LIMIT[method]))
+    # a lightly damped spring accumulates its phase error, a well-damped one forgets it:
+    # weight 2 - min(1, zeta / WELL_DAMPED) with zeta = damping / (2 m omega)
+    damped = max(0.0, damping) * inv_m * (0.5 / WELL_DAMPED)
+    return max(pace, (2.0 * omega - min(omega, damped)) * inv_rate_dt,
+               omega * inv_oscillation)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -318,7 +327,8 @@ def split_count(y, mode, u, cp, gp, dt: float, rate_dt: float, method: int) -> i
 
     * a sliding leg's pneumatic spring, omega^2 = a (p_d A_d^2 / V_d + p_u A_u^2 / V_u) / m,
       which stiffens as the piston nears a stop and a chamber shrinks to its dead volume
-      (~670 rad/s for ``paper-rig`` at the upper stop, against ~280 at mid-stroke);
+      (~670 rad/s for ``paper-rig`` at the upper stop, against ~280 at mid-stroke),
+      weighted from 1 (damping ratio >= WELL_DAMPED) up to 2 (undamped);
     * its damping over its mass: the viscous decay c / m (DECAY_WEIGHT), and while
       |v| < 3 v_s the falling Stribeck slope that can beat it, an instability (growth rate
       up to ((F_s - F_c) 0.86 / v_s - c) / m, ~2000 1/s) that amplifies a force error of
@@ -332,16 +342,15 @@ def split_count(y, mode, u, cp, gp, dt: float, rate_dt: float, method: int) -> i
 
     A function of the state only: runs stay deterministic.
     """
+    inv_rate_dt = 1.0 / rate_dt
+    inv_decay = max(DECAY_WEIGHT * inv_rate_dt, INV_DECAY_LIMIT[method])
+    inv_oscillation = INV_OSCILLATION_LIMIT[method]
     pace = 0.0
     for c in range(3):
-        pace = max(pace, _leg_pace(y, mode, u, cp, gp, c, rate_dt, method))
-    vol = gp[plant_layout.G_LINE_VOLUME]
-    if vol > 0.0:
-        area = gp[plant_layout.G_FEED_AREA]
-        for c in range(3):
-            area += cp[c, plant_layout.C_VALVE_AREA]  # both supply edges: at most amax
-        line = gp[plant_layout.G_R] * gp[plant_layout.G_T] * gp[plant_layout.G_CONDUCTANCE]
-        pace = max(pace, line * area / vol / min(rate_dt / DECAY_WEIGHT, DECAY_LIMIT[method]))
+        pace = max(pace, _leg_pace(y, mode, u, cp, gp, c, inv_rate_dt, inv_decay,
+                                   inv_oscillation))
+    if gp[plant_layout.G_LINE_VOLUME] > 0.0:
+        pace = max(pace, gp[plant_layout.G_LINE_RATE] * inv_decay)
     parts = pace * dt
     if not parts < MAX_SPLIT:  # also NaN (a non-finite state is caught after the tick)
         return MAX_SPLIT
@@ -359,8 +368,6 @@ def fastest_rates(packed) -> dict[str, tuple[float, int]]:
     accuracy for the moment the state passes through it, but cannot blow a run up.
     """
     cp, gp = packed.cyl, packed.glob
-    rt = gp[plant_layout.G_R] * gp[plant_layout.G_T]
-    alpha = max(gp[plant_layout.G_ALPHA_IN], gp[plant_layout.G_ALPHA_OUT])
     p_s = gp[plant_layout.G_P_SUPPLY]
     out: dict[str, tuple[float, int]] = {}
 
@@ -377,12 +384,9 @@ def fastest_rates(packed) -> dict[str, tuple[float, int]]:
                     ad * ad / (v0d + ad * stroke) + au * au / v0u)
         keep("air spring", math.sqrt(gp[plant_layout.G_ALPHA_VOL] * p_s * stiff * inv_m), c)
         keep("viscous damping", cp[c, plant_layout.C_VISCOUS] * inv_m, c)
-        keep("chamber", rt * alpha * gp[plant_layout.G_CONDUCTANCE]
-             * cp[c, plant_layout.C_VALVE_AREA] / min(v0d, v0u), c)
-    vol = gp[plant_layout.G_LINE_VOLUME]
-    if vol > 0.0:
-        area = gp[plant_layout.G_FEED_AREA] + cp[:, plant_layout.C_VALVE_AREA].sum()
-        keep("supply line", rt * gp[plant_layout.G_CONDUCTANCE] * area / vol, 0)
+        keep("chamber", cp[c, plant_layout.C_CHAMBER_FLOW] / min(v0d, v0u), c)
+    if gp[plant_layout.G_LINE_VOLUME] > 0.0:
+        keep("supply line", gp[plant_layout.G_LINE_RATE], 0)
     return out
 
 

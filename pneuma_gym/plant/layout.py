@@ -24,7 +24,12 @@ C_SPOOL_OMEGA = 14      # rad/s
 C_SPOOL_ZETA = 15       # -
 C_WEIGHT = 16           # weight carried by this leg (piston, payload, plate/3), N
 C_P_ATM_FORCE = 17      # p_atm A_r, the atmosphere pushing on the rod end, N
-N_CYL_PARAMS = 18
+# derived, for the integrator's split rule (plant/integrator.py, split_count)
+C_INV_MASS = 18         # 1 / C_MASS, 1/kg
+C_INV_1P_UNDERLAP = 19  # 1 / (1 + underlap)
+C_CHAMBER_FLOW = 20     # R T max(a_in, a_out) g_laminar A_valve, m^3/s: times the open
+                        # fraction, over a volume, bounds a chamber's pressure rate (1/s)
+N_CYL_PARAMS = 21
 
 # --- global parameters, array shape (N_GLOBAL_PARAMS,) ---------------------------------
 G_R = 0
@@ -56,7 +61,8 @@ G_ISO_INV_1MB = 25      # 1/(1 - b)
 G_PSI_CENTRE = 26       # (P_cr + 1)/2: centre of the subsonic polynomial's interval
 G_PSI_INV_HALF = 27     # 2/(1 - P_cr)
 G_CONDUCTANCE = 28      # laminar mass-flow conductance per m^2 of open edge, kg/(s Pa m^2)
-G_PSI = 29              # PSI_DEGREE + 1 power-series coefficients, see valve.subsonic_psi
+G_LINE_RATE = 29        # bound on the supply line's pressure rate, 1/s (0 without a line)
+G_PSI = 30              # PSI_DEGREE + 1 power-series coefficients, see valve.subsonic_psi
 PSI_DEGREE = 16
 N_GLOBAL_PARAMS = G_PSI + PSI_DEGREE + 1
 

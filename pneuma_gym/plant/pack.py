@@ -183,6 +183,17 @@ def pack(params: PlantParams, control_period: float = 1e-3) -> PackedPlant:
         c[i, plant_layout.C_SPOOL_ZETA] = valve.damping_ratio
         c[i, plant_layout.C_WEIGHT] = (cyl.piston_mass + br.payload + plate_share) * cyl.gravity
         c[i, plant_layout.C_P_ATM_FORCE] = sup.atmospheric_pressure * cyl.area_rod
+        c[i, plant_layout.C_INV_MASS] = 1.0 / c[i, plant_layout.C_MASS]
+        c[i, plant_layout.C_INV_1P_UNDERLAP] = 1.0 / (1.0 + valve.underlap)
+        c[i, plant_layout.C_CHAMBER_FLOW] = (
+            gas.gas_constant * gas.temperature * max(gas.alpha_in, gas.alpha_out)
+            * g[plant_layout.G_CONDUCTANCE] * c[i, plant_layout.C_VALVE_AREA])
+    if sup.line_volume > 0.0:
+        # the line relaxes through the regulator orifice and the valves' supply edges
+        # (at most the full area of each valve)
+        area = sup.feed_area + c[:, plant_layout.C_VALVE_AREA].sum()
+        g[plant_layout.G_LINE_RATE] = (gas.gas_constant * gas.temperature
+                                       * g[plant_layout.G_CONDUCTANCE] * area / sup.line_volume)
     mass = leg_mass_matrix(params)
     return PackedPlant(cyl=c, glob=g, mass=mass, coupled=bool(params.plate.enabled))
 
