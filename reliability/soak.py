@@ -466,7 +466,7 @@ def _run(env: gym.vector.VectorEnv, env_id: str, vector_steps: int, num_envs: in
     rng = np.random.default_rng([seed, ACTION_STREAM])
     h = hashlib.blake2b(digest_size=16)
     obs, _ = env.reset(seed=seed)
-    h.update(obs.tobytes())
+    h.update(np.ascontiguousarray(obs))
     anomalies = dict.fromkeys(ANOMALIES, 0)
     _check_obs(obs, lo, hi, anomalies)
     # the tracemalloc window at the end of each judged checkpoint interval:
@@ -478,9 +478,15 @@ def _run(env: gym.vector.VectorEnv, env_id: str, vector_steps: int, num_envs: in
         if w >= 5 and b - w >= warm:
             events[b - w], events[b - w + w // 5] = "start", "read"
     traced_before = tracemalloc.is_tracing()  # e.g. PYTHONTRACEMALLOC: leave it on
-    windows: list[TraceWindow] = []
+    # the readings go into arrays allocated up front, so that recording them makes no
+    # Python objects that the blocks count would see grow
+    cp = np.zeros((len(marks), 3), dtype=np.int64)  # env step, RSS, blocks
+    cp_digest = np.zeros((len(marks), h.digest_size), dtype=np.uint8)
+    win = np.zeros((len(marks), 4))  # start, read, end (env steps), bytes per env step
+    n_cp, n_win = 1, 0
     gc.collect()
-    cps = [Checkpoint(0, rss_bytes(), sys.getallocatedblocks(), h.hexdigest())]
+    cp[0] = 0, rss_bytes(), sys.getallocatedblocks()
+    cp_digest[0] = np.frombuffer(h.digest(), dtype=np.uint8)
     mark_set = set(marks[1:])
     ended = terms = truncs = resets = 0
     prev_done = np.zeros(n, dtype=bool)
@@ -493,10 +499,9 @@ def _run(env: gym.vector.VectorEnv, env_id: str, vector_steps: int, num_envs: in
     for k in range(1, vector_steps + 1):
         actions = rng.uniform(a_space.low, a_space.high, a_shape).astype(a_space.dtype)
         obs, rew, term, trunc, info = env.step(actions)
-        h.update(obs.tobytes())
-        h.update(np.ascontiguousarray(rew, dtype=np.float64).tobytes())
-        h.update(term.tobytes())
-        h.update(trunc.tobytes())
+        # the arrays' bytes, read in place (no copy per step)
+        for part in (obs, rew.astype(np.float64, copy=False), term, trunc):
+            h.update(np.ascontiguousarray(part))
         reset_mask = info.get("_scenario", no_reset)
         if not np.array_equal(reset_mask, prev_done):
             anomalies["autoreset_mismatch"] += 1
@@ -522,19 +527,25 @@ def _run(env: gym.vector.VectorEnv, env_id: str, vector_steps: int, num_envs: in
                 gc.collect()
                 if read_at:
                     kept = tracemalloc.get_traced_memory()[0] - first_read
-                    windows.append(TraceWindow(window_start * n, read_at * n, k * n,
-                                               kept / ((k - read_at) * n)))
+                    win[n_win] = (window_start * n, read_at * n, k * n,
+                                  kept / ((k - read_at) * n))
+                    n_win += 1
                     if not traced_before:
                         tracemalloc.stop()
                     read_at = 0
-                cps.append(Checkpoint(k * n, rss_bytes(), sys.getallocatedblocks(),
-                                      h.hexdigest()))
+                cp[n_cp] = k * n, rss_bytes(), sys.getallocatedblocks()
+                cp_digest[n_cp] = np.frombuffer(h.digest(), dtype=np.uint8)
                 bar.update(k * n - bar.n)
-                bar.set_postfix(rss=f"{cps[-1].rss / MiB:.0f}MiB", resets=resets,
+                bar.set_postfix(rss=f"{cp[n_cp, 1] / MiB:.0f}MiB", resets=resets,
                                 refresh=False)
+                n_cp += 1
             bookkeeping += time.perf_counter() - tb
     wall = time.perf_counter() - t0
     bar.close()
+    cps = [Checkpoint(int(step), int(rss), int(blocks), d.tobytes().hex())
+           for (step, rss, blocks), d in zip(cp[:n_cp], cp_digest[:n_cp], strict=True)]
+    windows = [TraceWindow(int(a), int(r), int(e), float(rate))
+               for a, r, e, rate in win[:n_win]]
     # the kernel updates the high-water mark lazily: a checkpoint may have read more
     peak = max(peak_rss_bytes(), max(c.rss for c in cps))
     memory = check_memory(cps, windows, vector_steps * n, limits, peak)
