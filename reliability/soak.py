@@ -18,21 +18,22 @@ from the sub-envs' generators, which ``reset(seed=seed)`` seeds with ``seed + i`
 
 **Memory.** At ``--checkpoints`` evenly spaced steps the script collects garbage
 (``gc.collect()``: cyclic garbage waiting for the collector is no leak) and reads the
-resident set size (``/proc/self/statm``) and ``sys.getallocatedblocks()`` (Python memory
-blocks alive); the peak is the larger of ``resource.getrusage``'s ``ru_maxrss`` and the
-largest reading. The first ``--warmup`` fraction of the run (the suite's episodes cached,
-numba's dispatch, the allocator's arenas) is not judged; over the rest, a least-squares
-line through the checkpoints gives the slope (bytes per 10^5 env steps) and the fitted
-growth (slope x the span after warm-up). Python-level growth is measured with
-:mod:`tracemalloc` in a window at the end of every checkpoint interval after warm-up (a
-quarter of it at most; tracing the whole run would slow it by a third): the bytes the
-window allocated that are still alive at its end, counted from a reading after its first
-fifth, per env step; the median over the windows times the env steps after warm-up is the
-Python-level growth. The run fails (exit status 1) when a growth exceeds its limit
-(:class:`Limits`; defaults: RSS 16 MiB, tracemalloc 4 MiB, 20 000 blocks, each over the
-whole run after warm-up), or on an anomaly (:data:`ANOMALIES`: a non-finite observation or
-reward, an observation outside the space, an autoreset out of turn). :func:`check_memory`
-is the judge, a pure function of the readings.
+anonymous resident memory ("RSS" below: ``RssAnon`` of ``/proc/self/status``, heap and
+arrays; file-backed pages, which the kernel may reclaim mid-run, are left out;
+:func:`rss_bytes`) and ``sys.getallocatedblocks()`` (Python memory blocks alive); the peak
+is ``resource.getrusage``'s ``ru_maxrss`` (all resident pages). The first ``--warmup``
+fraction of the run (the suite's episodes cached, numba's dispatch, the allocator's arenas)
+is not judged; over the rest, a least-squares line through the checkpoints gives the slope
+(bytes per 10^5 env steps) and the fitted growth (slope x the span after warm-up).
+Python-level growth is measured with :mod:`tracemalloc` in a window at the end of every
+checkpoint interval after warm-up (a quarter of it at most; tracing the whole run would slow
+it by a third): the bytes the window allocated that are still alive at its end, counted from
+a reading after its first fifth, per env step; the median over the windows times the env
+steps after warm-up is the Python-level growth. The run fails (exit status 1) when a growth
+exceeds its limit (:class:`Limits`; defaults: RSS 16 MiB, tracemalloc 4 MiB, 20 000 blocks,
+each over the whole run after warm-up), or on an anomaly (:data:`ANOMALIES`: a non-finite
+observation or reward, an observation outside the space, an autoreset out of turn).
+:func:`check_memory` is the judge, a pure function of the readings.
 
 **Reproducibility.** A rolling BLAKE2b hash over the reset observations and every step's
 observations, rewards, terminations and truncations (their bytes, in order); its digest at
@@ -150,7 +151,7 @@ class Checkpoint:
     step : int
         Env steps done (vector steps x num_envs).
     rss : int
-        Resident set size, bytes.
+        Anonymous resident memory, bytes (:func:`rss_bytes`).
     blocks : int
         ``sys.getallocatedblocks()``.
     digest : str
@@ -191,8 +192,10 @@ class MemoryReport:
     ----------
     warmup_step : int
         Checkpoints from this env step on are judged.
-    rss_warmup, rss_end, rss_peak : int
-        RSS at the first judged checkpoint, at the end, and the process's peak, bytes.
+    rss_warmup, rss_end : int
+        Anonymous RSS at the first judged checkpoint and at the end, bytes.
+    rss_peak : int
+        The process's peak RSS (all resident pages), bytes.
     rss_slope : float
         Least-squares slope of RSS after warm-up, bytes per :data:`SLOPE_UNIT` env steps.
     rss_growth : float
@@ -284,12 +287,23 @@ _PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
 
 
 def rss_bytes() -> int:
-    """The resident set size of this process, bytes (``/proc/self/statm``; where there is
-    no ``/proc``, the peak from ``resource.getrusage``)."""
+    """The anonymous resident memory of this process, bytes.
+
+    ``RssAnon`` of ``/proc/self/status``: heap, arrays, anonymous maps -- what a leak
+    grows. File-backed pages (the shared libraries, numba's cached kernels) are left out:
+    the kernel may drop them while the process runs (DAMON-based reclaim on the machine
+    of docs/reliability.md took the total RSS from 257 to 111 MiB mid-run). Without
+    ``RssAnon``, the total RSS (``/proc/self/statm``); without ``/proc``, the peak
+    (``resource.getrusage``).
+    """
     try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("RssAnon:"):
+                    return int(line.split()[1]) * 1024  # kB
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * _PAGE
-    except OSError:
+    except (OSError, ValueError, IndexError):
         return peak_rss_bytes()
 
 
@@ -547,7 +561,7 @@ def _run(env: gym.vector.VectorEnv, env_id: str, vector_steps: int, num_envs: in
     windows = [TraceWindow(int(a), int(r), int(e), float(rate))
                for a, r, e, rate in win[:n_win]]
     # the kernel updates the high-water mark lazily: a checkpoint may have read more
-    peak = max(peak_rss_bytes(), max(c.rss for c in cps))
+    peak = max(peak_rss_bytes(), max(c.rss for c in cps))  # (anonymous <= total)
     memory = check_memory(cps, windows, vector_steps * n, limits, peak)
     stepping = wall - bookkeeping
     return SoakResult(env_id=env_id, num_envs=n, vector_steps=vector_steps,
@@ -683,8 +697,8 @@ def summary(res: SoakResult) -> str:
         f"{res.env_steps_per_s:.0f} env steps/s",
         f"episodes ended {res.episodes_ended} (terminated {res.terminations}, truncated "
         f"{res.truncations}), autoresets {res.autoresets}",
-        f"RSS at warm-up (env step {m.warmup_step}) {m.rss_warmup / MiB:.1f} MiB, end "
-        f"{m.rss_end / MiB:.1f} MiB, peak {m.rss_peak / MiB:.1f} MiB",
+        f"anonymous RSS at warm-up (env step {m.warmup_step}) {m.rss_warmup / MiB:.1f} MiB, "
+        f"end {m.rss_end / MiB:.1f} MiB; peak RSS {m.rss_peak / MiB:.1f} MiB",
         f"RSS slope {m.rss_slope / 1024:+.1f} KiB per {SLOPE_UNIT} env steps, fitted "
         f"growth {m.rss_growth / MiB:+.2f} MiB; Python blocks {m.blocks_growth:+.0f}",
         f"tracemalloc {py}",
