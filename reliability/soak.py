@@ -29,7 +29,10 @@ Python-level growth is measured with :mod:`tracemalloc` in a window at the end o
 checkpoint interval after warm-up (a quarter of it at most; tracing the whole run would slow
 it by a third): the bytes the window allocated that are still alive at its end, counted from
 a reading after its first fifth, per env step; the median over the windows times the env
-steps after warm-up is the Python-level growth. The run fails (exit status 1) when a growth
+steps after warm-up is the Python-level growth. (Each start and stop of tracemalloc leaves
+a few KiB on the heap -- 56 KiB after 11 windows in a probe, none without -- so the windows,
+one per checkpoint interval, add a bounded ~0.3 MiB to the RSS growth, whatever the run's
+length; ``--trace-window 0`` runs without them.) The run fails (exit status 1) when a growth
 exceeds its limit (:class:`Limits`; defaults: RSS 16 MiB, tracemalloc 4 MiB, 20 000 blocks,
 each over the whole run after warm-up), or on an anomaly (:data:`ANOMALIES`: a non-finite
 observation or reward, an observation outside the space, an autoreset out of turn).
@@ -671,6 +674,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fitted RSS growth allowed after warm-up, MiB (default 16)")
     p.add_argument("--max-py-growth-mib", type=_mib, default=Limits.max_py_growth / MiB,
                    help="tracemalloc growth allowed after warm-up, MiB (default 4)")
+    p.add_argument("--trace-window", type=_seed, default=TRACE_WINDOW, metavar="N",
+                   help=f"vector steps of each tracemalloc window, at most (default "
+                        f"{TRACE_WINDOW}; 0: no tracemalloc)")
     p.add_argument("--threads", type=_positive_int, default=None,
                    help="numba worker threads (default: one per core)")
     p.add_argument("--json", type=Path, metavar="F",
@@ -744,7 +750,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     max_py_growth=args.max_py_growth_mib * MiB)
     kw: dict[str, Any] = dict(env_steps=args.steps, num_envs=args.num_envs, env_id=args.env,
                               seed=args.seed, limits=limits, checkpoints=args.checkpoints,
-                              threads=args.threads, progress=not args.no_progress)
+                              trace_window=args.trace_window, threads=args.threads,
+                              progress=not args.no_progress)
     res = run_soak(**kw)
     print(summary(res))
     failures = res.failures
