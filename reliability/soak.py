@@ -45,9 +45,10 @@ interval that differs is named (:func:`compare_runs`). ``--check-repeat`` runs t
 the process; ``--compare F`` compares with the ``--json`` result of an earlier run
 (another process, another ``PYTHONHASHSEED``).
 
-**Autoresets.** Counted from the vector info's ``_scenario`` mask (the rows a step reset,
-in Gymnasium's NEXT_STEP autoreset mode) and checked against the episode ends of the step
-before: every ended episode must be reset at the next step, and no other.
+**Autoresets.** Counted from the vector info: the rows a step reset (Gymnasium's NEXT_STEP
+autoreset mode) are those without a ``cost`` entry (every PneumaGym step reports its cost,
+a reset only its ``scenario``), and they must be exactly the rows whose episode ended at the
+step before.
 
 Exit status: 0 all checks held, 1 a check failed (memory growth, an anomaly, a hash
 mismatch), 2 bad command-line input (no traceback, nothing written).
@@ -244,7 +245,7 @@ class SoakResult:
         Episode ends over all sub-envs (a termination is a failure, a truncation the end
         of the scenario).
     autoresets : int
-        Sub-env resets the vector env made by itself (the ``_scenario`` info mask).
+        Sub-env resets the vector env made by itself (rows without ``cost`` in the info).
     anomalies : dict of str to int
         The steps of each of :data:`ANOMALIES`.
     digest : str
@@ -507,7 +508,7 @@ def _run(env: gym.vector.VectorEnv, env_id: str, vector_steps: int, num_envs: in
     mark_set = set(marks[1:])
     ended = terms = truncs = resets = 0
     prev_done = np.zeros(n, dtype=bool)
-    no_reset = np.zeros(n, dtype=bool)
+    all_reset = np.ones(n, dtype=bool)
     window_start = read_at = first_read = 0
     bookkeeping = 0.0
     bar = tqdm(total=vector_steps * n, unit="env step", unit_scale=True,
@@ -519,7 +520,8 @@ def _run(env: gym.vector.VectorEnv, env_id: str, vector_steps: int, num_envs: in
         # the arrays' bytes, read in place (no copy per step)
         for part in (obs, rew.astype(np.float64, copy=False), term, trunc):
             h.update(np.ascontiguousarray(part))
-        reset_mask = info.get("_scenario", no_reset)
+        stepped = info.get("_cost")  # absent when every row was reset
+        reset_mask = all_reset if stepped is None else ~stepped
         if not np.array_equal(reset_mask, prev_done):
             anomalies["autoreset_mismatch"] += 1
         resets += int(reset_mask.sum())

@@ -121,6 +121,16 @@ def test_an_injected_leak_fails_the_judge(monkeypatch: pytest.MonkeyPatch) -> No
         assert name in text, text
 
 
+@pytest.mark.slow
+def test_one_step_episodes_are_reset_every_other_step() -> None:
+    """GainTuning-v0 ends every episode after one step (terminated); in NEXT_STEP mode the
+    next step only resets. Its step info names the scenario too, so the count must not
+    read resets off the ``scenario`` key."""
+    res = soak.run_soak(40, 4, env_id="PneumaGym/GainTuning-v0", seed=0)
+    assert res.vector_steps == 10 and res.anomalies == dict.fromkeys(soak.ANOMALIES, 0)
+    assert res.episodes_ended == res.terminations == 20 and res.autoresets == 20
+
+
 # --- the judge, on synthetic readings (no env) ----------------------------------------
 def _checkpoints(rss: np.ndarray, blocks: np.ndarray | None = None) -> list[Any]:
     blocks = np.full(rss.shape, 1000) if blocks is None else blocks
