@@ -535,6 +535,9 @@ def _run(env: gym.vector.VectorEnv, env_id: str, vector_steps: int, num_envs: in
         event = events.get(k)
         if event is not None or k in mark_set:
             tb = time.perf_counter()
+            # the step's outputs die before a reading, so that every reading sees the env's
+            # state alone (GainTuning-v0's info differs in size between a step and a reset)
+            obs = rew = term = trunc = info = stepped = reset_mask = actions = None
             if event == "start":
                 window_start = k
                 if not traced_before:
