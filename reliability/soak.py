@@ -8,14 +8,14 @@ same run.
 
 **Steps** are *env* steps (transitions): ``--steps 1000000 --num-envs 64`` makes ``ceil(10^6
 / 64)`` = 15 625 calls of the vector env's ``step``. (10^6 *vector* steps, 6.4 x 10^7
-transitions, take ~35 min per run on 2 quiet cores, estimated, and took 71 min on the shared
-machine of docs/reliability.md; ``--steps 64000000`` runs them.) The env is the most-used
-configuration: the native vector env of ``PneumaGym/GainScheduling-v0`` as
-``agents/hyperparams/ppo.yml`` trains it (``suite="train-v0"``: every episode one of the
-suite's 8 cases, 100-160 decisions, so each sub-env is autoreset every few hundred steps;
-``preview_intervals=4``). Actions are uniform in the action box, from
-``numpy.random.default_rng([seed, ACTION_STREAM])`` (a stream apart from the sub-envs'
-generators, which ``reset(seed=seed)`` seeds with ``seed + i``).
+transitions, take ~42 min per run on 2 quiet cores (25 400 env steps/s measured there over
+10^6) and took 71 min on the shared machine of docs/reliability.md; ``--steps 64000000``
+runs them.) The env is the most-used configuration: the native vector env of
+``PneumaGym/GainScheduling-v0`` as ``agents/hyperparams/ppo.yml`` trains it
+(``suite="train-v0"``: every episode one of the suite's 8 cases, 100-160 decisions, so each
+sub-env is autoreset every few hundred steps; ``preview_intervals=4``). Actions are uniform
+in the action box, from ``numpy.random.default_rng([seed, ACTION_STREAM])`` (a stream apart
+from the sub-envs' generators, which ``reset(seed=seed)`` seeds with ``seed + i``).
 
 **Memory.** At ``--checkpoints`` evenly spaced steps the script collects garbage
 (``gc.collect()``: cyclic garbage waiting for the collector is no leak) and reads the
