@@ -69,7 +69,7 @@ import statistics
 import sys
 import time
 import tracemalloc
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -615,44 +615,26 @@ def compare_runs(a: dict[str, Any], b: dict[str, Any]) -> str | None:
 
 
 # --- command line ---------------------------------------------------------------------
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
+def _number(kind: type, lo: float, hi: float = math.inf) -> Callable[[str], Any]:
+    """An argparse type: ``kind`` (int or float) of the text, finite and in [lo, hi]."""
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            what = "a whole number" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            bound = f">= {lo:g}" if hi == math.inf else f"in [{lo:g}, {hi:g}]"
+            finite = "" if math.isfinite(value) else "a finite number "
+            raise argparse.ArgumentTypeError(f"{value} must be {finite}{bound}")
+        return value
+    return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
-    return value
-
-
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value <= 0.9:
-        raise argparse.ArgumentTypeError(f"{value} must be in [0, 0.9]")
-    return value
-
-
-def _mib(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{value} must be a finite number >= 0")
-    return value
+_positive_int = _number(int, 1)
+_seed = _number(int, 0)
+_fraction = _number(float, 0.0, 0.9)
+_mib = _number(float, 0.0)
 
 
 def build_parser() -> argparse.ArgumentParser:
