@@ -27,7 +27,7 @@ from pneuma_gym.errors import ParameterError, ScenarioError, SimulationError
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant.integrator import Solver, check_stiffness
 from pneuma_gym.plant.pack import pack
-from pneuma_gym.random_params import perturbed_fields, random_valid_params
+from pneuma_gym.random_params import MAX_TRIES, perturbed_fields, random_valid_params
 from pneuma_gym.rollout import simulate
 from pneuma_gym.run_inputs import sample_demand
 from pneuma_gym.scenarios import Scenario, get_scenario, list_scenarios
@@ -94,13 +94,16 @@ def run_case(index: int, seed: int, duration: float, solver: Solver | None = Non
     solver = solver or Solver()
     rng = np.random.default_rng([seed, index])
     refused: list[str] = []
-    while True:
+    for _ in range(MAX_TRIES):
         params = random_valid_params(rng, control_period=solver.control_period)
         try:
             check_stiffness(pack(params, solver.control_period), solver)
             break
         except ParameterError as err:
             refused.append(str(err))
+    else:
+        raise ParameterError(f"the simulator refused {MAX_TRIES} draws in a row for case "
+                             f"{index}; the last: {refused[-1]}")
     controller = str(rng.choice(["pid", "cooperative"]))
     layout = layout_for(controller)
     gains = layout.from_normalized(rng.uniform(-1.0, 1.0, layout.size))
