@@ -411,10 +411,10 @@ def check_stiffness(packed, solver: Solver) -> None:
     Even split MAX_SPLIT ways, the ``solver``'s physics step must keep every rate of
     :func:`fastest_rates` times a segment below STABLE_RATE_DT (or its method's
     DECAY_LIMIT / OSCILLATION_LIMIT where smaller). For RK4 at the default 1 ms
-    that is a time scale of about 0.4 us, some 900 times shorter than ``paper-rig``'s
-    fastest (a chamber at its dead volume, 0.34 ms): a plant beyond it has, say, a chamber
-    of a few mm^3 behind a valve port of a cm^2, or a gram-light piston on a wide bore,
-    outside what this lumped model describes.
+    that is a time scale of about 0.5 us, some 400 times shorter than ``paper-rig``'s
+    fastest bound (a chamber at its dead volume behind a fully open edge, 0.21 ms): a
+    plant beyond it has, say, a chamber of a few cm^3 behind a valve port of a cm^2, or a
+    gram-light piston on a wide bore, outside what this lumped model describes.
 
     Raises
     ------
