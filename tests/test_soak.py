@@ -101,15 +101,17 @@ def test_cli_in_another_process_with_one_thread_reproduces_the_run(
 
 @pytest.mark.slow
 def test_an_injected_leak_fails_the_judge(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A vector env that keeps, per step, 64 KiB of numpy (RSS and tracemalloc see it) and
-    300 small Python objects (blocks and tracemalloc) fails each memory check."""
+    """A vector env that keeps, per step, 512 KiB of numpy (RSS and tracemalloc see it) and
+    300 small Python objects (blocks and tracemalloc) fails each memory check. (At 64 KiB a
+    step, a test process whose heap earlier tests had left full of freed chunks absorbed
+    the leak without its resident memory growing: the leak must outgrow any such heap.)"""
     from pneuma_gym.envs.vector import NativeVectorEnv
 
     kept: list[Any] = []
     step = NativeVectorEnv.step
 
     def leaky_step(self: NativeVectorEnv, actions: np.ndarray) -> Any:
-        kept.append((np.ones(8192), [(i,) for i in range(300)]))
+        kept.append((np.ones(65536), [(i,) for i in range(300)]))
         return step(self, actions)
 
     monkeypatch.setattr(NativeVectorEnv, "step", leaky_step)
