@@ -48,13 +48,10 @@ def diverging_plant(monkeypatch: pytest.MonkeyPatch) -> Any:
     through a 10 cm^2 orifice: a sub-nanosecond time scale), with the check switched off
     where runs start. It fails in the first control tick.
     """
-    import pneuma_gym.envs.episodes
-    import pneuma_gym.evaluation
-    import pneuma_gym.plant.openloop
-    import pneuma_gym.run_inputs
+    import pneuma_gym.plant.integrator
     from pneuma_gym.params import preset
 
-    for module in (pneuma_gym.envs.episodes, pneuma_gym.evaluation, pneuma_gym.plant.openloop,
-                   pneuma_gym.run_inputs):
-        monkeypatch.setattr(module, "check_stiffness", lambda packed, solver: None)
+    # pack_for and simulate_open_loop look it up here
+    monkeypatch.setattr(pneuma_gym.plant.integrator, "check_stiffness",
+                        lambda packed, solver: None)
     return preset("ideal").replace(supply={"line_volume": 1e-9, "feed_area": 1e-3})

@@ -22,8 +22,8 @@ from pneuma_gym.errors import ParameterError
 from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant import layout as plant_layout
-from pneuma_gym.plant.integrator import Solver, check_stiffness
-from pneuma_gym.plant.pack import PlantBatch, pack, stack_packed
+from pneuma_gym.plant.integrator import Solver, pack_for
+from pneuma_gym.plant.pack import PlantBatch, stack_packed
 from pneuma_gym.plant.sensors import platform_seeds
 from pneuma_gym.plant.state import InitialState, initial_state
 from pneuma_gym.randomization import DomainRandomization, randomized_plants
@@ -91,9 +91,7 @@ def evaluate(
     if not scenario_list:
         raise ParameterError("evaluate needs at least one scenario")
     m, k = gain_values.shape[0], len(plants)
-    packed = [pack(p, solver.control_period) for p in plants]
-    for p in packed:
-        check_stiffness(p, solver)
+    packed = [pack_for(p, solver) for p in plants]
     plant_batch = PlantBatch(*(np.ascontiguousarray(np.tile(a, (m,) + (1,) * (a.ndim - 1)))
                                for a in stack_packed(packed)))
     seeds = np.tile(platform_seeds(seed, k), m)

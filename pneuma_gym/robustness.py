@@ -25,8 +25,7 @@ import numpy as np
 from pneuma_gym.controllers.gains import layout_for
 from pneuma_gym.errors import ParameterError, ScenarioError, SimulationError
 from pneuma_gym.params import PlantParams
-from pneuma_gym.plant.integrator import Solver, check_stiffness
-from pneuma_gym.plant.pack import pack
+from pneuma_gym.plant.integrator import Solver, pack_for
 from pneuma_gym.random_params import MAX_TRIES, perturbed_fields, random_valid_params
 from pneuma_gym.rollout import simulate
 from pneuma_gym.run_inputs import sample_demand
@@ -97,7 +96,7 @@ def run_case(index: int, seed: int, duration: float, solver: Solver | None = Non
     for _ in range(MAX_TRIES):
         params = random_valid_params(rng, control_period=solver.control_period)
         try:
-            check_stiffness(pack(params, solver.control_period), solver)
+            pack_for(params, solver)
             break
         except ParameterError as err:
             refused.append(str(err))

@@ -18,8 +18,8 @@ import numpy as np
 from pneuma_gym import scenarios
 from pneuma_gym.controllers.config import Options, check_demand
 from pneuma_gym.params import PlantParams, resolve
-from pneuma_gym.plant.integrator import Solver, check_stiffness
-from pneuma_gym.plant.pack import PackedPlant, pack
+from pneuma_gym.plant.integrator import Solver, pack_for
+from pneuma_gym.plant.pack import PackedPlant
 
 ScenarioLike = str | Path | scenarios.Scenario
 PlantLike = str | Path | PlantParams
@@ -117,8 +117,7 @@ def prepare_run(plant: PlantLike, scenario: ScenarioLike, solver: Solver | None 
     """
     solver = solver or Solver()
     params = resolve(plant)
-    packed = pack(params, solver.control_period)
-    check_stiffness(packed, solver)
+    packed = pack_for(params, solver)
     scen = scenarios.resolve(scenario)
     return RunInputs(params=params, packed=packed, scenario=scen,
                      demand=sample_demand(scen, params, solver, options))

@@ -18,8 +18,8 @@ from pneuma_gym import scenarios
 from pneuma_gym.controllers.config import Options
 from pneuma_gym.envs.config import ScenarioLike
 from pneuma_gym.params import PlantParams, resolve
-from pneuma_gym.plant.integrator import Solver, check_stiffness
-from pneuma_gym.plant.pack import PackedPlant, pack
+from pneuma_gym.plant.integrator import Solver, pack_for
+from pneuma_gym.plant.pack import PackedPlant
 from pneuma_gym.plant.sensors import platform_seeds
 from pneuma_gym.protocol import RealizedCase, get_suite
 from pneuma_gym.randomization import DomainRandomization
@@ -204,8 +204,6 @@ class EpisodeSource:
 
     def _episode(self, name: str, demand: SampledDemand, params: PlantParams,
                  noise_seed: np.uint64) -> Episode:
-        packed = pack(params, self.solver.control_period)
-        check_stiffness(packed, self.solver)
-        return Episode(params=params, packed=packed,
+        return Episode(params=params, packed=pack_for(params, self.solver),
                        demand=demand.legs, pose_demand=demand.pose,
                        scenario=name, noise_seed=noise_seed)

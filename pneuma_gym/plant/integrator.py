@@ -35,6 +35,7 @@ from pneuma_gym.plant.dynamics import (
     rhs,
     update_modes,
 )
+from pneuma_gym.plant.pack import PackedPlant, pack
 
 METHODS = {"rk4": 0, "heun": 1, "rk3": 2}
 
@@ -437,6 +438,21 @@ def check_stiffness(packed, solver: Solver) -> None:
                 f"meant so, use Solver(physics_dt=...) <= "
                 f"{stable * MAX_SPLIT / rate:.3g} s"
             )
+
+
+def pack_for(params, solver: Solver) -> PackedPlant:
+    """``params`` packed for the kernels at ``solver``'s control period, after
+    :func:`check_stiffness`: the one way a run, an evaluation or an env episode gets its
+    packed plant, so none starts on a plant the integrator cannot follow.
+
+    Raises
+    ------
+    ParameterError
+        From the packing's checks (sensor rates) or :func:`check_stiffness`.
+    """
+    packed = pack(params, solver.control_period)
+    check_stiffness(packed, solver)
+    return packed
 
 
 #: Most mode events resolved exactly within one physics step; after them, the modes are

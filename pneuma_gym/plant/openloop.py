@@ -28,10 +28,10 @@ from pneuma_gym.plant.integrator import (
     Solver,
     Stepping,
     advance_tick,
-    check_stiffness,
     make_workspace,
+    pack_for,
 )
-from pneuma_gym.plant.pack import PackedPlant, pack, plant_row, stack_packed
+from pneuma_gym.plant.pack import PackedPlant, plant_row, stack_packed
 from pneuma_gym.plant.sensors import measure, platform_seeds, record
 from pneuma_gym.plant.state import InitialState, initial_state
 from pneuma_gym.plant.status import NO_FAILURE, encode_failure, raise_failure
@@ -176,13 +176,14 @@ def validate_commands(commands: np.ndarray) -> np.ndarray:
 
 
 def pack_batch(plant: str | PlantParams | Sequence[str | PlantParams], n: int,
-               control_period: float) -> tuple[list[PlantParams], list[PackedPlant]]:
-    """Resolve one plant (used n times) or a sequence of n plants and pack them."""
+               solver: Solver) -> tuple[list[PlantParams], list[PackedPlant]]:
+    """Resolve one plant (used n times) or a sequence of n plants and pack them for
+    ``solver`` (:func:`~pneuma_gym.plant.integrator.pack_for`)."""
     plants = [plant] * n if isinstance(plant, (str, PlantParams)) else list(plant)
     if len(plants) != n:
         raise ParameterError(f"got {len(plants)} plants for {n} platforms; give one or {n}")
     params = [resolve(p) for p in plants]
-    return params, [pack(p, control_period) for p in params]
+    return params, [pack_for(p, solver) for p in params]
 
 
 def simulate_open_loop(
@@ -226,9 +227,7 @@ def simulate_open_loop(
     n_plat, n_ticks = u.shape[0], u.shape[1]
     if not isinstance(record_every, int) or record_every < 1:
         raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
-    _, packed = pack_batch(plant, n_plat, solver.control_period)
-    for p in packed:
-        check_stiffness(p, solver)
+    _, packed = pack_batch(plant, n_plat, solver)
     plants = stack_packed(packed)
     y = np.empty((n_plat, plant_layout.N_STATE))
     mode = np.empty((n_plat, 3), dtype=np.int64)
