@@ -26,6 +26,13 @@ class ScenarioError(ValueError):
     """A demand trajectory is unknown, malformed or leaves the workspace."""
 
 
+class LogError(ValueError):
+    """A measured log (a rig log CSV file or arrays, :mod:`pneuma_gym.fitting.logs`) is
+    unreadable or malformed: a missing or partial column group, a non-number, a NaN or
+    inf, time not strictly increasing, or a value outside its physical range (a unit
+    slip). The message names the file, line and column (for arrays: the row)."""
+
+
 def did_you_mean(name: str, choices: Iterable[str]) -> str:
     """Return ``" (did you mean 'x'?)"`` for the closest choice, or ``""`` (also for a
     ``name`` that is not a string, e.g. a number read from a file)."""
