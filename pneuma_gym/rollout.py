@@ -146,13 +146,35 @@ class Rollout:
             gains=np.array(self.gains.values if self.gains else []),
         )
 
-    def save_csv(self, path: str | Path) -> None:
-        """One row per sample: t, demands, positions, pose, commands, pressures (SI units)."""
+    def save_csv(self, path: str | Path, measured: bool = False) -> None:
+        """One row per sample: t, demands, positions, pose, commands, pressures (SI units).
+
+        The columns are ``t_s``, ``demand1_m, x1_m`` .. ``demand3_m, x3_m``,
+        ``alpha_rad_demand, alpha_rad``, ``beta_rad_demand, beta_rad``, ``h_m_demand, h_m``,
+        then ``u1, p_cap1_pa, p_rod1_pa`` .. ``u3, p_cap3_pa, p_rod3_pa`` (``%.9g``); the file
+        is a rig log as it stands (:func:`pneuma_gym.fitting.read_log`, ``docs/fit-logs.md``).
+
+        Parameters
+        ----------
+        path : str | Path
+            The CSV file (replaced if it exists).
+        measured : bool
+            False (default): the ``x`` columns hold the true positions. True: they hold
+            the position-sensor readings :attr:`x_meas` (noise, resolution and sampling
+            rate of the plant's sensors: what a rig logs), and the pose columns are the
+            forward kinematics of those readings. Either way the pressures are the
+            simulated chamber pressures (true states, no pressure-sensor noise), ``u`` the
+            applied valve commands and the demands the demands.
+        """
+        x = self.x_meas if measured else self.x
         cols = {"t_s": self.t}
         pose = self.pose
+        if measured:
+            a, b, h = kinematics.forward(x, self.plant.geometry.radius)
+            pose = np.stack([a, b, h], axis=1)
         for c in range(3):
             cols[f"demand{c + 1}_m"] = self.demand[:, c]
-            cols[f"x{c + 1}_m"] = self.x[:, c]
+            cols[f"x{c + 1}_m"] = x[:, c]
         for i, n in enumerate(("alpha_rad", "beta_rad", "h_m")):
             cols[f"{n}_demand"] = self.pose_demand[:, i]
             cols[n] = pose[:, i]
