@@ -33,8 +33,8 @@ first offending row.
 
 A file is read streamed (the numbers of the used columns go into an ``array('d')`` as the
 rows are parsed): reading peaks at about 1.5 times the file's size in memory (measured
-on a 4 MB log of 16 columns), not at copies of its text. A file may hold at most :data:`~pneuma_gym.toml_files.MAX_TEXT_BYTES`
-(64 MiB).
+on a 4 MB log of 16 columns), not at copies of its text. A file may hold at most
+:data:`~pneuma_gym.toml_files.MAX_TEXT_BYTES` (64 MiB).
 
 >>> import numpy as np
 >>> t = np.arange(5) * 1e-3
