@@ -241,7 +241,7 @@ class _Evaluating:
     """An objective that never returns: its worker stays in the middle of a batch."""
 
     def __init__(self, objective: tuning.objective.Objective) -> None:
-        self.gain_layout = objective.gain_layout
+        self.size = objective.size
 
     def __call__(self, z: np.ndarray) -> tuning.objective.BatchResult:
         raise _StillEvaluatingError

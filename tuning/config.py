@@ -41,9 +41,44 @@ class ClusterError(RuntimeError):
     (the CLI prints it and exits with status 1; the study can be resumed)."""
 
 
+def check_fields(cfg: Any) -> None:
+    """Check every field of a config dataclass against its metadata: its type, its
+    ``choices`` and ``min``, finite numbers, counts within :data:`MAXIMA`, no NUL in a text.
+
+    Raises
+    ------
+    ConfigError
+        Naming the flag, the value and what it must be.
+    """
+    import math
+
+    for f in fields(cfg):
+        v = getattr(cfg, f.name)
+        flag = f"--{_flag(f.name)}"
+        if not _has_type(v, str(f.type)):
+            raise ConfigError(f"{flag} = {v!r} has the wrong type (expected {f.type})")
+        choices = f.metadata.get("choices")
+        if choices and v not in choices:
+            raise ConfigError(unknown_choice(flag, str(v), choices))
+        lo = f.metadata.get("min")
+        if lo is not None and not isinstance(v, bool) and v < lo:
+            raise ConfigError(f"{flag} = {v} must be >= {lo}")
+    for f in fields(cfg):
+        v = getattr(cfg, f.name)
+        flag = f"--{_flag(f.name)}"
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ConfigError(f"{flag} = {v} must be a finite number")
+        if f.name in MAXIMA and not 0 <= v <= MAXIMA[f.name]:
+            raise ConfigError(f"{flag} = {v} must be in [0, {MAXIMA[f.name]}]"
+                              if v < 0 else f"{flag} = {v} must be <= {MAXIMA[f.name]}")
+        for text in (v if isinstance(v, list) else [v]):
+            if isinstance(text, str) and "\x00" in text:
+                raise ConfigError(f"{flag} {text!r} holds a NUL character")
+
+
 def _opt(default: Any, help_text: str, choices: tuple[str, ...] | None = None,
-         minimum: float | None = None) -> Any:
-    meta = {"help": help_text, "choices": choices, "min": minimum}
+         minimum: float | None = None, repeat: bool = False) -> Any:
+    meta = {"help": help_text, "choices": choices, "min": minimum, "repeat": repeat}
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -93,18 +128,7 @@ class TuneConfig:
     def __post_init__(self) -> None:
         if isinstance(self.scenarios, str):
             self.scenarios = [self.scenarios]
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not _has_type(v, str(f.type)):
-                raise ConfigError(f"--{_flag(f.name)} = {v!r} has the wrong type "
-                                  f"(expected {f.type})")
-            choices = f.metadata.get("choices")
-            if choices and v not in choices:
-                raise ConfigError(unknown_choice(f"--{_flag(f.name)}", str(v), choices))
-            lo = f.metadata.get("min")
-            if lo is not None and not isinstance(v, bool) and v < lo:
-                raise ConfigError(f"--{_flag(f.name)} = {v} must be >= {lo}")
-        self._check_values()
+        check_fields(self)
 
         if not self.scenarios:
             raise ConfigError("--scenarios needs at least one scenario")
@@ -112,22 +136,6 @@ class TuneConfig:
             check_dask_address(self.dask_scheduler)
         if self.suite:
             self._check_suite()
-
-    def _check_values(self) -> None:
-        """Finite numbers, counts within :data:`MAXIMA`, seeds >= 0, no NUL in a text."""
-        import math
-
-        for f in fields(self):
-            v = getattr(self, f.name)
-            flag = f"--{_flag(f.name)}"
-            if isinstance(v, float) and not math.isfinite(v):
-                raise ConfigError(f"{flag} = {v} must be a finite number")
-            if f.name in MAXIMA and not 0 <= v <= MAXIMA[f.name]:
-                raise ConfigError(f"{flag} = {v} must be in [0, {MAXIMA[f.name]}]"
-                                  if v < 0 else f"{flag} = {v} must be <= {MAXIMA[f.name]}")
-            for text in (v if isinstance(v, list) else [v]):
-                if isinstance(text, str) and "\x00" in text:
-                    raise ConfigError(f"{flag} {text!r} holds a NUL character")
 
     def _check_suite(self) -> None:
         """A known suite, and no other source of cases beside it."""
@@ -204,16 +212,20 @@ def _flag(name: str) -> str:
     return name.replace("_", "-")
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """One flag per :class:`TuneConfig` field (default None: 'not given').
+def add_arguments(parser: argparse.ArgumentParser, cls: type | None = None) -> None:
+    """One flag per field of a config dataclass (default None: 'not given').
 
     Parameters
     ----------
     parser : argparse.ArgumentParser
         The (sub)parser that gets ``--config`` and one ``--<field>`` flag per field.
+    cls : type, optional
+        The config dataclass (default :class:`TuneConfig`). A list field whose metadata
+        has ``repeat`` takes its flag repeated as well as with several values.
     """
+    cls = cls or TuneConfig
     parser.add_argument("--config", type=Path, help="TOML file with any of the keys below")
-    for f in fields(TuneConfig):
+    for f in fields(cls):
         help_text = f"{f.metadata['help']} (default: {f.default if f.default is not dataclasses.MISSING else f.default_factory()})"  # noqa: E501
         if f.name in MAXIMA:
             help_text = f"{help_text[:-1]}; at most {MAXIMA[f.name]})"
@@ -222,6 +234,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             kw["action"] = argparse.BooleanOptionalAction
         elif f.type in ("list[str]",):
             kw["nargs"] = "+"
+            if f.metadata.get("repeat"):
+                kw["action"] = "extend"
         elif f.type in ("int", int):
             kw["type"] = int
         elif f.type in ("float", float):
@@ -231,17 +245,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(f"--{_flag(f.name)}", **kw)
 
 
-def resolve_config(args: argparse.Namespace) -> TuneConfig:
+def resolve_config(args: argparse.Namespace, cls: type | None = None) -> Any:
     """Defaults <- TOML file <- command-line flags.
 
     Parameters
     ----------
     args : argparse.Namespace
         Parsed flags of :func:`add_arguments` (None: not given).
+    cls : type, optional
+        The config dataclass (default :class:`TuneConfig`).
 
     Returns
     -------
-    TuneConfig
+    TuneConfig (or ``cls``)
         The validated configuration.
 
     Raises
@@ -249,26 +265,29 @@ def resolve_config(args: argparse.Namespace) -> TuneConfig:
     ConfigError
         For an unreadable or invalid TOML file, an unknown key or a bad value.
     """
+    cls = cls or TuneConfig
     values: dict[str, Any] = {}
     if getattr(args, "config", None):
-        values.update(load_toml(args.config))
-    for f in fields(TuneConfig):
+        values.update(load_toml(args.config, cls))
+    for f in fields(cls):
         v = getattr(args, f.name, None)
         if v is not None:
             values[f.name] = v
     try:
-        return TuneConfig(**values)
+        return cls(**values)
     except TypeError as exc:  # a wrong type from TOML
         raise ConfigError(f"bad config value: {exc}") from None
 
 
-def load_toml(path: Path) -> dict[str, Any]:
+def load_toml(path: Path, cls: type | None = None) -> dict[str, Any]:
     """Read a ``--config`` TOML file and check its keys and value types.
 
     Parameters
     ----------
     path : pathlib.Path
         The file.
+    cls : type, optional
+        The config dataclass whose fields are the valid keys (default :class:`TuneConfig`).
 
     Returns
     -------
@@ -281,9 +300,10 @@ def load_toml(path: Path) -> dict[str, Any]:
         If the file cannot be read or parsed, has an unknown key (with a suggestion) or a
         value of the wrong type.
     """
+    cls = cls or TuneConfig
     data = read_toml(path, "config file", ConfigError)
-    valid = [f.name for f in fields(TuneConfig)]
-    types = {f.name: f.type for f in fields(TuneConfig)}
+    valid = [f.name for f in fields(cls)]
+    types = {f.name: f.type for f in fields(cls)}
     for key, value in data.items():
         if key not in valid:
             raise ConfigError(unknown_choice(f"key in {path}", key, valid))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
+from collections.abc import Callable
 from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,7 +20,7 @@ import numpy as np
 from pneuma_gym.controllers.config import Options
 from pneuma_gym.controllers.gains import GainLayout, layout_for
 from pneuma_gym.cost import CostWeights
-from pneuma_gym.evaluation import PARTS, evaluate
+from pneuma_gym.evaluation import evaluate
 from pneuma_gym.plant import Solver
 from pneuma_gym.randomization import DomainRandomization
 from tuning.config import ClusterError
@@ -52,48 +53,38 @@ class BatchResult:
     failed: np.ndarray
 
 
-@dataclass
-class Objective:
-    """Evaluate normalised gain vectors (B, G) of one controller/layout."""
+class DaskBatches:
+    """Batches of candidates z (B, size) -> :class:`BatchResult`, evaluated in this process
+    or on a Dask cluster that may lose workers and schedulers (:meth:`_dask`).
 
-    controller: str
-    layout: str = "shared"
-    scenarios: tuple[str, ...] = ("paper-heave",)
-    plant: str = "paper-rig"
-    n_plants: int = 0
-    seed: int = 0
-    weights: CostWeights = field(default_factory=CostWeights)
-    solver: Solver = field(default_factory=Solver)
-    options: Options | None = None
-    randomization: DomainRandomization | None = None
-    threads: int | None = None
-    dask_scheduler: str | None = None
-    #: s a batch waits in total for the Dask scheduler and a worker (see :meth:`_dask`)
-    dask_timeout: float = DASK_TIMEOUT_S
-    #: a benchmark suite (pneuma_gym.protocol) whose cases replace scenarios, plant and
-    #: n_plants: J is the mean over its cases
-    suite: str = ""
-    _client: Any = field(default=None, init=False, repr=False)
+    A subclass (a dataclass) gives :attr:`size`, the local evaluation :meth:`_local`, the
+    picklable :meth:`_remote_call` that evaluates one chunk on a worker -- both pure
+    functions of z, so that a resubmitted chunk gives what it gave the first time -- and
+    the fields ``dask_scheduler``, ``dask_timeout`` and ``_client`` (None).
+    """
+
+    dask_scheduler: str | None
+    dask_timeout: float
+    _client: Any
 
     @property
-    def gain_layout(self) -> GainLayout:
-        """The :class:`GainLayout` of ``controller`` and ``layout`` (size and bounds of z)."""
-        return layout_for(self.controller, self.layout)
+    def size(self) -> int:
+        """Length of one candidate vector z."""
+        raise NotImplementedError
 
-    def _kwargs(self) -> dict[str, Any]:
-        common = {"layout": self.layout, "normalized": True, "weights": self.weights,
-                  "solver": self.solver, "options": self.options}
-        if self.suite:
-            return {"suite": self.suite, **common}
-        return {"scenario": list(self.scenarios), "plant": self.plant,
-                "n_plants": self.n_plants, "seed": self.seed,
-                "randomization": self.randomization, **common}
+    def _local(self, z: np.ndarray) -> BatchResult:
+        """Costs of ``z`` (B, size) evaluated in this process."""
+        raise NotImplementedError
+
+    def _remote_call(self, chunk: np.ndarray) -> tuple[Callable[..., BatchResult], tuple]:
+        """(function, arguments) that evaluate ``chunk`` (b, size) on a Dask worker."""
+        raise NotImplementedError
 
     def __call__(self, z: np.ndarray) -> BatchResult:
         z = np.atleast_2d(np.asarray(z, dtype=float))
         if self.dask_scheduler:
             return self._dask(z)
-        return _evaluate_chunk(self.controller, z, self._kwargs(), self.threads)
+        return self._local(z)
 
     def _dask(self, z: np.ndarray) -> BatchResult:
         """Evaluate ``z`` (B, G) on the cluster, surviving lost workers and schedulers.
@@ -145,7 +136,7 @@ class Objective:
         parts = [results[i] for i in range(len(chunks))]
         return BatchResult(
             cost=np.concatenate([p.cost for p in parts]),
-            parts={k: np.concatenate([p.parts[k] for p in parts]) for k in PARTS},
+            parts={k: np.concatenate([p.parts[k] for p in parts]) for k in parts[0].parts},
             failed=np.concatenate([p.failed for p in parts]),
         )
 
@@ -188,8 +179,8 @@ class Objective:
         from distributed import KilledWorker, wait
 
         def submit(i: int) -> Any:
-            return client.submit(_evaluate_chunk, self.controller, chunks[i], self._kwargs(),
-                                 pure=False)
+            fn, args = self._remote_call(chunks[i])
+            return client.submit(fn, *args, pure=False)
 
         pending = {submit(i): i for i in range(len(chunks)) if i not in results}
         last = time.monotonic()
@@ -230,6 +221,55 @@ class Objective:
         if self._client is not None:
             client, self._client = self._client, None
             close_client(client)
+
+
+@dataclass
+class Objective(DaskBatches):
+    """Evaluate normalised gain vectors (B, G) of one controller/layout."""
+
+    controller: str
+    layout: str = "shared"
+    scenarios: tuple[str, ...] = ("paper-heave",)
+    plant: str = "paper-rig"
+    n_plants: int = 0
+    seed: int = 0
+    weights: CostWeights = field(default_factory=CostWeights)
+    solver: Solver = field(default_factory=Solver)
+    options: Options | None = None
+    randomization: DomainRandomization | None = None
+    threads: int | None = None
+    dask_scheduler: str | None = None
+    #: s a batch waits in total for the Dask scheduler and a worker (see :meth:`_dask`)
+    dask_timeout: float = DASK_TIMEOUT_S
+    #: a benchmark suite (pneuma_gym.protocol) whose cases replace scenarios, plant and
+    #: n_plants: J is the mean over its cases
+    suite: str = ""
+    _client: Any = field(default=None, init=False, repr=False)
+
+    @property
+    def size(self) -> int:
+        """G, the number of normalised gains of a candidate."""
+        return self.gain_layout.size
+
+    @property
+    def gain_layout(self) -> GainLayout:
+        """The :class:`GainLayout` of ``controller`` and ``layout`` (size and bounds of z)."""
+        return layout_for(self.controller, self.layout)
+
+    def _kwargs(self) -> dict[str, Any]:
+        common = {"layout": self.layout, "normalized": True, "weights": self.weights,
+                  "solver": self.solver, "options": self.options}
+        if self.suite:
+            return {"suite": self.suite, **common}
+        return {"scenario": list(self.scenarios), "plant": self.plant,
+                "n_plants": self.n_plants, "seed": self.seed,
+                "randomization": self.randomization, **common}
+
+    def _local(self, z: np.ndarray) -> BatchResult:
+        return _evaluate_chunk(self.controller, z, self._kwargs(), self.threads)
+
+    def _remote_call(self, chunk: np.ndarray) -> tuple[Callable[..., BatchResult], tuple]:
+        return _evaluate_chunk, (self.controller, chunk, self._kwargs())
 
 
 def close_client(client: Any, timeout_s: float = _CLOSE_S, quiet: bool | None = None) -> None:

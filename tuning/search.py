@@ -22,12 +22,13 @@ import socket
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import optuna
 
 from tuning.config import ConfigError, TuneConfig
-from tuning.objective import BatchResult, Objective
+from tuning.objective import BatchResult, DaskBatches
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -254,7 +255,39 @@ def _count_trials(cfg: TuneConfig, storage) -> int:
         return 0
 
 
-def records(study: optuna.Study, size: int) -> list[Record]:
+class StudySpace(Protocol):
+    """How a candidate z in [-1, 1]^size is stored as the parameters of an optuna trial."""
+
+    def distributions(self) -> dict[str, optuna.distributions.BaseDistribution]:
+        """Parameter name -> distribution, in the order of z."""
+
+    def to_params(self, z: np.ndarray) -> dict[str, float]:
+        """The trial parameters of z (size,)."""
+
+    def from_params(self, params: dict[str, float]) -> np.ndarray:
+        """z (size,) of a trial's parameters."""
+
+
+@dataclass(frozen=True)
+class ZSpace:
+    """Trials hold z itself: parameters ``z0 .. z<size-1>`` in [-1, 1]."""
+
+    size: int
+
+    def distributions(self) -> dict[str, optuna.distributions.BaseDistribution]:
+        """``z<i>`` -> FloatDistribution(-1, 1)."""
+        return dict(_distributions(self.size))
+
+    def to_params(self, z: np.ndarray) -> dict[str, float]:
+        """``z<i>`` -> z[i]."""
+        return {f"z{j}": float(z[j]) for j in range(self.size)}
+
+    def from_params(self, params: dict[str, float]) -> np.ndarray:
+        """z from ``z<i>``."""
+        return np.array([params[f"z{i}"] for i in range(self.size)])
+
+
+def records(study: optuna.Study, size: int, space: StudySpace | None = None) -> list[Record]:
     """The study's finished trials, in trial order.
 
     Parameters
@@ -262,16 +295,19 @@ def records(study: optuna.Study, size: int) -> list[Record]:
     study : optuna.Study
         The study.
     size : int
-        Number of gains G (parameters ``z0 .. z<G-1>``).
+        Length of z (the number of gains G, or of fitted parameters).
+    space : StudySpace, optional
+        How trials store z (default :class:`ZSpace`: parameters ``z0 .. z<size-1>``).
 
     Returns
     -------
     list of Record
         The complete trials, in trial order.
     """
+    space = space or ZSpace(size)
     out = []
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
-        z = np.array([t.params[f"z{i}"] for i in range(size)])
+        z = space.from_params(t.params)
         done = t.datetime_complete.timestamp() if t.datetime_complete else None
         out.append(Record(number=t.number, z=z, cost=float(t.user_attrs["cost"]),
                           parts={k: float(v) for k, v in t.user_attrs["parts"].items()},
@@ -284,8 +320,11 @@ def _distributions(size: int) -> dict[str, optuna.distributions.FloatDistributio
 
 
 def _record_attrs(rec: Record) -> dict[str, object]:
-    """What a trial stores besides its objective values."""
-    return {"cost": rec.cost, "failed": rec.failed, "parts": dict(rec.parts)}
+    """What a trial stores besides its objective values: the cost, whether it failed, its
+    parts as one table (read back by :func:`records`) and each part again as a numeric
+    attribute of its own (what optuna-dashboard and ``study.trials_dataframe()`` show)."""
+    return {"cost": rec.cost, "failed": rec.failed, "parts": dict(rec.parts),
+            **{name: float(v) for name, v in rec.parts.items()}}
 
 
 def _record_values(cfg: TuneConfig, rec: Record) -> list[float] | float:
@@ -300,12 +339,14 @@ def _record_values(cfg: TuneConfig, rec: Record) -> list[float] | float:
 class Search:
     """Runs ``cfg.optimizer`` on ``objective`` until the study holds ``cfg.budget`` trials."""
 
-    def __init__(self, cfg: TuneConfig, objective: Objective, study: optuna.Study,
-                 z0: np.ndarray | None, on_batch: Callable[[int, float], None] | None = None):
+    def __init__(self, cfg: TuneConfig, objective: DaskBatches, study: optuna.Study,
+                 z0: np.ndarray | None, on_batch: Callable[[int, float], None] | None = None,
+                 space: StudySpace | None = None):
         self.cfg, self.objective, self.study, self.z0 = cfg, objective, study, z0
-        self.size = objective.gain_layout.size
+        self.size = objective.size
+        self.space = space or ZSpace(self.size)
         self.on_batch = on_batch or (lambda n, best: None)
-        self._cache = {_key(r.z): r for r in records(study, self.size)}
+        self._cache = {_key(r.z): r for r in records(study, self.size, self.space)}
 
     # --- bookkeeping -----------------------------------------------------------------
     def n_complete(self) -> int:
@@ -331,12 +372,12 @@ class Search:
         return min(costs) if costs else float("inf")
 
     def _store(self, z: np.ndarray, res: BatchResult) -> None:
-        dist = _distributions(self.size)
+        dist = self.space.distributions()
         for i in range(len(z)):
             rec = Record.from_batch(-1, z[i], res, i)
             values = _record_values(self.cfg, rec)
             trial = optuna.trial.create_trial(
-                params={f"z{j}": float(z[i, j]) for j in range(self.size)},
+                params=self.space.to_params(z[i]),
                 distributions=dist, user_attrs=_record_attrs(rec),
                 **({"values": values} if isinstance(values, list) else {"value": values}))
             self.study.add_trial(trial)
@@ -402,26 +443,25 @@ class Search:
         may end up to one batch per additional worker above the budget (trials in flight
         are not reserved: a killed worker's RUNNING trials would otherwise block it).
         """
-        dist = _distributions(self.size)
+        dist = self.space.distributions()
         fail_stale_trials(self.study)
         if isinstance(self.study.sampler, TrialSeededRandomSampler):
             self.study.sampler.warm_start = self.z0
         elif self.z0 is not None and not self.study.trials:
             # two workers starting on an empty study at the same instant may both enqueue
             # it; skip_if_exists narrows that to simultaneous starts
-            self.study.enqueue_trial({f"z{i}": float(v) for i, v in enumerate(self.z0)},
-                                     skip_if_exists=True)
+            self.study.enqueue_trial(self.space.to_params(self.z0), skip_if_exists=True)
         while (room := self.cfg.budget - self.n_complete()) > 0:
             trials = [self.study.ask(dist) for _ in range(min(self.cfg.batch, room))]
             for t in trials:
                 t.set_user_attr("pid", os.getpid())
                 t.set_user_attr("host", socket.gethostname())
-            z = np.array([[t.params[f"z{i}"] for i in range(self.size)] for t in trials])
+            z = np.array([self.space.from_params(t.params) for t in trials])
             new = [i for i in range(len(z)) if _key(z[i]) not in self._cache]
             try:
                 res = self.objective(z[new]) if new else None
-            except Exception:
-                # the batch is lost (e.g. ClusterError): FAIL, not RUNNING, so the study
+            except (Exception, KeyboardInterrupt):
+                # the batch is lost (ClusterError, Ctrl-C): FAIL, not RUNNING, so the study
                 # shows at once what this process no longer evaluates
                 for t in trials:
                     self.study.tell(t, state=optuna.trial.TrialState.FAIL)
