@@ -39,6 +39,7 @@ bench: $(FULL)
 	$(PY) benchmarks/bench_tune.py
 	$(PY) benchmarks/bench_protocol.py
 	$(PY) benchmarks/bench_quick.py
+	$(PY) benchmarks/bench_fit.py
 	$(PY) benchmarks/bench_agents.py
 
 lint: $(FULL)

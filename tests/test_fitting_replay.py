@@ -88,7 +88,7 @@ def test_clusters_follow_segments_and_logs(rollout) -> None:
                     position_sigma=2e-5)
     labels = prob.clusters()
     assert labels.shape == (prob.n_residuals,) == (2 * 3 * rollout.t.size,)
-    assert len(np.unique(labels)) == 40
+    assert len(np.unique(labels)) == 20  # 1 s blocks of 20 s
 
 
 def test_an_infeasible_candidate_fails_with_the_penalty(rollout) -> None:

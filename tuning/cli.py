@@ -4,6 +4,7 @@
     pneuma-tune run --config runs/coop/config.toml          # resume: same study, same folder
     pneuma-tune compare --budget 200 --fast --out runs/compare
     pneuma-tune compare --budget 1500 --results results      # the committed full version
+    pneuma-tune fit --log rig.csv --out runs/fit              # fit the plant to a rig's log
 
 User errors (unknown flags or keys, bad values, missing files) print one line and exit
 with status 2. A Dask cluster that stays away for ``--dask-timeout`` s prints one line and
@@ -17,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pneuma_gym.errors import ParameterError, ScenarioError, did_you_mean
+from pneuma_gym.errors import LogError, ParameterError, ScenarioError, did_you_mean
 from tuning.config import ClusterError, ConfigError, add_arguments, resolve_config
 
 if TYPE_CHECKING:
@@ -73,6 +74,33 @@ def _bench(args: argparse.Namespace, command: str) -> str:
             f"{path}, figures in {path.parent / 'benchmark'}, studies in {args.out}")
 
 
+def _fit(args: argparse.Namespace, command: str) -> str:
+    """Run ``pneuma-tune fit``; returns what it prints."""
+    from tuning.fit import run_fit
+    from tuning.fit_config import FitConfig
+
+    cfg = resolve_config(args, FitConfig)
+    res = run_fit(cfg, command=command)
+    conf = res.confidence
+    lines = [f"{'parameter':30} {'start':>11} {'fitted':>11}  95 % interval"]
+    start = res.space.base_values()
+    for i, name in enumerate(conf.names):
+        mark = "" if conf.identifiable[i] else "  (not identifiable)"
+        lines.append(f"{name:30} {start[i]:11.5g} {conf.values[i]:11.5g}  "
+                     f"[{conf.low[i]:.5g}, {conf.high[i]:.5g}]{mark}")
+    sigma = res.position_sigma * 1e6
+    for kind, group in (("fitted on", res.fits), ("validated on", res.validations)):
+        for f in group:
+            rms = f.rms_fitted.get("x_um", float("nan"))
+            lines.append(f"{kind} {f.name}: RMS position residual {rms:.2f} um "
+                         f"({rms / sigma:.2f} x the {sigma:.3g} um noise level; start plant "
+                         f"{f.rms_start.get('x_um', float('nan')):.2f} um)")
+    lines.append(f"cost {res.start_cost:.4g} -> {res.cost:.4g} in {res.n_evaluations} "
+                 f"replays, {res.wall_s:.1f} s; outputs in {res.run_dir} (fitted_plant.toml, "
+                 "fit_report.md)")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """The ``pneuma-tune`` command: ``run`` one study or ``compare`` both controllers.
 
@@ -116,9 +144,21 @@ def main(argv: list[str] | None = None) -> int:
                               "(host:port); results identical to a local run")
     p_bench.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                          help="show a progress bar (default: on)")
+    from tuning.fit_config import FitConfig
+
+    p_fit = sub.add_parser("fit", help="fit plant parameters to measured logs "
+                                       "(docs/fitting.md): fitted_plant.toml and a report",
+                           description="Identify plant parameters from measured logs: a "
+                                       "global search over the named parameters, a "
+                                       "least-squares polish, 95 % intervals, correlations "
+                                       "and residuals (docs/fitting.md). Writes "
+                                       "fitted_plant.toml, fit_report.md, fit_summary.json "
+                                       "and figures/ into --out; the same command resumes.")
+    add_arguments(p_fit, FitConfig)
     args, extra = parser.parse_known_args(argv)
     if extra:
-        sub_parser = {"run": p_run, "compare": p_cmp, "bench": p_bench}[args.command]
+        sub_parser = {"run": p_run, "compare": p_cmp, "bench": p_bench,
+                      "fit": p_fit}[args.command]
         flags = [o for a in sub_parser._actions for o in a.option_strings]
         bad = next((e for e in extra if e.startswith("-")), extra[0])
         print(f"pneuma-tune {args.command}: error: unknown argument {bad!r}"
@@ -129,6 +169,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "bench":
             shown = argv if argv is not None else sys.argv[1:]
             print(_bench(args, "pneuma-tune " + " ".join(shown)))
+            return 0
+        if args.command == "fit":
+            shown = argv if argv is not None else sys.argv[1:]
+            print(_fit(args, "pneuma-tune " + " ".join(shown)))
             return 0
         cfg = resolve_config(args)
         if args.command == "run":
@@ -147,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\ntables in {results / 'compare.md'} and {results / 'compare.csv'}; "
                   f"the two studies in {Path(cfg.out) / 'pid'} and "
                   f"{Path(cfg.out) / 'cooperative'}")
-    except (ConfigError, ParameterError, ScenarioError, FileNotFoundError) as exc:
+    except (ConfigError, ParameterError, ScenarioError, LogError, FileNotFoundError) as exc:
         print(f"pneuma-tune: error: {exc}", file=sys.stderr)
         return 2
     except ClusterError as exc:

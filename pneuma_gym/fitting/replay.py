@@ -62,7 +62,7 @@ CHANNELS = ("x", "p_cap", "p_rod")
 ANCHOR_WINDOW_S = 0.01
 #: Longest stretch of the log's first samples averaged for the start positions, s.
 REST_WINDOW_S = 0.2
-#: Residuals of a replay without segments are grouped into clusters of this many s for
+#: Residuals are grouped into clusters of this many s (or of one segment, if longer) for
 #: the confidence intervals (:mod:`pneuma_gym.fitting.statistics`).
 CLUSTER_BLOCK_S = 1.0
 
@@ -97,8 +97,10 @@ class ReplaySettings:
     control_period : float
         Closed loop: the controller's period, s (open loop uses the log's spacing).
     scenario : str, Path, Scenario or None
-        Closed loop: the demand; None reads the log's demand columns (interpolated
-        linearly onto the control grid, exact for a log at the control rate).
+        Closed loop: the demand of the logs slower than the control rate (or without
+        demand columns). A log at the control rate replays its own demand columns; a
+        slower one without a scenario replays its demand interpolated linearly, which
+        smears its steps.
     channels : tuple of str
         Residual channels: ``x`` (positions) and optionally ``p_cap``, ``p_rod``.
     position_sigma, pressure_sigma : float
@@ -296,7 +298,8 @@ def prepare_log(log: LogLike, settings: ReplaySettings, base: PlantParams) -> Pr
                 f"{dt:g} s control grid that starts at the log's first sample; give the "
                 "control period of the rig's controller (control_period)")
         n_ticks = int(ticks[-1]) + 1
-        if settings.scenario is not None:
+        every_tick = len(ticks) == n_ticks  # sampled at the control rate
+        if settings.scenario is not None and not (every_tick and log.demand is not None):
             scen = scenarios.resolve(settings.scenario)
             dem = scen.sample(dt, radius=base.geometry.radius,
                               stroke_limit_m=base.cylinder.half_stroke).legs
@@ -383,17 +386,16 @@ class FitProblem:
         return sum(log.n_samples * per for log in self.logs)
 
     def clusters(self) -> np.ndarray:
-        """(M,) cluster label of each residual: its log and segment (a replay without
-        segments: its log and CLUSTER_BLOCK_S block), in the layout of :meth:`residuals`."""
+        """(M,) cluster label of each residual, in the layout of :meth:`residuals`: its log
+        and its CLUSTER_BLOCK_S block of the log, or its segment where segments are longer.
+        The restarts reset positions only, so errors carry from one short segment into the
+        next: a cluster spans several."""
         out, offset = [], 0
         for log in self.logs:
+            ticks = max(1, round(CLUSTER_BLOCK_S / log.solver.control_period))
             if len(log.segments) > 1:
-                starts = np.array([s0 for s0, _ in log.segments])
-                labels = np.searchsorted(starts, log.sample_ticks, side="right") - 1
-            else:
-                block = max(1, round(CLUSTER_BLOCK_S / log.solver.control_period))
-                labels = log.sample_ticks // block
-            labels = np.repeat(labels + offset, 3)
+                ticks = max(ticks, log.segments[0][1] - log.segments[0][0])
+            labels = np.repeat(log.sample_ticks // ticks + offset, 3)
             out.extend(labels for _ in self.settings.channels)
             offset = int(labels.max()) + 1
         return np.concatenate(out)

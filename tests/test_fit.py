@@ -1,0 +1,205 @@
+"""End to end: ``fit`` recovers a hidden plant from noisy synthetic logs, and
+``pneuma-tune fit`` writes usable outputs, refuses bad input and never overwrites a fit."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pneuma_gym
+from pneuma_gym.controllers.defaults import hand_tuned
+from pneuma_gym.fitting.logs import RigLog, log_from_arrays
+from pneuma_gym.fitting.parameters import parameter_space
+from pneuma_gym.fitting.replay import FitProblem, ReplaySettings, prepare_log
+from pneuma_gym.params import PlantParams, load, preset
+from tuning.cli import main
+from tuning.fit import fit
+
+#: the hidden plant: paper-rig with other friction scatter, offsets, valve and damping
+MYSTERY = preset("paper-rig").replace(
+    valve={"effective_area": 1.9e-6}, friction={"viscous": 200.0},
+    branches=[{"friction_scale": 1.1, "null_offset": 0.012},
+              {"friction_scale": 1.4, "null_offset": -0.02},
+              {"friction_scale": 0.7, "null_offset": 0.004}])
+TRUTH = {"branches[0].friction_scale": 1.1, "branches[1].friction_scale": 1.4,
+         "branches[2].friction_scale": 0.7, "branches[0].null_offset": 0.012,
+         "branches[1].null_offset": -0.02, "branches[2].null_offset": 0.004,
+         "valve.effective_area": 1.9e-6, "friction.viscous": 200.0}
+
+
+def _rig_log(scenario: str, seed: int, name: str, plant: PlantParams = MYSTERY
+             ) -> tuple[RigLog, float]:
+    """A log of the cooperative controller on the plant, as a rig records it (measured
+    positions, sensor noise on), and its noise floor RMS(measured - true) in m."""
+    ro = pneuma_gym.simulate("cooperative", scenario=scenario, plant=plant, seed=seed)
+    log = log_from_arrays(ro.t, ro.x_meas, u=ro.command, p_cap=ro.p_cap, p_rod=ro.p_rod,
+                          demand=ro.demand, name=name)
+    return log, float(np.sqrt(np.mean((ro.x_meas - ro.x) ** 2)))
+
+
+def _check_recovery(res, truth: dict[str, float], least: int) -> None:
+    conf = res.confidence
+    identifiable = [n for n, ok in zip(conf.names, conf.identifiable, strict=True) if ok]
+    assert len(identifiable) >= least, (identifiable, res.summary()["parameters"])
+    for i, name in enumerate(conf.names):
+        if not conf.identifiable[i]:
+            continue
+        true = truth[name]
+        assert conf.low[i] <= true <= conf.high[i], (name, true, conf.low[i], conf.high[i])
+        assert abs(conf.values[i] - true) <= 0.05 * abs(true), (name, conf.values[i], true)
+
+
+@pytest.mark.slow
+def test_open_loop_fit_recovers_the_hidden_plant_and_predicts_an_unseen_log() -> None:
+    log, _ = _rig_log("random-smooth", 1, "rig")
+    unseen, floor = _rig_log("roll-heave", 2, "unseen")
+    res = fit([log], validate=[unseen], seed=0)
+    _check_recovery(res, TRUTH, least=6)
+    (val,) = res.validations
+    assert val.rms_fitted["x_um"] <= 1.5 * floor * 1e6
+    assert val.rms_start["x_um"] > 3 * val.rms_fitted["x_um"]  # the fit changed something
+    assert res.cost < 0.05 * res.start_cost
+
+
+@pytest.mark.slow
+def test_closed_loop_fit_recovers_what_a_slow_log_can_tell(tmp_path: Path) -> None:
+    """A closed loop hides much of the plant (the controller compensates friction) and
+    turns the rig's sensor noise into motion that no replay repeats; the valve's flow
+    area still shows, even in a log taken at the paper's 4 Hz."""
+    hidden = {"valve.effective_area": 1.9e-6, "friction.viscous": 200.0}
+    plant = preset("paper-rig").replace(valve={"effective_area": 1.9e-6},
+                                        friction={"viscous": 200.0})
+    log, _ = _rig_log("random-smooth", 1, "rig", plant)
+    slow = log_from_arrays(log.t[::250], log.x[::250], demand=log.demand[::250], name="slow")
+    unseen, _ = _rig_log("roll-heave", 2, "unseen", plant)
+    gains = tmp_path / "gains.json"
+    hand_tuned("cooperative").save(gains)
+    res = fit([slow], "valve.effective_area,friction.viscous", validate=[unseen],
+              mode="closed-loop", gains=str(gains), scenario="random-smooth", budget=240,
+              batch=12, seed=0)
+    _check_recovery(res, hidden, least=1)
+    # the unseen log replayed on the hidden plant itself: the loop's own floor
+    settings = ReplaySettings(mode="closed-loop", gains=hand_tuned("cooperative"),
+                              position_sigma=res.position_sigma)
+    space = parameter_space(plant, "valve.effective_area")
+    problem = FitProblem(space, (prepare_log(unseen, settings, plant),), settings)
+    (own,) = problem.simulate(space.z(space.base_values())[None])
+    floor_um = float(np.sqrt(np.mean((own.x[0] - unseen.x) ** 2))) * 1e6
+    (val,) = res.validations
+    assert val.rms_fitted["x_um"] <= 1.5 * floor_um
+    assert val.rms_start["x_um"] > val.rms_fitted["x_um"]
+
+
+# --- the command ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def rig_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("rig")
+    ro = pneuma_gym.simulate("cooperative", scenario="paper-heave", plant=MYSTERY, seed=1)
+    ro.save_csv(folder / "rig.csv", measured=True)
+    return folder / "rig.csv"
+
+
+def _run(capsys: pytest.CaptureFixture, *args: str) -> tuple[int, str, str]:
+    code = main(["fit", *args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_the_command_writes_a_plant_usable_everywhere_and_resumes(
+        rig_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "fit"
+    args = ["--log", str(rig_csv), "--out", str(out), "--budget", "24", "--batch", "12",
+            "--params", "branches[*].null_offset", "--no-progress", "--no-polish"]
+    code, text, err = _run(capsys, *args)
+    assert code == 0, err
+    assert "branches[2].null_offset" in text and str(out) in text
+    for name in ("fitted_plant.toml", "fit_report.md", "fit_summary.json", "fit_config.toml",
+                 "study.journal", "figures/convergence.png", "figures/log_rig.png",
+                 "figures/correlation.png"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "fit_summary.json").read_text())
+    fitted = load(out / "fitted_plant.toml")
+    for i in range(3):
+        value = summary["parameters"][f"branches[{i}].null_offset"]["value"]
+        assert fitted.branches[i].null_offset == pytest.approx(value)
+    assert fitted.friction == preset("paper-rig").friction  # what was not fitted stays
+    ro = pneuma_gym.simulate("pid", scenario="paper-single-0.1", plant=out / "fitted_plant.toml")
+    assert not ro.cost.failed
+    import gymnasium as gym
+
+    env = gym.make("PneumaGym/GainTuning-v0", plant=str(out / "fitted_plant.toml"))
+    env.reset(seed=0)
+    env.close()
+    report = (out / "fit_report.md").read_text()
+    assert "| `branches[0].null_offset` |" in report and "## Residuals" in report
+    # the same command resumes: the study's replays are served, none is repeated
+    code, _, err = _run(capsys, *args)
+    assert code == 0, err
+    assert _trials(out) == 24
+    # raising the budget continues the same study
+    code, text, err = _run(capsys, *args[:-4], "--budget", "36", *args[-4:])
+    assert code == 0, err
+    assert "in 36 replays" in text and _trials(out) == 36
+
+
+def _trials(run_dir: Path) -> int:
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    storage = JournalStorage(JournalFileBackend(str(run_dir / "study.journal")))
+    (summary,) = optuna.get_all_study_summaries(storage)
+    study = optuna.load_study(study_name=summary.study_name, storage=storage)
+    assert set(study.trials[0].params) == {f"branches[{i}].null_offset" for i in range(3)}
+    assert "rms_x_um[rig]" in study.trials[0].user_attrs  # a numeric attribute per part
+    return len(study.trials)
+
+
+def test_other_settings_in_the_same_folder_need_force(
+        rig_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "fit"
+    base = ["--log", str(rig_csv), "--out", str(out), "--budget", "12", "--batch", "12",
+            "--no-progress", "--no-polish"]
+    assert _run(capsys, *base, "--params", "branches[0].null_offset")[0] == 0
+    before = (out / "fitted_plant.toml").read_bytes()
+    code, _, err = _run(capsys, *base, "--params", "valve.effective_area")
+    assert code == 2 and "holds a fit of other settings" in err
+    assert "params: ['branches[0].null_offset'] -> ['valve.effective_area']" in err
+    assert (out / "fitted_plant.toml").read_bytes() == before
+    code, _, err = _run(capsys, *base, "--params", "valve.effective_area", "--force")
+    assert code == 0, err
+    summary = json.loads((out / "fit_summary.json").read_text())
+    assert list(summary["parameters"]) == ["valve.effective_area"]
+
+
+@pytest.mark.parametrize(("extra", "match"), [
+    (["--params", "friction.colomb"], "did you mean 'coulomb'"),
+    (["--bounds", "friction.viscous=1-2"], "expected NAME=LO:HI"),
+    (["--bounds", "friction.coulomb=1:2"], "not fitted"),
+    (["--mode", "closed-loop"], "needs --gains"),
+    (["--mode", "closed-loop", "--gains", "nope.json"], "is not a file"),
+    (["--gains", "g.json"], "describe a closed-loop replay"),
+    (["--channels", "x", "p_cup"], "use x, optionally"),
+    (["--validate", "missing.csv"], "does not exist"),
+    (["--segment-s", "-1"], "must be >= 0"),
+])
+def test_bad_input_exits_2_and_writes_nothing(rig_csv: Path, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture,
+                                              extra: list[str], match: str) -> None:
+    out = tmp_path / "fit"
+    code, _, err = _run(capsys, "--log", str(rig_csv), "--out", str(out), "--no-progress",
+                        *extra)
+    assert code == 2
+    assert match in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_a_bad_log_names_its_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t_s,x1_m,x2_m,x3_m,u1,u2,u3\n0,0,0,0,0,0,0\n0.001,0,nan,0,0,0,0\n")
+    code, _, err = _run(capsys, "--log", str(bad), "--out", str(tmp_path / "o"))
+    assert code == 2 and "line 3" in err and "x2_m" in err
+    assert not (tmp_path / "o").exists()

@@ -1,0 +1,467 @@
+"""``pneuma-tune fit``: identify plant parameters from measured logs.
+
+The method (``docs/fitting.md``):
+
+1. every log is checked and mapped onto its replay (:mod:`pneuma_gym.fitting.replay`)
+   before anything is written;
+2. a global search (CMA-ES by default) over the scaled parameters z in [-1, 1]^P replays
+   the logs on batches of candidate plants, in parallel on all cores or on a Dask
+   cluster, and keeps every replay in an optuna study (journal, resume, as ``run``);
+3. scipy's ``least_squares`` polishes the best candidate on the residual vector (its
+   Jacobian a linear fit of the residuals around the point, see
+   :mod:`pneuma_gym.fitting.statistics`);
+4. confidence intervals, correlations, RMS residuals per log and channel, and the same
+   for the validation logs; then ``fitted_plant.toml``, ``fit_report.md``,
+   ``fit_summary.json`` and figures in the output folder.
+
+>>> from tuning.fit import fit                                  # doctest: +SKIP
+>>> res = fit(["rig.csv"], "branches[*].null_offset", out="runs/fit")  # doctest: +SKIP
+>>> res.values, res.plant                                       # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+
+from pneuma_gym.controllers.gains import GainSet
+from pneuma_gym.errors import LogError, ParameterError, ScenarioError
+from pneuma_gym.fitting.logs import RigLog, read_log
+from pneuma_gym.fitting.parameters import ParameterSpace, parameter_space
+from pneuma_gym.fitting.replay import FitProblem, ReplaySettings, prepare_log
+from pneuma_gym.fitting.statistics import (
+    Confidence,
+    confidence,
+    jitter_points,
+    regression_jacobian,
+    regression_points,
+)
+from pneuma_gym.params import PlantParams
+from pneuma_gym.params import resolve as resolve_plant
+from pneuma_gym.toml_files import check_output_dir, read_toml
+from tuning.config import ConfigError
+from tuning.fit_config import FitConfig, differing_settings
+from tuning.fit_result import FitResult, LogFit
+from tuning.objective import DASK_TIMEOUT_S, BatchResult, DaskBatches
+from tuning.search import Search, open_study, records
+
+#: Files a fit writes into its folder (besides the figures folder ``figures/``).
+OUTPUTS = ("fitted_plant.toml", "fit_report.md", "fit_summary.json", "fit_config.toml",
+           "study.journal")
+#: Most residual evaluations of the least-squares polish (each Jacobian costs 2P more).
+POLISH_EVALUATIONS = 8
+#: Distance in z (each coordinate +-) of the points of the polish's Jacobian.
+JACOBIAN_POLISH_STEP = 2e-3
+#: Distances in z of the points (2P at each) that probe the jitter band around the optimum.
+BAND_PROBE_STEPS = (2e-3, 5e-3)
+#: Local CMA-ES runs after the global search (:func:`_restarts`): their number, start
+#: spread and step in z, population and replays each.
+RESTARTS = 4
+RESTART_SPREAD = 0.01
+RESTART_POPULATION = 12
+RESTART_BUDGET = 144
+
+
+@dataclass(frozen=True)
+class FitStudySpace:
+    """Trials of a fit hold the physical parameters by their dotted names, each with its
+    bounds and scale (what optuna-dashboard and ``optuna.visualization`` show)."""
+
+    space: ParameterSpace
+
+    def distributions(self) -> dict[str, optuna.distributions.BaseDistribution]:
+        """Dotted name -> FloatDistribution(low, high, log)."""
+        return {p.name: optuna.distributions.FloatDistribution(p.low, p.high, log=p.log)
+                for p in self.space.parameters}
+
+    def to_params(self, z: np.ndarray) -> dict[str, float]:
+        """Dotted name -> physical value of z (P,), inside its bounds."""
+        values = self.space.values(z)
+        return {p.name: float(min(max(v, p.low), p.high))
+                for p, v in zip(self.space.parameters, values, strict=True)}
+
+    def from_params(self, params: dict[str, float]) -> np.ndarray:
+        """z (P,) of a trial's physical values."""
+        return self.space.z([params[n] for n in self.space.names])
+
+
+def _fit_chunk(problem: FitProblem, z: np.ndarray) -> BatchResult:
+    """Costs of candidates z (B, P) of a fit; runs locally and on Dask workers alike."""
+    ev = problem.evaluate(z)
+    return BatchResult(cost=ev.cost, parts=ev.parts, failed=ev.failed)
+
+
+@dataclass
+class FitObjective(DaskBatches):
+    """Replay costs of candidate plants z (B, P), in this process or on Dask."""
+
+    problem: FitProblem
+    dask_scheduler: str | None = None
+    dask_timeout: float = DASK_TIMEOUT_S
+    _client: Any = field(default=None, init=False, repr=False)
+
+    @property
+    def size(self) -> int:
+        """P, the number of fitted parameters."""
+        return self.problem.space.size
+
+    def _local(self, z: np.ndarray) -> BatchResult:
+        return _fit_chunk(self.problem, z)
+
+    def _remote_call(self, chunk: np.ndarray) -> tuple[Callable[..., BatchResult], tuple]:
+        return _fit_chunk, (self.problem, chunk)
+
+
+# --- inputs ------------------------------------------------------------------------------
+def position_sigma(params: PlantParams) -> float:
+    """Noise level of the position sensor, m: its noise and its quantisation step
+    (uniform, step^2 / 12) together."""
+    s = params.sensors
+    return float(np.sqrt(s.position_noise**2 + s.position_resolution**2 / 12.0))
+
+
+def _settings(cfg: FitConfig, base: PlantParams) -> ReplaySettings:
+    gains = None
+    if cfg.gains:
+        path = Path(cfg.gains)
+        if not path.is_file():
+            raise ConfigError(f"--gains {cfg.gains!r} is not a file: give the gains JSON of "
+                              "the controller that ran on the rig")
+        gains = GainSet.load(path)
+    sigma_x = cfg.position_sigma or position_sigma(base)
+    sigma_p = cfg.pressure_sigma or base.sensors.pressure_noise
+    if sigma_x <= 0.0:
+        raise ConfigError("the start plant's position sensor has no noise: give "
+                          "--position-sigma (m), the noise level of the logged positions")
+    if sigma_p <= 0.0 and any(c != "x" for c in cfg.channels):
+        raise ConfigError("the start plant's pressure sensor has no noise: give "
+                          "--pressure-sigma (Pa) for the pressure channels")
+    return ReplaySettings(mode=cfg.mode, segment_s=cfg.segment_s if cfg.mode == "open-loop"
+                          else 0.0, gains=gains, control_period=cfg.control_period,
+                          scenario=cfg.scenario or None, channels=tuple(cfg.channels),
+                          position_sigma=sigma_x, pressure_sigma=sigma_p or 1.0)
+
+
+def _read(items: Sequence[str | Path | RigLog]) -> list[RigLog]:
+    return [item if isinstance(item, RigLog) else read_log(item) for item in items]
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    base: PlantParams
+    space: ParameterSpace
+    settings: ReplaySettings
+    problem: FitProblem
+    validation: FitProblem | None
+
+
+def prepare(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
+            validate: Sequence[RigLog] | None = None) -> _Inputs:
+    """Resolve and check every input of a fit (nothing is written).
+
+    Raises
+    ------
+    ConfigError, ParameterError, LogError, ScenarioError
+        A bad setting, plant, parameter name or bound, log, gains file or scenario.
+    """
+    base = resolve_plant(cfg.plant)
+    space = parameter_space(base, cfg.param_names(), cfg.bound_pairs())
+    settings = _settings(cfg, base)
+    fit_logs = list(logs) if logs is not None else _read(cfg.log)
+    val_logs = list(validate) if validate is not None else _read(cfg.validate)
+    names = [lg.name for lg in fit_logs + val_logs]
+    dup = next((n for i, n in enumerate(names) if n in names[:i]), None)
+    if dup is not None:
+        raise ConfigError(f"two logs are named {dup!r}: give the files distinct names (the "
+                          "report names logs by their file stem)")
+    threads = cfg.workers or None
+    problem = FitProblem(space, tuple(prepare_log(lg, settings, base) for lg in fit_logs),
+                         settings, threads=threads)
+    validation = (FitProblem(space, tuple(prepare_log(lg, settings, base)
+                                          for lg in val_logs), settings, threads=threads)
+                  if val_logs else None)
+    return _Inputs(base, space, settings, problem, validation)
+
+
+def _check_run_dir(cfg: FitConfig, run_dir: Path) -> None:
+    """Refuse a folder that holds a fit of other settings (unless --force, which clears
+    the previous fit's files); a folder of the same settings resumes."""
+    check_output_dir(run_dir, "--out", ConfigError)
+    stored = run_dir / "fit_config.toml"
+    present = [n for n in OUTPUTS if (run_dir / n).exists()]
+    if not present:
+        return
+    old = read_toml(stored, "fit config", ConfigError) if stored.exists() else None
+    diff = differing_settings(old, cfg) if old is not None else ["(no fit_config.toml)"]
+    if not diff:
+        return
+    if not cfg.force:
+        raise ConfigError(f"--out {str(run_dir)!r} holds a fit of other settings ("
+                          f"{'; '.join(diff)}); choose another --out, or give --force to "
+                          "replace it")
+    for name in present:
+        (run_dir / name).unlink()
+    shutil.rmtree(run_dir / "figures", ignore_errors=True)
+
+
+# --- the search, the polish and the intervals --------------------------------------------
+def _restarts(problem: FitProblem, z0: np.ndarray, cost0: float, n: int, seed: int,
+              seen: list[tuple[np.ndarray, float]]) -> tuple[np.ndarray, float, np.ndarray]:
+    """n local CMA-ES runs in lockstep (one batch of n populations per generation) from
+    points RESTART_SPREAD around z0, each with step RESTART_SPREAD and RESTART_BUDGET
+    replays. The replay's cost has pockets (a leg that sticks a tick earlier in one of
+    many segments), and the global search settles in one of them: these runs find the
+    neighbouring pockets. Returns the best point and cost of all and the (n, P) optima."""
+    import cma
+
+    rng = np.random.default_rng(seed)
+    p = len(z0)
+    pop = RESTART_POPULATION
+    runs = [cma.CMAEvolutionStrategy(
+        np.clip(z0 + RESTART_SPREAD * rng.standard_normal(p), -1, 1), RESTART_SPREAD,
+        {"seed": seed * 1000 + k + 1, "bounds": [-1.0, 1.0], "popsize": pop,
+         "verbose": -9}) for k in range(n)]
+    for _ in range(RESTART_BUDGET // pop):
+        asked = [np.array(es.ask()) for es in runs]
+        batch = np.vstack(asked)
+        costs = problem.evaluate(batch).cost
+        seen.extend(zip(batch, costs, strict=True))
+        for k, es in enumerate(runs):
+            es.tell(list(asked[k]), list(costs[k * pop:(k + 1) * pop]))
+    optima = np.array([es.result.xbest for es in runs])
+    values = np.array([es.result.fbest for es in runs])
+    k = int(np.argmin(values))
+    if values[k] < cost0:
+        return optima[k], float(values[k]), optima
+    return z0, cost0, optima
+
+
+def _polish(problem: FitProblem, z0: np.ndarray, cost0: float,
+            seen: list[tuple[np.ndarray, float]]) -> tuple[np.ndarray, float, bool]:
+    """scipy least_squares from z0 on the residuals, with a regression Jacobian; returns
+    the better of (z0, cost0) and its result, and whether the polish improved it."""
+    from scipy.optimize import least_squares
+
+    cache: dict[bytes, np.ndarray] = {}
+
+    def fun(z: np.ndarray) -> np.ndarray:
+        key = np.asarray(z, dtype=float).tobytes()
+        if key not in cache:
+            r, failed = problem.residuals(z[None])
+            cache[key] = r[0]
+            seen.append((np.array(z), float(problem.penalty if failed[0]
+                                            else np.mean(r[0] ** 2))))
+        return cache[key]
+
+    def jac(z: np.ndarray) -> np.ndarray:
+        points = regression_points(z, JACOBIAN_POLISH_STEP, 2 * problem.space.size,
+                                   seed=len(seen))
+        r, failed = problem.residuals(points)
+        seen.extend((pt, float(problem.penalty if f else np.mean(ri ** 2)))
+                    for pt, ri, f in zip(points, r, failed, strict=True))
+        return regression_jacobian(z, points, fun(z), r)
+
+    res = least_squares(fun, z0, jac=jac, bounds=(-1.0, 1.0), method="trf",
+                        max_nfev=POLISH_EVALUATIONS)
+    cost = float(np.mean(fun(res.x) ** 2))
+    if cost < cost0:
+        return np.asarray(res.x), cost, True
+    return z0, cost0, False
+
+
+def _confidence(problem: FitProblem, z: np.ndarray,
+                seen: list[tuple[np.ndarray, float]]) -> Confidence:
+    from pneuma_gym.fitting.statistics import JACOBIAN_STEP
+
+    p = problem.space.size
+    r0, _ = problem.residuals(z[None])
+    points = regression_points(z, JACOBIAN_STEP, 4 * p, seed=7)
+    r, failed = problem.residuals(points)
+    jac = regression_jacobian(z, points, r0[0], r)
+    seen.extend((pt, float(np.mean(ri ** 2))) for pt, ri, f
+                in zip(points, r, failed, strict=True) if not f)
+    jit = jitter_points(z)
+    costs = problem.evaluate(jit).cost
+    seen.extend(zip(jit, costs, strict=True))
+    jitter = float(np.std(np.append(costs, np.mean(r0[0] ** 2))))
+    # probe the band around the optimum evenly, not only where the search happened to look
+    probes = np.vstack([regression_points(z, step, 2 * p, seed=11 + i)
+                        for i, step in enumerate(BAND_PROBE_STEPS)])
+    seen.extend(zip(probes, problem.evaluate(probes).cost, strict=True))
+    zs = np.array([s[0] for s in seen])
+    cs = np.array([s[1] for s in seen])
+    return confidence(problem.space, z, r0[0], jac, problem.clusters(), zs, cs, jitter)
+
+
+def _log_fits(problem: FitProblem, z_start: np.ndarray, z_fit: np.ndarray
+              ) -> tuple[LogFit, ...]:
+    traces = problem.simulate(np.stack([z_start, z_fit]))
+    parts = problem.rms_parts(traces)
+    out = []
+    for log, tr in zip(problem.logs, traces, strict=True):
+        def rms(b: int, log_name: str = log.name) -> dict[str, float]:
+            return {k.split("[")[0].removeprefix("rms_"): float(v[b])
+                    for k, v in parts.items() if k.endswith(f"[{log_name}]")}
+        t = log.sample_ticks * log.solver.control_period
+        out.append(LogFit(name=log.name, t=t, x=log.x, start=tr.x[0], fitted=tr.x[1],
+                          rms_start=rms(0), rms_fitted=rms(1),
+                          failed_start=bool(tr.failed[0])))
+    return tuple(out)
+
+
+def fitted_plant(space: ParameterSpace, values: np.ndarray) -> PlantParams:
+    """The start plant with the fitted values (its sensors as they were)."""
+    return space.apply(values)
+
+
+def run_fit(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
+            validate: Sequence[RigLog] | None = None, *, write: bool = True,
+            progress: Callable[[int, float], None] | None = None,
+            command: str = "") -> FitResult:
+    """Run the fit ``cfg`` describes (the ``pneuma-tune fit`` command).
+
+    Parameters
+    ----------
+    cfg
+        The settings; ``cfg.log``/``cfg.validate`` name the files unless ``logs`` /
+        ``validate`` give the logs themselves.
+    write
+        Write the outputs into ``cfg.out`` (False: keep the study in a temporary folder
+        and write nothing).
+    progress
+        Called with (replays done in this batch, best cost so far) after each batch.
+    command
+        The command line, quoted in the report.
+
+    Raises
+    ------
+    ConfigError, ParameterError, LogError, ScenarioError
+        Bad input, before anything is written.
+    ClusterError
+        The Dask cluster stayed away for ``cfg.dask_timeout`` s (resumable).
+    """
+    t0 = time.perf_counter()
+    inputs = prepare(cfg, logs, validate)
+    space, problem = inputs.space, inputs.problem
+    with contextlib.ExitStack() as stack:
+        if write:
+            run_dir = Path(cfg.out)
+            _check_run_dir(cfg, run_dir)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            (run_dir / "fit_config.toml").write_text(cfg.to_toml())
+        else:
+            run_dir = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        study = open_study(cfg, run_dir)  # type: ignore[arg-type]
+        study_space = FitStudySpace(space)
+        objective = FitObjective(problem, cfg.dask_scheduler or None, cfg.dask_timeout)
+        z_start = space.z(space.base_values())
+        bar = None
+
+        def on_batch(n: int, best: float) -> None:
+            if bar is not None:
+                bar.update(n)
+                bar.set_postfix(best=f"{best:.4g}", refresh=False)
+            if progress is not None:
+                progress(n, best)
+
+        search = Search(cfg, objective, study, z_start, on_batch,  # type: ignore[arg-type]
+                        space=study_space)
+        if cfg.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.budget, initial=min(search.n_complete(), cfg.budget),
+                       unit="replay", desc=f"fit {space.size} parameters ({cfg.optimizer})",
+                       dynamic_ncols=True)
+        try:
+            search.run()
+        finally:
+            if bar is not None:
+                bar.close()
+            objective.close()
+        history = tuple(records(study, space.size, study_space))
+        study.set_user_attr("settings", json.loads(json.dumps(cfg.settings())))
+    if not history:
+        raise ConfigError("the search finished no replay (budget 0?)")
+    best = min(history, key=lambda r: r.cost)
+    seen = [(r.z, r.cost) for r in history]
+    z, cost, polished = best.z, best.cost, False
+    if cfg.polish and not best.failed:
+        z, cost, _ = _restarts(problem, z, cost, RESTARTS, cfg.seed, seen)
+        z, cost, polished = _polish(problem, z, cost, seen)
+    conf = _confidence(problem, z, seen)
+    start_cost = float(problem.evaluate(z_start[None]).cost[0])
+    fits = _log_fits(problem, z_start, z)
+    validations = (_log_fits(inputs.validation, z_start, z)
+                   if inputs.validation is not None else ())
+    result = FitResult(
+        run_dir=Path(cfg.out) if write else None, config=cfg, space=space, z=z,
+        plant=fitted_plant(space, conf.values), confidence=conf, cost=cost,
+        start_cost=start_cost, fits=fits, validations=validations,
+        position_sigma=inputs.settings.position_sigma, n_evaluations=len(history),
+        wall_s=time.perf_counter() - t0, history=history, polished=polished)
+    if write:
+        from tuning.fit_report import write_outputs
+
+        write_outputs(result, command)
+    return result
+
+
+def fit(logs: Sequence[str | Path | RigLog], params: str | Sequence[str] | None = None, *,
+        validate: Sequence[str | Path | RigLog] = (), out: str | Path | None = None,
+        **settings: Any) -> FitResult:
+    """Fit plant parameters to measured logs (the Python side of ``pneuma-tune fit``).
+
+    Parameters
+    ----------
+    logs
+        Log CSV files (``docs/fit-logs.md``) or :class:`~pneuma_gym.fitting.logs.RigLog`.
+    params
+        Dotted parameter names (:mod:`pneuma_gym.fitting.parameters`); None: the default
+        set.
+    validate
+        Logs kept out of the fit, replayed on the fitted plant.
+    out
+        Folder for the outputs (study, ``fitted_plant.toml``, report, figures); None
+        writes nothing.
+    **settings
+        Any other :class:`~tuning.fit_config.FitConfig` field: ``plant``, ``mode``,
+        ``segment_s``, ``gains``, ``bounds`` (a dict name -> (low, high) is accepted),
+        ``budget``, ``seed``, ``batch``, ...
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    ConfigError, ParameterError, LogError, ScenarioError
+        Bad input (nothing is written).
+    """
+    fit_logs = _read(logs)
+    val_logs = _read(validate)
+    bounds = settings.pop("bounds", [])
+    if isinstance(bounds, dict):
+        bounds = [f"{k}={lo!r}:{hi!r}" for k, (lo, hi) in bounds.items()]
+    names = [params] if isinstance(params, str) else list(params or [])
+    cfg = FitConfig(log=[lg.name for lg in fit_logs], validate=[lg.name for lg in val_logs],
+                    params=names, bounds=list(bounds),
+                    out=str(out) if out is not None else "runs/fit",
+                    progress=False, **settings)
+    return run_fit(cfg, fit_logs, val_logs, write=out is not None)
+
+
+__all__ = ["FitObjective", "FitResult", "FitStudySpace", "LogFit", "fit", "prepare",
+           "run_fit"]
+
+#: What a fit raises on user error (the CLI prints it and exits with status 2).
+USER_ERRORS = (ConfigError, ParameterError, LogError, ScenarioError)

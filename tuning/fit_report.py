@@ -1,0 +1,142 @@
+"""The outputs of a fit: ``fitted_plant.toml``, ``fit_summary.json``, ``fit_report.md``
+and the figures in ``figures/``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pneuma_gym.fitting import figures
+from pneuma_gym.fitting.statistics import CORRELATION_LIMIT, IDENTIFIABLE_REL
+from pneuma_gym.params import save
+from tuning.fit_result import FitResult, LogFit
+
+
+def _num(v: float) -> str:
+    return f"{v:.5g}"
+
+
+def _rms_rows(fits: tuple[LogFit, ...], sigma_um: float) -> list[str]:
+    rows = []
+    for f in fits:
+        for ch, fitted in f.rms_fitted.items():
+            unit = "um" if ch.endswith("_um") else "kPa"
+            start = f.rms_start.get(ch, float("nan"))
+            floor = f"{fitted / sigma_um:.2f}" if unit == "um" else "-"
+            name = ch.replace("_um", "").replace("_kpa", "")
+            rows.append(f"| {f.name} | {name} ({unit}) | "
+                        f"{'failed' if f.failed_start else f'{start:.2f}'} | {fitted:.2f} | "
+                        f"{floor} |")
+    return rows
+
+
+def report(res: FitResult, command: str = "") -> str:
+    """The markdown of ``fit_report.md``."""
+    conf, space, cfg = res.confidence, res.space, res.config
+    start = space.base_values()
+    ident = conf.identifiable
+    sigma_um = res.position_sigma * 1e6
+    lines = [f"# Fit of `{cfg.plant}` to {', '.join(f'`{f.name}`' for f in res.fits)}", ""]
+    if command:
+        lines += ["Made by:", "", "```", command, "```", ""]
+    mode = (f"open loop, restarted from the measured positions every {cfg.segment_s:g} s"
+            if cfg.mode == "open-loop" and cfg.segment_s > 0 else
+            "open loop, one free replay per log" if cfg.mode == "open-loop" else
+            f"closed loop with the gains of `{cfg.gains}`")
+    lines += [
+        f"Replay: {mode}. Residual channels: {', '.join(cfg.channels)}; positions scaled "
+        f"by a noise level of {sigma_um:.3g} um. Search: {cfg.optimizer}, "
+        f"{res.n_evaluations} replays{', then least_squares' if res.polished else ''} "
+        f"({res.wall_s:.1f} s). Cost (mean squared scaled residual; about 1 when only "
+        f"sensor noise is left): start {res.start_cost:.4g}, fitted {res.cost:.4g}.", "",
+        "## Fitted parameters", ""]
+    if not conf.converged:
+        lines += [f"**Warning: the fit has not converged.** A Gauss-Newton step would still "
+                  f"lower the cost by {conf.predicted_drop:.3g} (jitter band "
+                  f"{2 * conf.jitter:.3g}): raise --budget (and resume with the same "
+                  "command). No parameter is called identifiable until then.", ""]
+    elif res.cost > 2.0:
+        lines += [f"**Note:** the fitted plant leaves residuals {np.sqrt(res.cost):.2f} times "
+                  "the noise level: the model misses something the logs show (or the noise "
+                  "level, --position-sigma, is set too low).", ""]
+    lines += [
+        "95 % intervals: the linearised interval (cluster-robust, from a regression "
+        "Jacobian) joined with the range of every candidate whose cost lies within the "
+        f"cost's jitter band ({conf.band_size} candidates; jitter {conf.jitter:.3g}). "
+        f"Identifiable: interval within {IDENTIFIABLE_REL:.0%} of the value and no "
+        f"|correlation| above {CORRELATION_LIMIT:g} (docs/fitting.md).", "",
+        "| parameter | unit | start | fitted | 95 % interval | +- % | identifiable |",
+        "|---|---|---:|---:|---|---:|---|"]
+    for i, name in enumerate(conf.names):
+        rel = conf.half_width_rel[i]
+        why = ("yes" if ident[i] else "no: not converged" if not conf.converged else
+               "no: correlated with " + ", ".join(conf.partners(i)) if conf.partners(i)
+               else "no: interval too wide")
+        lines.append(f"| `{name}` | {space.parameters[i].unit} | {_num(start[i])} | "
+                     f"{_num(conf.values[i])} | [{_num(conf.low[i])}, "
+                     f"{_num(conf.high[i])}] | {100 * rel:.2f} | {why} |")
+    pairs = [(conf.names[i], conf.names[j], conf.correlation[i, j])
+             for i in range(len(conf.names)) for j in range(i + 1, len(conf.names))
+             if abs(conf.correlation[i, j]) > CORRELATION_LIMIT]
+    lines += ["", "## Correlations", ""]
+    if pairs:
+        lines += [f"**Warning:** the logs cannot tell apart `{a}` and `{b}` (r = {r:+.3f}): "
+                  "fix one of them, or add a log that moves them differently."
+                  for a, b, r in pairs] + [""]
+    else:
+        lines += [f"No two parameters correlate beyond |r| = {CORRELATION_LIMIT:g}.", ""]
+    lines += ["| | " + " | ".join(f"{i + 1}" for i in range(len(conf.names))) + " |",
+              "|---|" + "---:|" * len(conf.names)]
+    for i, name in enumerate(conf.names):
+        lines.append(f"| {i + 1} `{name}` | " + " | ".join(
+            f"**{c:+.2f}**" if i != j and abs(c) > CORRELATION_LIMIT else f"{c:+.2f}"
+            for j, c in enumerate(conf.correlation[i])) + " |")
+    lines += ["", "## Residuals", "",
+              "RMS of replayed minus measured, per log and channel; the last column in "
+              f"units of the position noise level ({sigma_um:.3g} um).", "",
+              "| log | channel | start plant | fitted plant | fitted / noise |",
+              "|---|---|---:|---:|---:|"]
+    lines += _rms_rows(res.fits, sigma_um)
+    if res.validations:
+        lines += ["", "### Validation (logs not used in the fit)", "",
+                  "| log | channel | start plant | fitted plant | fitted / noise |",
+                  "|---|---|---:|---:|---:|"]
+        lines += _rms_rows(res.validations, sigma_um)
+    lines += ["", "## Figures", "",
+              "![convergence](figures/convergence.png)", "",
+              "![correlation](figures/correlation.png)", ""]
+    lines += [f"![{f.name}](figures/log_{f.name}.png)" for f in res.fits]
+    lines += [f"![{f.name}](figures/validate_{f.name}.png)" for f in res.validations]
+    lines += ["", "The fitted plant: `fitted_plant.toml` (usable as `--plant`, "
+              "`gym.make(..., plant=...)` and `simulate(plant=...)`).", ""]
+    return "\n".join(lines)
+
+
+def write_outputs(res: FitResult, command: str = "") -> list[Path]:
+    """Write a fit's outputs into ``res.run_dir``; returns their paths."""
+    run_dir = Path(res.run_dir or res.config.out)
+    fig_dir = run_dir / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    plant_path = run_dir / "fitted_plant.toml"
+    save(res.plant, plant_path)
+    summary = run_dir / "fit_summary.json"
+    summary.write_text(json.dumps(res.summary(), indent=2) + "\n")
+    sigma_um = res.position_sigma * 1e6
+    paths = [plant_path, summary]
+    costs = np.array([r.cost for r in sorted(res.history, key=lambda r: r.number)])
+    paths.append(figures.convergence_figure(fig_dir / "convergence.png", costs,
+                                            res.start_cost, res.cost))
+    paths.append(figures.correlation_figure(fig_dir / "correlation.png",
+                                            res.confidence.names,
+                                            res.confidence.correlation, CORRELATION_LIMIT))
+    for kind, group in (("log", res.fits), ("validate", res.validations)):
+        for f in group:
+            title = f"{'fitted on' if kind == 'log' else 'validated on'} {f.name}"
+            paths.append(figures.trace_figure(fig_dir / f"{kind}_{f.name}.png", f.t, f.x,
+                                              f.fitted, f.start, title, sigma_um))
+    md = run_dir / "fit_report.md"
+    md.write_text(report(res, command))
+    paths.append(md)
+    return paths
