@@ -87,7 +87,8 @@ def _mean_std(mean: float, std: float) -> str:
 
 
 def markdown_table(columns: Mapping[str, Mapping[str, float | Sequence[float]]],
-                   paper: Mapping[str, Mapping[str, float]] | None = None) -> str:
+                   paper: Mapping[str, Mapping[str, float]] | None = None,
+                   paper_heads: Mapping[str, str] | None = None) -> str:
     """A Markdown table: one row per quantity, one column per entry of ``columns``.
 
     A value may be a float or a sequence of per-plant values (shown as mean +- std).
@@ -102,6 +103,8 @@ def markdown_table(columns: Mapping[str, Mapping[str, float | Sequence[float]]],
     paper : Mapping[str, Mapping[str, float]], optional
         Column name -> the paper's values (e.g. :data:`PAPER_REPORTED`), shown as ``~value``
         in an extra column after that column.
+    paper_heads : Mapping[str, str], optional
+        Column name -> the heading of its paper column (default ``"<name> (paper)"``).
 
     Returns
     -------
@@ -112,7 +115,7 @@ def markdown_table(columns: Mapping[str, Mapping[str, float | Sequence[float]]],
     for name in columns:
         heads.append(name)
         if paper and name in paper:
-            heads.append(f"{name} (paper)")
+            heads.append((paper_heads or {}).get(name, f"{name} (paper)"))
     lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for key, (label, unit, scale) in QUANTITIES.items():
         row = [label, unit]

@@ -612,6 +612,13 @@ def _paper_rig() -> PlantParams:
 
 PRESETS = {"ideal": PlantParams, "paper-rig": _paper_rig}
 
+#: one line per preset (``pneuma-tune list plants``)
+PRESET_DESCRIPTIONS: dict[str, str] = {
+    "ideal": "three identical branches at the default parameters (no scatter)",
+    "paper-rig": "the paper's rig with estimated branch scatter: friction x1.00/1.25/0.80, "
+                 "null offsets, dead volumes (the default plant)",
+}
+
 
 def preset(name: str) -> PlantParams:
     """A named parameter set: one of :data:`PRESETS` (``ideal``, ``paper-rig``).

@@ -205,10 +205,12 @@ class _Run:
     style: dict
 
 
-def _runs(ro: RolloutLike, compare: RolloutLike | None) -> list[_Run]:
-    """The rollouts to draw, with labels and styles; checks the shared time grid."""
+def _runs(ro: RolloutLike, compare: RolloutLike | None,
+          labels: tuple[str, str] | None = None) -> list[_Run]:
+    """The rollouts to draw, with labels (``labels``, or from the controllers and seeds)
+    and styles; checks the shared time grid."""
     if compare is None:
-        return [_Run(ro, ro.controller, _STYLES[0])]
+        return [_Run(ro, labels[0] if labels else ro.controller, _STYLES[0])]
     t0, t1 = np.asarray(ro.t), np.asarray(compare.t)
     if t0.shape != t1.shape or not np.allclose(t0, t1, rtol=0.0, atol=1e-9):
         raise ValueError(
@@ -217,7 +219,9 @@ def _runs(ro: RolloutLike, compare: RolloutLike | None) -> list[_Run]:
             "on the same scenario, duration and record_every (a failed rollout is "
             "truncated)")
     a, b = ro.controller, compare.controller
-    if a == b:
+    if labels is not None:
+        a, b = labels
+    elif a == b:
         a, b = f"{a} (seed {ro.seed})", f"{b} (seed {compare.seed})"
         if ro.seed == compare.seed:
             a, b = ro.controller, f"{compare.controller} (compare)"
@@ -323,7 +327,8 @@ def _zoom_limit(runs: list[_Run], series: list[np.ndarray]) -> float:
 
 
 def tracking_figure(ro: RolloutLike, compare: RolloutLike | None = None, *,
-                    path: str | Path | None = None) -> Figure:
+                    path: str | Path | None = None,
+                    labels: tuple[str, str] | None = None) -> Figure:
     """Fig. 6 / 7a style: demand and actual position of each cylinder (mm vs s).
 
     Three stacked panels (cylinders 1, 2, 3); per panel the demand of ``ro`` (black dotted;
@@ -340,6 +345,9 @@ def tracking_figure(ro: RolloutLike, compare: RolloutLike | None = None, *,
     path : str or pathlib.Path, optional
         Where to write the figure (PNG at :data:`DPI` unless the suffix says otherwise;
         folders are created).
+    labels : tuple of str, optional
+        Legend labels of ``ro`` and ``compare`` (default: their controllers, with the
+        seeds where those tell them apart).
 
     Returns
     -------
@@ -351,7 +359,7 @@ def tracking_figure(ro: RolloutLike, compare: RolloutLike | None = None, *,
     ValueError
         If ``compare`` is not on the time grid of ``ro``.
     """
-    runs = _runs(ro, compare)
+    runs = _runs(ro, compare, labels)
     fig, axes = _figure(3, 1, _SIZE_3)
     for c in range(3):
         ax = axes[c, 0]
