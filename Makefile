@@ -35,6 +35,7 @@ test: $(FULL)
 bench: $(FULL)
 	$(PY) benchmarks/bench_plant.py
 	$(PY) benchmarks/bench_eval.py
+	$(PY) benchmarks/bench_fast.py
 	$(PY) benchmarks/bench_envs.py
 	$(PY) benchmarks/bench_tune.py
 	$(PY) benchmarks/bench_protocol.py
