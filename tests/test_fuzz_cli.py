@@ -197,7 +197,9 @@ _TUNE_FLOATS = ("--w-tracking", "--w-sync", "--w-effort", "--w-chatter", "--w-en
 
 
 def _tune_argv(command: str, out: Path, *flags: str) -> list[str]:
-    return [command, "--out", str(out), "--no-progress", "--budget", "2", *flags]
+    """``--force``: the pre-filled ``--out`` of :func:`fresh_out` is no run of these
+    settings (its config.toml is not a config), which is refused without it."""
+    return [command, "--out", str(out), "--no-progress", "--budget", "2", "--force", *flags]
 
 
 @fuzz(150)
@@ -332,7 +334,7 @@ def test_tune_run_config_files(tmp_path: Path, tune_main, doc: dict) -> None:
     config.write_text(tomli_w.dumps(doc))
     before = snapshot(out)
     res = call(tune_main, ["run", "--config", str(config), "--out", str(out),
-                           "--no-progress"])
+                           "--no-progress", "--force"])
     event("accepted" if res.heavy else "rejected")
     if not res.heavy:
         assert_rejected(res, [str(config), *doc, *(f"--{k.replace('_', '-')}" for k in doc),
@@ -342,10 +344,12 @@ def test_tune_run_config_files(tmp_path: Path, tune_main, doc: dict) -> None:
 def test_tune_run_corrupt_journal(tmp_path: Path, tune_main) -> None:
     """An --out whose study.journal is not an optuna journal: exit 2 naming it, the file
     kept as it was."""
-    out = fresh_out(tmp_path)
+    out = tmp_path / "journal-only"  # no config.toml: a journal alone may be a study
+    out.mkdir()                       # made elsewhere, so it is opened (and refused)
     (out / "study.journal").write_bytes(b"not a journal\n")
     before = snapshot(out)
-    assert_rejected(call(tune_main, _tune_argv("run", out)), ["study.journal"], out, before)
+    argv = [a for a in _tune_argv("run", out) if a != "--force"]
+    assert_rejected(call(tune_main, argv), ["study.journal"], out, before)
 
 
 def test_tune_compare_checks_before_the_first_study(tmp_path: Path, tune_main) -> None:

@@ -19,20 +19,26 @@ def test_compare_writes_the_tables(tmp_path: Path, capsys: pytest.CaptureFixture
     md = (tmp_path / "res" / "compare.md").read_text()
     out = capsys.readouterr().out
     assert md in out  # the report is printed too, and where it went
-    assert f"tables in {tmp_path / 'res' / 'compare.md'}" in out
+    assert (f"wrote {tmp_path / 'res' / 'compare.md'} and {tmp_path / 'res' / 'compare.csv'}"
+            in out)
     assert str(tmp_path / "cmp" / "pid") in out
-    for col in ("pid (hand-tuned)", "pid (tuned)", "cooperative (tuned)",
-                "cooperative (tuned) (paper)", "max pairwise difference error"):
-        assert col in md
+    head = next(line for line in md.splitlines() if line.startswith("| quantity"))
+    # the paper's values (for its hand-adjusted controllers) stand beside the hand-tuned
+    assert [c.strip() for c in head.strip("|").split("|")] == [
+        "quantity", "unit", "PID hand-tuned", "paper (hand-adjusted PID)", "PID tuned",
+        "cooperative hand-tuned", "paper (hand-adjusted cooperative)", "cooperative tuned"]
+    assert "(tuned) (paper)" not in md
+    assert "max pairwise difference error" in md
     assert "~10" in md  # the paper's PID asynchrony beside ours
+    assert "cost J on the 2 evaluation plants" in md
     rows = list(csv.DictReader((tmp_path / "res" / "compare.csv").open()))
     assert len(rows) == 4 * 2
-    assert {r["entry"] for r in rows} == {"pid (hand-tuned)", "pid (tuned)",
-                                          "cooperative (hand-tuned)", "cooperative (tuned)"}
+    assert {r["entry"] for r in rows} == {"PID hand-tuned", "PID tuned",
+                                          "cooperative hand-tuned", "cooperative tuned"}
     for ctrl in ("pid", "cooperative"):  # each tuning run left its study and outputs
         run = tmp_path / "cmp" / ctrl
         assert (run / "best_gains.json").is_file() and (run / "study.journal").is_file()
-    tuned = [float(r["J"]) for r in rows if r["entry"] == "pid (tuned)"]
+    tuned = [float(r["J"]) for r in rows if r["entry"] == "PID tuned"]
     assert all(j > 0 for j in tuned)
 
 

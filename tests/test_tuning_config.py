@@ -98,7 +98,7 @@ def _cli_config(monkeypatch: pytest.MonkeyPatch, argv: list[str]) -> TuneConfig:
     """The config the real ``pneuma-tune run`` parser resolves (tune() is intercepted)."""
     seen: list[TuneConfig] = []
 
-    def fake_tune(cfg: TuneConfig) -> None:
+    def fake_tune(cfg: TuneConfig, **kwargs: object) -> None:
         seen.append(cfg)
         raise _Captured
 

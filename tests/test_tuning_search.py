@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import tuning.objective
+import tuning.run
 from pneuma_gym import evaluate, simulate
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import GainSet
@@ -284,11 +285,15 @@ def test_cli_run_writes_the_best_rollout_and_a_summary(tmp_path: Path, scenario:
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "4 evaluations in the study" in text and "hand-tuned" in text
-    assert f"on the nominal plant paper-rig, scenario {scenario}, seed 0:" in text
+    assert (f"on the nominal plant paper-rig, scenario {scenario}, seed 0 (one rollout "
+            "each):") in text
     study_best = min(float(r["cost"]) for r in _history(out / "history.csv"))
+    hand = tuning.run.hand_tuned_cost(tuning.run.TuneConfig(
+        scenarios=[scenario], n_plants=2, fast=True))
     assert (f"study best J (the tuning objective, over 1 scenario(s) x 2 randomised "
-            f"plants): {study_best:.4f}") in text
+            f"plants): {study_best:.4f}; the hand-tuned gains on it: {hand:.4f}") in text
     pngs = sorted(p.name for p in (out / "best_rollout").glob("*.png"))
     assert "tracking.png" in pngs, pngs
-    for name in ("best_gains.json", "history.csv", "convergence.png", "config.toml"):
+    for name in ("best_gains.json", "history.csv", "convergence.png", "config.toml",
+                 "tuned_vs_hand_tuned.png", "run_status.json"):
         assert (out / name).is_file(), name

@@ -305,25 +305,19 @@ def sweep(plan: BenchPlan, out: Path, dask_scheduler: str = "",
     scenario with the plan's evaluation sensor seeds."""
     folder = out / "sweep"
     folder.mkdir(parents=True, exist_ok=True)
-    scenario = plan.scatter_scenario
+    scenario = _sweep_scenario(plan, out)
     if plan.scatter_duration_s is not None:
-        path = folder / "scenario.toml"
-        path.write_text(f'type = "named"\nscenario = "{scenario}"\n'
-                        f"duration_s = {plan.scatter_duration_s}\n")
-        scenario = str(path)
+        Path(scenario).write_text(f'type = "named"\nscenario = "{plan.scatter_scenario}"\n'
+                                  f"duration_s = {plan.scatter_duration_s}\n")
     base = preset("paper-rig")
     points = []
     for level in plan.scatter_levels:
-        plant_file = folder / f"plant-scatter-{level:g}.toml"
+        plant_file = _sweep_plant(out, level)
         save(scattered_plant(base, level), plant_file)
         for controller in plan.controllers:
             tuned = []
             for seed in plan.scatter_seeds:
-                cfg = TuneConfig(controller=controller, scenarios=[scenario],
-                                 plant=str(plant_file), optimizer="cmaes",
-                                 budget=plan.scatter_budget, batch=plan.batch, seed=seed,
-                                 dask_scheduler=dask_scheduler, progress=False,
-                                 out=str(folder / f"{controller}-scatter-{level:g}-s{seed}"))
+                cfg = _sweep_config(plan, out, level, controller, seed, dask_scheduler)
                 res = tune(cfg, figures=False,
                            progress=(lambda n, _best: progress(n)) if progress else None)
                 tuned.append(res.best)
@@ -343,6 +337,47 @@ def sweep(plan: BenchPlan, out: Path, dask_scheduler: str = "",
                 tuned_async_mm=float(np.mean([async_mm(ro) for ro in mine])),
                 tuned_async_std_mm=float(np.std([async_mm(ro) for ro in mine]))))
     return points
+
+
+def _sweep_scenario(plan: BenchPlan, out: Path) -> str:
+    """The sweep's scenario: its name, or the file that shortens it."""
+    if plan.scatter_duration_s is None:
+        return plan.scatter_scenario
+    return str(out / "sweep" / "scenario.toml")
+
+
+def _sweep_plant(out: Path, level: float) -> Path:
+    return out / "sweep" / f"plant-scatter-{level:g}.toml"
+
+
+def _sweep_config(plan: BenchPlan, out: Path, level: float, controller: str, seed: int,
+                  dask_scheduler: str) -> TuneConfig:
+    return TuneConfig(controller=controller, scenarios=[_sweep_scenario(plan, out)],
+                      plant=str(_sweep_plant(out, level)), optimizer="cmaes",
+                      budget=plan.scatter_budget, batch=plan.batch, seed=seed,
+                      dask_scheduler=dask_scheduler, progress=False,
+                      out=str(out / "sweep" / f"{controller}-scatter-{level:g}-s{seed}"))
+
+
+def check_bench(plan: BenchPlan, out: Path, dask_scheduler: str = "") -> None:
+    """Every study folder of the benchmark, checked before the first study runs: a folder
+    of the same settings is reused or resumed, one of other settings (a changed plan, or
+    another command's run) is refused (:func:`tuning.run_folder.check_run_folder`).
+
+    Raises
+    ------
+    ConfigError
+        A bad ``dask_scheduler`` address, or a study folder of other settings.
+    """
+    from tuning.run_folder import check_run_folder
+
+    hint = "pneuma-tune bench with the plan that made it"
+    configs = [_config(plan, key, out, dask_scheduler) for key in run_keys(plan)]
+    configs += [_sweep_config(plan, out, level, controller, seed, dask_scheduler)
+                for level in plan.scatter_levels for controller in plan.controllers
+                for seed in plan.scatter_seeds]
+    for cfg in configs:
+        check_run_folder(cfg, hint=hint)
 
 
 def total_evaluations(plan: BenchPlan) -> int:
@@ -366,4 +401,4 @@ def run_bench(plan: BenchPlan, out: Path, dask_scheduler: str = "",
 
 
 __all__ = ["BenchResult", "FamilyRow", "RunKey", "SweepPoint", "TestScores", "TunedRun",
-           "run_bench", "run_keys", "total_evaluations"]
+           "check_bench", "run_bench", "run_keys", "total_evaluations"]

@@ -1,12 +1,20 @@
-"""``pneuma-tune``: gain search and the paper comparison.
+"""``pneuma-tune``: gain search, the paper comparison, the benchmark, and reading runs.
 
     pneuma-tune run --controller cooperative --optimizer cmaes --budget 300 --out runs/coop
-    pneuma-tune run --config runs/coop/config.toml          # resume: same study, same folder
-    pneuma-tune compare --budget 200 --fast --out runs/compare
-    pneuma-tune compare --budget 1500 --results results      # the committed full version
+    pneuma-tune run --config runs/coop/config.toml --budget 600   # resume and extend
+    pneuma-tune show runs/coop                         # best gains, cost parts, state
+    pneuma-tune export runs/coop --format toml --out runs/coop-gains.toml
+    pneuma-tune list scenarios                         # also plants, optimizers, suites
+    pneuma-tune compare --budget 300 --eval-plants 5 --out runs/demo   # make demo
+    pneuma-tune compare --budget 1500 --n-plants 3 --eval-plants 10 \\
+        --out runs/compare-full --results results      # results/compare.md
+    pneuma-tune bench --suite quick --out runs/bench-quick
 
+An --out folder of the same settings is resumed; one of other settings is refused unless
+--force (which moves its files into <out>/previous-<n>/). Ctrl-C during a run writes the
+outputs of the finished evaluations and exits with status 130; the same command resumes.
 User errors (unknown flags or keys, bad values, missing files) print one line and exit
-with status 2. A Dask cluster that stays away for ``--dask-timeout`` s prints one line and
+with status 2. A Dask cluster that stays away for --dask-timeout s prints one line and
 exits with status 1; the same command resumes the study.
 """
 
@@ -18,44 +26,82 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pneuma_gym.errors import ParameterError, ScenarioError, did_you_mean
-from tuning.config import ClusterError, ConfigError, add_arguments, resolve_config
+from tuning.config import (
+    ClusterError,
+    ConfigError,
+    add_arguments,
+    check_dask_address,
+    resolve_config,
+)
 
 if TYPE_CHECKING:
     from tuning.run import RunResult
+
+#: compare's flags that differ from run's
+_COMPARE_DEFAULTS = {"out": "runs/compare"}
+_COMPARE_HELPS = {
+    "out": "folder of the two studies (<out>/pid, <out>/cooperative) and of compare.md "
+           "and compare.csv (unless --results)",
+    "warm_start": "initial gains of both studies: 'hand-tuned' or 'none'",
+}
+#: TOML keys a compare --config may not set: compare sets them itself
+_COMPARE_REFUSED = {
+    "controller": "compare tunes both controllers; drop the key",
+    "study_name": "compare names its two studies from the settings; drop the key",
+}
+_FORCE_HELP = ("if --out holds a run of other settings, move its files (config, study "
+               "journal, outputs, figures) into <out>/previous-<n>/ and start a new study "
+               "there; nothing is deleted (default: refuse such a folder; a run of the same "
+               "settings is resumed either way)")
+
+
+def _notify(message: str) -> None:
+    print(f"pneuma-tune: {message}", file=sys.stderr, flush=True)
 
 
 def _summary(res: RunResult) -> str:
     """The printed summary of a run: the hand-tuned and best gains on the nominal plant
     and first scenario (what :func:`tuning.run.tune` already simulated), and the study's
     own best cost, labelled with what each figure is."""
-    from tuning.run import cases_label, reference_label
+    from tuning.config import cases_label
+    from tuning.run import reference_label
 
     cfg = res.config
-    lines = [f"on the {reference_label(cfg)}:",
+    lines = [f"on the {reference_label(cfg)} (one rollout each):",
              f"{'gains':12} {'J':>8} {'tracking_mm':>12} {'sync_mm':>9} {'chatter':>8}"]
     for name, ro in (("hand-tuned", res.hand_tuned_rollout), ("best", res.best_rollout)):
         c = ro.cost
         lines.append(f"{name:12} {c.total:8.4f} {c.tracking_mm:12.4f} {c.sync_mm:9.4f} "
                      f"{c.chatter:8.4f}")
+    hand = ("" if res.hand_tuned_cost is None
+            else f"; the hand-tuned gains on it: {res.hand_tuned_cost:.4f}")
     lines.append(f"study best J (the tuning objective, over {cases_label(cfg)}): "
-                 f"{res.best_cost:.4f}")
-    lines.append(f"best gains: {res.best.as_dict()}")
+                 f"{res.best_cost:.4f}{hand}")
+    units = {s.name: s.unit for s in res.best.gain_layout.specs}
+    lines.append("best gains: " + ", ".join(f"{k} = {v:.6g} {units[k]}"
+                                            for k, v in res.best.as_dict().items()))
+    compiled = (f" (+ {res.compile_s:.0f} s compiling the simulator, once)"
+                if res.compile_s >= 1.0 else "")
     lines.append(f"{res.n_evaluations} evaluations in the study; this session "
-                 f"{res.wall_s:.1f} s; outputs in {res.run_dir}")
+                 f"{res.wall_s:.1f} s of search{compiled}; outputs in {res.run_dir}")
     return "\n".join(lines)
 
 
 def _bench(args: argparse.Namespace, command: str) -> str:
     """Run ``pneuma-tune bench``; returns what it prints."""
     from pneuma_gym.toml_files import check_output_dir
-    from tuning.bench import run_bench, total_evaluations
+    from tuning.bench import check_bench, run_bench, total_evaluations
     from tuning.bench_plan import get_plan
-    from tuning.bench_report import write_report
 
     plan = get_plan(args.suite)
+    if args.dask_scheduler:
+        check_dask_address(args.dask_scheduler)
     check_output_dir(args.out, "--out", ConfigError)  # before any study runs
     if args.results is not None:
         check_output_dir(args.results, "--results", ConfigError)
+    check_bench(plan, args.out, args.dask_scheduler)
+    from tuning.bench_report import write_report
+
     bar = None
     if args.progress:
         from tqdm import tqdm
@@ -73,37 +119,28 @@ def _bench(args: argparse.Namespace, command: str) -> str:
             f"{path}, figures in {path.parent / 'benchmark'}, studies in {args.out}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    """The ``pneuma-tune`` command: ``run`` one study or ``compare`` both controllers.
-
-    Parameters
-    ----------
-    argv : list of str, optional
-        Command-line arguments without the program name; ``sys.argv[1:]`` if None.
-
-    Returns
-    -------
-    int
-        Exit status: 0 on success, 2 for a configuration, parameter or scenario error (the
-        message, with the valid choices, goes to stderr), 1 when the Dask cluster stayed
-        away for ``--dask-timeout`` s (one line on stderr; the study is resumable).
-    """
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
     parser = argparse.ArgumentParser(prog="pneuma-tune", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p_run = sub.add_parser("run", help="tune one controller (a persistent, resumable study)")
     add_arguments(p_run)
+    p_run.add_argument("--force", action="store_true", help=_FORCE_HELP)
     p_cmp = sub.add_parser("compare", help="tune PID and cooperative alike and compare them "
                                            "with the paper")
-    add_arguments(p_cmp)
+    add_arguments(p_cmp, exclude=tuple(_COMPARE_REFUSED), defaults=_COMPARE_DEFAULTS,
+                  helps=_COMPARE_HELPS)
     p_cmp.add_argument("--eval-plants", type=int, default=5,
                        help="randomised plants for the comparison (default 5)")
     p_cmp.add_argument("--results", type=Path, default=None,
-                       help="also write compare.md/.csv here (e.g. results)")
+                       help="write compare.md/.csv here instead of --out (e.g. results)")
+    p_cmp.add_argument("--force", action="store_true",
+                       help=_FORCE_HELP.replace("--out holds", "<out>/pid or "
+                                                "<out>/cooperative holds"))
     p_bench = sub.add_parser("bench", help="every tuner and both controllers on the frozen "
                                            "benchmark protocol (tables and figures)")
     p_bench.add_argument("--suite", default="quick", metavar="{quick,full}",
-                         help="benchmark plan: quick (~1 min, run by the tests) or full "
+                         help="benchmark plan: quick (~2 min, run by the tests) or full "
                               "(results/benchmark.md, about an hour on 2 cores) "
                               "(default: quick)")
     p_bench.add_argument("--out", type=Path, default=Path("runs/bench"),
@@ -116,37 +153,108 @@ def main(argv: list[str] | None = None) -> int:
                               "(host:port); results identical to a local run")
     p_bench.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                          help="show a progress bar (default: on)")
+    p_show = sub.add_parser("show", help="a run's best gains (with units), cost and its "
+                                         "parts, trials, state and settings")
+    p_show.add_argument("run", type=Path, help="run folder (the --out of pneuma-tune run)")
+    p_exp = sub.add_parser("export", help="write a run's best gains as JSON or TOML")
+    p_exp.add_argument("run", type=Path, help="run folder (the --out of pneuma-tune run)")
+    p_exp.add_argument("--format", default=None, metavar="{json,toml}",
+                       help="json: the best_gains.json format (GainSet.load, "
+                            "pneuma_gym.simulate); toml: the same keys (default: the "
+                            "suffix of --out, else json)")
+    p_exp.add_argument("--out", type=Path, default=None,
+                       help="file to write (default: print to stdout); an existing file "
+                            "is refused unless --force")
+    p_exp.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    p_list = sub.add_parser("list", help="the names --scenarios, --plant, --optimizer and "
+                                         "--suite take, one line each")
+    p_list.add_argument("what", metavar="{scenarios,plants,optimizers,suites}",
+                        help="what to list")
+    return parser, {"run": p_run, "compare": p_cmp, "bench": p_bench, "show": p_show,
+                    "export": p_exp, "list": p_list}
+
+
+def _export(args: argparse.Namespace) -> str | None:
+    """``pneuma-tune export``: the text to print, or None after writing ``--out``."""
+    from tuning.show import export_text, load_run, write_export
+
+    fmt = args.format
+    if fmt is None:
+        suffix = args.out.suffix.lstrip(".").lower() if args.out is not None else ""
+        fmt = suffix if suffix in ("json", "toml") else "json"
+    from tuning.show import FORMATS
+
+    if fmt not in FORMATS:  # before reading the run
+        from pneuma_gym.errors import unknown_choice
+
+        raise ConfigError(unknown_choice("--format", fmt, FORMATS))
+    text = export_text(load_run(args.run), fmt)
+    if args.out is None:
+        return text.rstrip("\n")
+    path = write_export(text, args.out, args.force)
+    print(f"wrote the best gains of {args.run} to {path} ({fmt})", file=sys.stderr)
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The ``pneuma-tune`` command: ``run``, ``compare``, ``bench``, ``show``, ``export``,
+    ``list``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments without the program name; ``sys.argv[1:]`` if None.
+
+    Returns
+    -------
+    int
+        Exit status: 0 on success, 2 for a configuration, parameter or scenario error (the
+        message, with the valid choices, goes to stderr), 1 when the Dask cluster stayed
+        away for ``--dask-timeout`` s (one line on stderr; the study is resumable), 130
+        after Ctrl-C (the outputs of the finished evaluations are written; resumable).
+    """
+    parser, subs = _parser()
     args, extra = parser.parse_known_args(argv)
     if extra:
-        sub_parser = {"run": p_run, "compare": p_cmp, "bench": p_bench}[args.command]
-        flags = [o for a in sub_parser._actions for o in a.option_strings]
+        flags = [o for a in subs[args.command]._actions for o in a.option_strings]
         bad = next((e for e in extra if e.startswith("-")), extra[0])
         print(f"pneuma-tune {args.command}: error: unknown argument {bad!r}"
               f"{did_you_mean(bad.split('=')[0], flags)}; see pneuma-tune {args.command} "
               "--help", file=sys.stderr)
         return 2
+    shown = argv if argv is not None else sys.argv[1:]
     try:
         if args.command == "bench":
-            shown = argv if argv is not None else sys.argv[1:]
             print(_bench(args, "pneuma-tune " + " ".join(shown)))
-            return 0
-        cfg = resolve_config(args)
-        if args.command == "run":
+        elif args.command == "show":
+            from tuning.show import load_run, show_text
+
+            print(show_text(load_run(args.run)))
+        elif args.command == "export":
+            text = _export(args)
+            if text is not None:
+                print(text)
+        elif args.command == "list":
+            from tuning.show import list_text
+
+            print(list_text(args.what))
+        elif args.command == "run":
             from tuning.run import tune
 
-            res = tune(cfg)
+            res = tune(resolve_config(args), force=args.force, notify=_notify)
             print(_summary(res))
         else:
             from tuning.compare import compare
 
-            shown = argv if argv is not None else sys.argv[1:]
+            cfg = resolve_config(args, _COMPARE_DEFAULTS, _COMPARE_REFUSED)
             results = args.results or Path(cfg.out)
             report = compare(cfg, args.eval_plants, results,
-                             command="pneuma-tune " + " ".join(shown))
+                             command="pneuma-tune " + " ".join(shown), force=args.force,
+                             notify=_notify)
             print(report)
-            print(f"\ntables in {results / 'compare.md'} and {results / 'compare.csv'}; "
-                  f"the two studies in {Path(cfg.out) / 'pid'} and "
-                  f"{Path(cfg.out) / 'cooperative'}")
+            print(f"\nwrote {results / 'compare.md'} and {results / 'compare.csv'}; the two "
+                  f"studies (config, best gains, history, figures) are in "
+                  f"{Path(cfg.out) / 'pid'} and {Path(cfg.out) / 'cooperative'}")
     except (ConfigError, ParameterError, ScenarioError, FileNotFoundError) as exc:
         print(f"pneuma-tune: error: {exc}", file=sys.stderr)
         return 2
@@ -154,9 +262,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pneuma-tune: error: {exc}; the finished evaluations are kept in the study "
               "(and in history.csv): run the same command again to resume", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("pneuma-tune: interrupted; finished evaluations are kept in the study "
-              "(run the same command again to resume)", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        from tuning.run import RunInterrupted
+
+        if isinstance(exc, RunInterrupted) and exc.written:
+            print(f"pneuma-tune: interrupted after {exc.n_evaluations} of {exc.budget} "
+                  f"evaluations; wrote {', '.join(exc.written)} from them in {exc.run_dir}; "
+                  "run the same command again to resume", file=sys.stderr)
+        else:
+            print("pneuma-tune: interrupted; finished evaluations are kept in the study "
+                  "(run the same command again to resume)", file=sys.stderr)
         return 130
     return 0
 

@@ -1,10 +1,17 @@
 """The paper comparison: tune PID and cooperative alike, evaluate both and the hand-tuned
-gains on randomised plants, tabulate the paper's quantities beside its reported values."""
+gains on randomised plants, tabulate the paper's quantities beside its reported values.
+
+The two studies are ordinary runs (:func:`tuning.run.tune`) in ``<out>/pid`` and
+``<out>/cooperative``; both are checked (inputs and run folders) before the first starts.
+The paper's reported values are for its own hand-adjusted controllers, so they stand
+beside the hand-tuned columns, headed "paper (hand-adjusted PID)" and so on.
+"""
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -16,13 +23,46 @@ from pneuma_gym.params import resolve
 from pneuma_gym.randomization import randomized_plants
 from pneuma_gym.rollout import simulate
 from pneuma_gym.toml_files import check_output_dir
-from tuning.config import MAXIMA, ConfigError, TuneConfig
-from tuning.run import RunResult, reference_case, tune
+from tuning.config import MAXIMA, ConfigError, TuneConfig, cases_label
+from tuning.run import RunResult, check_inputs, search_time_s, tune
+from tuning.run_folder import check_run_folder
+
+#: the compared gains: column name -> (controller, tuned?)
+ENTRIES: dict[str, tuple[str, bool]] = {
+    "PID hand-tuned": ("pid", False),
+    "PID tuned": ("pid", True),
+    "cooperative hand-tuned": ("cooperative", False),
+    "cooperative tuned": ("cooperative", True),
+}
+#: hand-tuned column -> (heading of the paper's column beside it, PAPER_REPORTED key)
+PAPER_COLUMNS: dict[str, tuple[str, str]] = {
+    "PID hand-tuned": ("paper (hand-adjusted PID)", "pid"),
+    "cooperative hand-tuned": ("paper (hand-adjusted cooperative)", "cooperative"),
+}
+
+
+def study_configs(cfg: TuneConfig) -> dict[str, TuneConfig]:
+    """The two studies of a comparison: ``cfg`` for each controller, in ``<out>/<name>``.
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The comparison's configuration (its ``controller`` and ``study_name`` are not
+        used).
+
+    Returns
+    -------
+    dict
+        ``"pid"`` and ``"cooperative"`` -> the run configuration of each.
+    """
+    return {c: dataclasses.replace(cfg, controller=c, out=str(Path(cfg.out) / c),
+                                   study_name="") for c in ("pid", "cooperative")}
 
 
 def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = None,
             title: str = "Tuned PID vs tuned cooperative controller",
-            command: str = "") -> str:
+            command: str = "", *, force: bool = False,
+            notify: Callable[[str], None] | None = None) -> str:
     """Tune both controllers with ``cfg`` (controller ignored), evaluate, write tables.
 
     Returns the Markdown report; writes ``compare.md`` and ``compare.csv`` to
@@ -41,6 +81,11 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
         Heading of the report.
     command : str
         The command line that made it, quoted in the report.
+    force : bool
+        Passed to :func:`tuning.run.tune` for both studies: a study folder of other
+        settings is moved aside instead of refused.
+    notify : callable, optional
+        Gets the runs' messages (compiling, moved folders).
 
     Returns
     -------
@@ -52,23 +97,15 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
     ConfigError, ParameterError, ScenarioError
         See :func:`check_compare` (raised before anything is tuned or written).
     """
-    out = Path(cfg.out)
-    results_dir = results_dir or out
-    check_compare(cfg, n_eval_plants, results_dir)
-    runs: dict[str, RunResult] = {}
-    for controller in ("pid", "cooperative"):
-        c = dataclasses.replace(cfg, controller=controller, out=str(out / controller),
-                                study_name="")
-        runs[controller] = tune(c)
+    results_dir = results_dir or Path(cfg.out)
+    configs = check_compare(cfg, n_eval_plants, results_dir, force)
+    runs: dict[str, RunResult] = {c: tune(sub, force=force, notify=notify)
+                                  for c, sub in configs.items()}
     base = resolve(cfg.plant)
     plants = randomized_plants(base, n_eval_plants, seed=10_000 + cfg.seed)
     solver = cfg.solver
     entries: dict[str, GainSet] = {
-        "pid (hand-tuned)": hand_tuned("pid"),
-        "pid (tuned)": runs["pid"].best,
-        "cooperative (hand-tuned)": hand_tuned("cooperative"),
-        "cooperative (tuned)": runs["cooperative"].best,
-    }
+        name: runs[c].best if tuned else hand_tuned(c) for name, (c, tuned) in ENTRIES.items()}
     columns: dict[str, dict[str, list[float]]] = {}
     costs: dict[str, list[float]] = {}
     for name, gains in entries.items():
@@ -78,10 +115,11 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
                           for i, p in enumerate(plants))]
         columns[name] = {k: [q[k] for q in per] for k in QUANTITIES}
         costs[name] = [q["J"] for q in per]
-    paper = {"pid (tuned)": PAPER_REPORTED["pid"],
-             "cooperative (tuned)": PAPER_REPORTED["cooperative"]}
-    table = markdown_table(columns, paper)
+    paper = {name: PAPER_REPORTED[key] for name, (_, key) in PAPER_COLUMNS.items()}
+    table = markdown_table(columns, paper,
+                           {name: head for name, (head, _) in PAPER_COLUMNS.items()})
     jrow = " | ".join(f"{np.mean(v):.3f} ± {np.std(v):.3f}" for v in costs.values())
+    tuned_on = cases_label(configs["pid"])
     lines = [
         f"# {title}",
         "",
@@ -90,21 +128,24 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
         f"{cfg.seed}, on {', '.join(cfg.scenarios)} / `{cfg.plant}` "
         f"({'nominal plant' if cfg.n_plants == 0 else f'{cfg.n_plants} randomised plants'}"
         f"); evaluated on {n_eval_plants} randomised plants (seed {10_000 + cfg.seed}, not "
-        "used in tuning), mean ± std. "
+        f"used in tuning) on {cfg.scenarios[0]}, mean ± std. "
         f"Solver: {'fast (1 ms steps, never split)' if cfg.fast else 'default'}.",
         "",
-        "Tuned gains: " + "; ".join(f"{c}: {r.best.as_dict()} (J = {r.best_cost:.3f} in "
-                                    f"{r.n_evaluations} evaluations, {r.wall_s:.0f} s)"
-                                    for c, r in runs.items()),
+        "Tuned gains (study J: the tuning objective, the mean over "
+        f"{tuned_on}; search time from the trials' timestamps, compilation excluded): "
+        + "; ".join(f"{c}: {r.best.as_dict()} (study J = {r.best_cost:.3f} after "
+                    f"{r.n_evaluations} evaluations, {search_time_s(r.history):.0f} s)"
+                    for c, r in runs.items()),
         "",
         table,
         "",
-        "| cost J | " + " | ".join(entries) + " |",
+        f"| cost J on the {n_eval_plants} evaluation plants | " + " | ".join(entries) + " |",
         "|---|" + "---|" * len(entries),
         f"| J | {jrow} |",
         "",
-        "The paper's columns give what its text states (Sec. 5.2-5.3); '~' marks values "
-        "read off the text, beta for PID derived from 'about half'.",
+        "The paper's columns give what its text states (Sec. 5.2-5.3) for its own "
+        "hand-adjusted controllers on its rig; '~' marks values read off the text, beta "
+        "for PID derived from 'about half'.",
     ]
     report = "\n".join(lines) + "\n"
     results_dir.mkdir(parents=True, exist_ok=True)
@@ -119,8 +160,14 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
     return report
 
 
-def check_compare(cfg: TuneConfig, n_eval_plants: int, results_dir: Path) -> None:
+def check_compare(cfg: TuneConfig, n_eval_plants: int, results_dir: Path,
+                  force: bool = False) -> dict[str, TuneConfig]:
     """Everything :func:`compare` needs, checked before the first of its two studies runs.
+
+    Returns
+    -------
+    dict
+        The two studies' configurations (:func:`study_configs`).
 
     Raises
     ------
@@ -128,7 +175,9 @@ def check_compare(cfg: TuneConfig, n_eval_plants: int, results_dir: Path) -> Non
         ``n_eval_plants`` not a whole number in [1, 1000] (the ``n_plants`` limit of
         :data:`~tuning.config.MAXIMA`);
         a gains file as ``--warm-start`` (compare tunes both controllers, a file holds
-        one's gains); an ``--out`` or ``--results`` that cannot be a folder.
+        one's gains); an ``--out`` or ``--results`` that cannot be a folder; a study
+        folder ``<out>/pid`` or ``<out>/cooperative`` of other settings (unless
+        ``force``).
     ParameterError, ScenarioError
         An unknown or invalid plant or scenario.
     """
@@ -142,4 +191,10 @@ def check_compare(cfg: TuneConfig, n_eval_plants: int, results_dir: Path) -> Non
                           "and a gains file holds one's; use 'hand-tuned' or 'none'")
     check_output_dir(cfg.out, "--out", ConfigError)
     check_output_dir(results_dir, "--results", ConfigError)
-    reference_case(cfg)
+    configs = study_configs(cfg)
+    for sub in configs.values():
+        check_inputs(sub)
+    for sub in configs.values():
+        check_run_folder(sub, force, hint=f"pneuma-tune compare with the settings of "
+                                          f"{Path(sub.out) / 'config.toml'}")
+    return configs

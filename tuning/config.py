@@ -22,6 +22,31 @@ from pneuma_gym.toml_files import read_toml
 
 OPTIMIZERS = ("cmaes", "de", "nelder-mead", "tpe", "random", "nsga2")
 
+#: one line per optimiser (``pneuma-tune list optimizers``)
+OPTIMIZER_DESCRIPTIONS: dict[str, str] = {
+    "cmaes": "CMA-ES (the cma package); --restarts for IPOP restarts; the default",
+    "de": "differential evolution (scipy), vectorised over the batch",
+    "nelder-mead": "bounded Nelder-Mead simplex (scipy); local polish, may stop early",
+    "tpe": "tree-structured Parzen estimator (optuna); several processes can share a study",
+    "random": "uniform random search (optuna); a baseline, shareable like tpe",
+    "nsga2": "NSGA-II (optuna), two objectives: tracking vs synchronisation (pareto.csv)",
+}
+
+#: fields that say how long, by whom and where a run is executed, not what it tunes: an
+#: ``--out`` folder resumed with other values of these is the same run
+#: (:mod:`tuning.run_folder`). ``budget`` may grow (the study continues) or shrink (the
+#: outputs are rewritten from the trials there); ``worker`` is the number of one of the
+#: processes sharing a study; ``out`` may differ for a folder that was moved. Every other
+#: field is a *setting*: it changes the objective or the search, so a folder holding
+#: another value is refused unless ``--force``.
+RUN_KEYS: tuple[str, ...] = ("budget", "worker", "workers", "dask_scheduler", "dask_timeout",
+                             "out", "progress")
+
+#: the measured speed-up of ``--fast`` (benchmarks/bench_fast.py; README "Gain search"
+#: holds the figures; tests/test_tune_ux.py checks that both say the same), quoted
+#: in ``--help``
+FAST_SPEEDUP = "19 % less time per evaluation"
+
 #: the largest value of each count flag. ``seed``: CMA-ES seeds itself with seed * 100 +
 #: restart + 1, which numpy's legacy seeding needs below 2**32 (a round number well
 #: inside). The others: beyond them a run would take years or fill the memory (a batch
@@ -59,7 +84,7 @@ class TuneConfig:
     plant: str = _opt("paper-rig", "plant preset or TOML file")
     suite: str = _opt("", "tune on the cases of a benchmark suite (e.g. train-v0; see "
                           "docs/benchmark-protocol.md) instead of --scenarios, --plant and "
-                          "--n-plants")
+                          "--n-plants (default: none)")
     n_plants: int = _opt(0, "robust tuning over this many randomised plants (0: nominal)",
                          minimum=0)
     optimizer: str = _opt("cmaes", "search method", OPTIMIZERS)
@@ -78,16 +103,16 @@ class TuneConfig:
     w_chatter: float = _opt(0.1, "cost weight of the command chatter", minimum=0)
     w_end_stop: float = _opt(10.0, "cost weight of the time on end stops", minimum=0)
     fast: bool = _opt(False, "1 ms steps without splitting at fast local mechanics "
-                      "(about 10 percent faster per evaluation; up to ~9 um off instead "
-                      "of 0.3 um)")
+                      f"({FAST_SPEEDUP}; up to ~9 um off instead of 0.3 um)")
     storage: str = _opt("", "optuna storage URL; default: a journal file in the run folder")
     study_name: str = _opt("", "study name (default: derived from the settings)")
     dask_scheduler: str = _opt("", "evaluate batches on this Dask scheduler "
-                                   "([tcp://]host:port)")
+                                   "([tcp://]host:port) (default: none, evaluate locally)")
     dask_timeout: float = _opt(300.0, "s a batch waits in total for the Dask scheduler and "
                                       "a worker to (re)appear before the run stops "
                                       "(resumable)", minimum=1)
-    out: str = _opt("runs/tune", "run folder")
+    out: str = _opt("runs/tune", "run folder; one of other settings is refused unless "
+                                 "--force")
     progress: bool = _opt(True, "show a progress bar")
 
     def __post_init__(self) -> None:
@@ -174,6 +199,23 @@ class TuneConfig:
         return tomli_w.dumps(dataclasses.asdict(self))
 
 
+def short_cases_label(cfg: TuneConfig) -> str:
+    """What the tuning objective averages over, in a few words (the progress bar)."""
+    if cfg.suite:
+        return f"mean over suite {cfg.suite}"
+    what = f"{len(cfg.scenarios)} scenarios, " if len(cfg.scenarios) > 1 else ""
+    return what + (f"mean over {cfg.n_plants} randomised plants" if cfg.n_plants
+                   else "nominal plant")
+
+
+def cases_label(cfg: TuneConfig) -> str:
+    """What the tuning objective averages over, in words."""
+    if cfg.suite:
+        return f"the cases of suite {cfg.suite}"
+    return (f"{len(cfg.scenarios)} scenario(s)"
+            + (f" x {cfg.n_plants} randomised plants" if cfg.n_plants else ", nominal plant"))
+
+
 _DASK_ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss|ucx)://)?(?:[^\s:/\[\]]+|\[[0-9A-Fa-f:.]+\])"
                            r":(\d{1,5})")
 
@@ -204,20 +246,45 @@ def _flag(name: str) -> str:
     return name.replace("_", "-")
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
+def _help(name: str, text: str, default: Any) -> str:
+    """The help text of a field's flag: its description, its default unless the
+    description says it (or the default is empty), and its maximum."""
+    if "default" not in text and default not in ("", []):
+        text = f"{text} (default: {default})"
+    if name in MAXIMA:
+        text = (f"{text[:-1]}; at most {MAXIMA[name]})" if text.endswith(")")
+                else f"{text} (at most {MAXIMA[name]})")
+    return text
+
+
+def add_arguments(parser: argparse.ArgumentParser, exclude: tuple[str, ...] = (),
+                  defaults: dict[str, Any] | None = None,
+                  helps: dict[str, str] | None = None) -> None:
     """One flag per :class:`TuneConfig` field (default None: 'not given').
 
     Parameters
     ----------
     parser : argparse.ArgumentParser
         The (sub)parser that gets ``--config`` and one ``--<field>`` flag per field.
+    exclude : tuple of str
+        Fields without a flag (``compare`` sets ``controller`` and ``study_name`` itself).
+    defaults : dict, optional
+        Field -> the command's own default, shown in the help (pass the same to
+        :func:`resolve_config`).
+    helps : dict, optional
+        Field -> the command's own description of the flag.
     """
+    defaults = defaults or {}
+    helps = helps or {}
     parser.add_argument("--config", type=Path, help="TOML file with any of the keys below")
     for f in fields(TuneConfig):
-        help_text = f"{f.metadata['help']} (default: {f.default if f.default is not dataclasses.MISSING else f.default_factory()})"  # noqa: E501
-        if f.name in MAXIMA:
-            help_text = f"{help_text[:-1]}; at most {MAXIMA[f.name]})"
-        kw: dict[str, Any] = {"default": None, "help": help_text, "dest": f.name}
+        if f.name in exclude:
+            continue
+        default = defaults.get(f.name, f.default if f.default is not dataclasses.MISSING
+                               else f.default_factory())
+        help_text = _help(f.name, helps.get(f.name, f.metadata["help"]), default)
+        kw: dict[str, Any] = {"default": None, "help": help_text.replace("%", "%%"),
+                              "dest": f.name}
         if f.type in ("bool", bool):
             kw["action"] = argparse.BooleanOptionalAction
         elif f.type in ("list[str]",):
@@ -231,13 +298,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(f"--{_flag(f.name)}", **kw)
 
 
-def resolve_config(args: argparse.Namespace) -> TuneConfig:
+def resolve_config(args: argparse.Namespace, defaults: dict[str, Any] | None = None,
+                   refused_keys: dict[str, str] | None = None) -> TuneConfig:
     """Defaults <- TOML file <- command-line flags.
 
     Parameters
     ----------
     args : argparse.Namespace
         Parsed flags of :func:`add_arguments` (None: not given).
+    defaults : dict, optional
+        Field -> the command's own default (e.g. ``compare``'s ``out``).
+    refused_keys : dict, optional
+        Field -> why a ``--config`` file may not set it for this command.
 
     Returns
     -------
@@ -247,11 +319,15 @@ def resolve_config(args: argparse.Namespace) -> TuneConfig:
     Raises
     ------
     ConfigError
-        For an unreadable or invalid TOML file, an unknown key or a bad value.
+        For an unreadable or invalid TOML file, an unknown or refused key or a bad value.
     """
-    values: dict[str, Any] = {}
+    values: dict[str, Any] = dict(defaults or {})
     if getattr(args, "config", None):
-        values.update(load_toml(args.config))
+        loaded = load_toml(args.config)
+        for key, why in (refused_keys or {}).items():
+            if key in loaded:
+                raise ConfigError(f"{args.config}: key {key!r}: {why}")
+        values.update(loaded)
     for f in fields(TuneConfig):
         v = getattr(args, f.name, None)
         if v is not None:

@@ -1,14 +1,19 @@
-"""One tuning run: study, search, and the outputs in the run folder.
+"""One tuning run: inputs checked, study, search, and the outputs in the run folder.
 
-Outputs: ``config.toml`` (resolved settings), ``best_gains.json`` (physical units, loadable
-by ``pneuma_gym.simulate`` and the envs), ``history.csv`` (every trial), ``convergence.png``
-(best cost vs evaluations), ``best_rollout/*.png`` (the best gains on the first scenario),
-``pareto.csv``/``pareto.png`` for nsga2, and a printed summary.
+Outputs: ``config.toml`` (resolved settings), ``run_status.json`` (running, finished,
+interrupted or stopped, with the counts), ``best_gains.json`` (physical units, loadable by
+``pneuma_gym.simulate`` and the envs), ``history.csv`` (every trial), ``convergence.png``
+(J vs evaluations, the hand-tuned J as a reference), ``best_rollout/*.png`` (the best gains
+on the first scenario), ``tuned_vs_hand_tuned.png`` (both on the first scenario),
+``pareto.csv``/``pareto.png`` for nsga2 (:mod:`tuning.figures`), and a printed summary.
+Ctrl-C during the search writes the outputs of the finished trials, then raises
+:class:`RunInterrupted`.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,8 +32,10 @@ from pneuma_gym.randomization import DomainRandomization
 from pneuma_gym.rollout import Rollout, simulate
 from pneuma_gym.scenarios import Scenario
 from pneuma_gym.toml_files import check_output_dir
-from tuning.config import ConfigError, TuneConfig
+from tuning.config import ConfigError, TuneConfig, short_cases_label
+from tuning.figures import plot_convergence, plot_tuned_vs_hand_tuned, write_pareto
 from tuning.objective import Objective
+from tuning.run_folder import check_run_folder, check_storage_free, make_room, write_status
 from tuning.search import Record, Search, open_study, records
 
 
@@ -39,8 +46,11 @@ class RunResult:
     ``best_cost`` is the study's objective (averaged over the scenarios and, with
     ``n_plants`` > 0, over the randomised plants); ``best_rollout`` and
     ``hand_tuned_rollout`` run the best and the hand-tuned gains on the nominal plant and
-    the first scenario (or the first case of the suite), with the run's seed and solver;
-    they are None for a run made with ``figures=False``.
+    the first scenario (or the first case of the suite), with the run's seed and solver,
+    and ``hand_tuned_cost`` is the hand-tuned gains' J on the objective; all three are
+    None for a run made with ``figures=False``. ``wall_s`` is this session's search time,
+    s; ``compile_s`` the warm-up's before it (compiling the simulator the first time),
+    not included in ``wall_s``.
     """
 
     run_dir: Path
@@ -52,6 +62,44 @@ class RunResult:
     history: list[Record]
     best_rollout: Rollout | None = None
     hand_tuned_rollout: Rollout | None = None
+    hand_tuned_cost: float | None = None
+    compile_s: float = 0.0
+
+
+def cost_weights(cfg: TuneConfig) -> CostWeights:
+    """The cost weights of ``cfg`` (``--w-*``)."""
+    return CostWeights(tracking=cfg.w_tracking, sync=cfg.w_sync, effort=cfg.w_effort,
+                       chatter=cfg.w_chatter, end_stop=cfg.w_end_stop)
+
+
+def hand_tuned_cost(cfg: TuneConfig) -> float:
+    """J of the hand-tuned gains on the objective of ``cfg`` (the same scenarios, plants,
+    seeds, weights and solver as every trial), evaluated locally and outside the study:
+    the reference line of ``convergence.png`` and of the summary.
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+
+    Returns
+    -------
+    float
+        The cost J.
+    """
+    from pneuma_gym.evaluation import evaluate
+
+    gains = np.array(hand_tuned(cfg.controller).with_layout(cfg.layout).values)
+    common = {"layout": cfg.layout, "weights": cost_weights(cfg), "solver": cfg.solver,
+              "threads": cfg.workers or None}
+    if cfg.suite:
+        from pneuma_gym.protocol import evaluate_suite
+
+        return float(evaluate_suite(cfg.controller, gains, cfg.suite, **common).cost[0])
+    return float(evaluate(cfg.controller, gains, scenario=list(cfg.scenarios),
+                          plant=cfg.plant, n_plants=cfg.n_plants, seed=cfg.seed,
+                          randomization=DomainRandomization() if cfg.n_plants else None,
+                          **common).cost[0])
 
 
 def make_objective(cfg: TuneConfig) -> Objective:
@@ -71,8 +119,7 @@ def make_objective(cfg: TuneConfig) -> Objective:
     return Objective(
         controller=cfg.controller, layout=cfg.layout, scenarios=tuple(cfg.scenarios),
         plant=cfg.plant, n_plants=cfg.n_plants, seed=cfg.seed,
-        weights=CostWeights(tracking=cfg.w_tracking, sync=cfg.w_sync, effort=cfg.w_effort,
-                            chatter=cfg.w_chatter, end_stop=cfg.w_end_stop),
+        weights=cost_weights(cfg),
         solver=cfg.solver,
         randomization=DomainRandomization() if cfg.n_plants else None,
         threads=cfg.workers or None, dask_scheduler=cfg.dask_scheduler or None,
@@ -116,58 +163,210 @@ def warm_start(cfg: TuneConfig) -> np.ndarray | None:
     return layout.to_normalized(gs.values)
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run's search, after the outputs of the finished trials were written.
+
+    Attributes
+    ----------
+    run_dir : pathlib.Path
+        The run folder.
+    n_evaluations : int
+        Finished evaluations in the study.
+    budget : int
+        The run's budget.
+    written : tuple of str
+        The files and folders written from them (empty if none had finished).
+    """
+
+    def __init__(self, run_dir: Path, n_evaluations: int, budget: int,
+                 written: tuple[str, ...]) -> None:
+        super().__init__(f"interrupted after {n_evaluations} of {budget} evaluations")
+        self.run_dir, self.n_evaluations, self.budget = run_dir, n_evaluations, budget
+        self.written = written
+
+
+def check_inputs(cfg: TuneConfig) -> np.ndarray | None:
+    """Resolve and check every input of ``cfg`` without writing anything.
+
+    The warm start; the suite's cases, or the plant (packed for the run's solver, the
+    stiffness check included), the randomised plants drawn from it, and every scenario,
+    sampled for the plant's stroke on the control grid (what the first evaluation would
+    otherwise find after the run folder, ``config.toml`` and the study are written).
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        The normalised warm start (see :func:`warm_start`).
+
+    Raises
+    ------
+    ConfigError
+        A bad warm start.
+    ScenarioError, ParameterError
+        An unknown or invalid scenario or plant, a demand beyond the stroke, a plant too
+        stiff for the solver.
+    """
+    from pneuma_gym.plant.integrator import pack_for
+    from pneuma_gym.randomization import randomized_plants
+    from pneuma_gym.run_inputs import sample_demand
+
+    z0 = warm_start(cfg)
+    solver = cfg.solver
+    if cfg.suite:
+        reference_case(cfg)
+        return z0
+    plant = resolve_plant(cfg.plant)
+    for p in randomized_plants(plant, cfg.n_plants, cfg.seed,
+                               DomainRandomization() if cfg.n_plants else None):
+        pack_for(p, solver)
+    for scenario in cfg.scenarios:
+        sample_demand(scenarios.resolve(scenario), plant, solver)
+    return z0
+
+
+#: s after which a warm-up still running is announced as compiling
+COMPILE_NOTICE_S = 1.0
+COMPILE_MESSAGE = "compiling the simulator (once; cached afterwards) ..."
+
+
+def warm_up(cfg: TuneConfig, notify: Callable[[str], None] | None = None) -> float:
+    """Compile (or load from numba's cache) the closed loop before the search starts.
+
+    One candidate (the hand-tuned gains) on the run's controller, layout, plant and
+    solver, for ten control ticks: the kernels of the run's evaluations, compiled once
+    and cached on disk afterwards (~40-60 s the first time, well under a second from the
+    cache). If it is still running after :data:`COMPILE_NOTICE_S` s, ``notify`` gets
+    :data:`COMPILE_MESSAGE`, and at the end how long it took. A run on a Dask cluster
+    skips it (the workers compile their own).
+
+    Parameters
+    ----------
+    cfg : TuneConfig
+        The resolved run configuration.
+    notify : callable, optional
+        Called with each message (the CLI prints to stderr).
+
+    Returns
+    -------
+    float
+        Wall time of the warm-up, s (0 when skipped); kept out of the run's tuning time.
+    """
+    if cfg.dask_scheduler:
+        return 0.0
+    import threading
+
+    from pneuma_gym.evaluation import evaluate
+
+    _, plant, _ = reference_case(cfg)
+    tick = cfg.solver.control_period
+    short = scenarios.get_scenario("paper-heave", duration_s=10 * tick)
+    gains = hand_tuned(cfg.controller).with_layout(cfg.layout)
+    said: list[bool] = []
+
+    def announce() -> None:
+        said.append(True)
+        if notify is not None:
+            notify(COMPILE_MESSAGE)
+
+    timer = threading.Timer(COMPILE_NOTICE_S, announce)
+    timer.daemon = True
+    t0 = time.perf_counter()
+    timer.start()
+    try:
+        evaluate(cfg.controller, np.array([gains.values]), layout=cfg.layout,
+                 scenario=short, plant=plant, solver=cfg.solver,
+                 threads=cfg.workers or None)
+    finally:
+        timer.cancel()
+    took = time.perf_counter() - t0
+    if said and notify is not None:
+        notify(f"compiled in {took:.0f} s (not counted in the tuning time)")
+    return took
+
+
 def tune(cfg: TuneConfig, *, figures: bool = True,
-         progress: Callable[[int, float], None] | None = None) -> RunResult:
+         progress: Callable[[int, float], None] | None = None, force: bool = False,
+         notify: Callable[[str], None] | None = None) -> RunResult:
     """Run (or resume) the study of ``cfg``; write the outputs; return the result.
+
+    Every input is checked before anything is written (:func:`check_inputs`), then the run
+    folder (:func:`tuning.run_folder.check_run_folder`: a folder of the same settings is
+    resumed, one of other settings refused unless ``force``). The simulator is compiled
+    by a warm-up evaluation (:func:`warm_up`) before the search, whose time is the run's
+    ``wall_s``.
 
     Parameters
     ----------
     cfg : TuneConfig
         The resolved run configuration.
     figures : bool
-        Write ``convergence.png``, ``best_rollout/`` (and the Pareto files of nsga2) and
-        simulate the best and hand-tuned gains on the reference case; False writes only
-        ``config.toml``, ``best_gains.json`` and ``history.csv`` (the benchmark's many
-        runs).
+        Write ``convergence.png``, ``best_rollout/``, ``tuned_vs_hand_tuned.png`` (and the
+        Pareto files of nsga2) and simulate the best and hand-tuned gains on the reference
+        case; False writes only ``config.toml``, ``run_status.json``, ``best_gains.json``
+        and ``history.csv`` (the benchmark's many runs).
     progress : callable, optional
         Called after every evaluated batch with (evaluations in it, best J so far).
+    force : bool
+        If ``cfg.out`` holds a run of other settings, move its files into
+        ``<out>/previous-<n>/`` and start a new study (default: refuse).
+    notify : callable, optional
+        Gets the run's messages (compiling, and what an interruption wrote).
 
     Returns
     -------
     RunResult
         Run folder, configuration, best gains (physical units) and their study cost,
-        the number of evaluations in the study, this session's wall time, the history
-        and, with ``figures``, the reference rollouts.
+        the number of evaluations in the study, this session's tuning time, the history
+        and, with ``figures``, the reference rollouts and the hand-tuned gains' J.
 
     Raises
     ------
     ConfigError
-        For a bad warm start (before anything is written).
+        For a bad warm start or a run folder of other settings (before anything is
+        written).
     ScenarioError, ParameterError
-        For an unknown scenario or plant (before anything is written).
+        For an unknown or invalid scenario or plant (before anything is written).
     ClusterError
         With ``cfg.dask_scheduler``: no scheduler with a worker for ``cfg.dask_timeout``
         s during a batch. The batch's trials are FAIL, the outputs of the finished trials
         are written, and running ``cfg`` again resumes the study.
+    RunInterrupted
+        Ctrl-C (KeyboardInterrupt) during the search: the outputs and figures of the
+        finished trials are written first; running ``cfg`` again resumes the study.
     """
-    z0 = warm_start(cfg)  # a bad input fails before anything is written:
-    reference_case(cfg)   # the scenarios and the plant resolve (or raise)
-    for scenario in cfg.scenarios[1:]:
-        scenarios.resolve(scenario)
-    # so does an --out in the way of a file (ConfigError), and a --storage that cannot be
-    # opened (ConfigError from open_study): config.toml is written last
+    z0 = check_inputs(cfg)  # a bad input fails before anything is written; so does an
+    # --out in the way of a file, or of another run (ConfigError), and a --storage that
+    # cannot be opened (ConfigError from open_study): config.toml is written after them
     run_dir = check_output_dir(cfg.out, "--out", ConfigError)
+    folder = check_run_folder(cfg, force)
+    if folder.action == "replace":
+        check_storage_free(cfg)
+    moved = make_room(folder)
+    if moved is not None and notify is not None:
+        notify(f"--force: moved the files of the earlier run in {run_dir} to {moved}/")
     run_dir.mkdir(parents=True, exist_ok=True)
     objective = make_objective(cfg)
     study = open_study(cfg, run_dir)
     (run_dir / "config.toml").write_text(cfg.to_toml())
+    write_status(run_dir, "running", budget=cfg.budget)
     bar = None
-    t0 = time.perf_counter()
+    try:
+        compile_s = warm_up(cfg, notify)
+    except BaseException:
+        objective.close()
+        write_status(run_dir, "stopped", budget=cfg.budget, error="stopped while compiling")
+        raise
 
     def on_batch(n: int, best: float) -> None:
         if bar is not None:
             bar.update(n)
-            bar.set_postfix(best=f"{best:.4f}", refresh=False)
+            bar.set_postfix_str(f"best J {best:.4f} ({short_cases_label(cfg)})",
+                                refresh=False)
         if progress is not None:
             progress(n, best)
 
@@ -178,34 +377,82 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
 
         bar = tqdm(total=cfg.budget, initial=min(done, cfg.budget), unit="eval",
                    desc=f"{cfg.optimizer} {cfg.controller}", dynamic_ncols=True)
+    t0 = time.perf_counter()
+    interrupted = False
     try:
         search.run()
-    except Exception:
+    except KeyboardInterrupt:
+        interrupted = True
+    except BaseException as exc:
         # e.g. ClusterError: what finished is in the study; write its outputs too
-        write_results(cfg, study, run_dir)
+        found = write_results(cfg, study, run_dir)
+        write_status(run_dir, "stopped", budget=cfg.budget,
+                     evaluations=len(found[0]) if found else 0,
+                     error=f"{type(exc).__name__}: {exc}")
         raise
     finally:
         if bar is not None:
             bar.close()
-        objective.close()
     wall = time.perf_counter() - t0
-    found = write_results(cfg, study, run_dir)
-    if found is None:
-        raise ConfigError("the study holds no finished evaluation")
-    hist, best, best_gains = found
-    if not figures:
-        return RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist)
-    plot_convergence(run_dir / "convergence.png", hist, cfg)
+    try:
+        found = write_results(cfg, study, run_dir)
+        if found is None:
+            if interrupted:
+                write_status(run_dir, "interrupted", budget=cfg.budget, evaluations=0)
+                raise RunInterrupted(run_dir, 0, cfg.budget, ())
+            raise ConfigError("the study holds no finished evaluation")
+        hist, best, best_gains = found
+        written = ["best_gains.json", "history.csv"]
+        res = RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist,
+                        compile_s=compile_s)
+        if figures:
+            res = write_figures(res, objective)
+            written += ["convergence.png", "tuned_vs_hand_tuned.png", "best_rollout/"]
+            if cfg.optimizer == "nsga2":
+                written += ["pareto.csv", "pareto.png"]
+    finally:
+        objective.close()
+    status = {"budget": cfg.budget, "evaluations": len(hist), "best_cost": best.cost,
+              "best_trial": best.number, "session_tuning_s": round(wall, 3),
+              "session_compile_s": round(compile_s, 3)}
+    if interrupted:
+        write_status(run_dir, "interrupted", **status)
+        raise RunInterrupted(run_dir, len(hist), cfg.budget, tuple(written))
+    write_status(run_dir, "finished", **status)
+    return res
+
+
+def write_figures(res: RunResult, objective: Objective) -> RunResult:
+    """The figures of a run (see :mod:`tuning.figures`) and its reference rollouts.
+
+    Parameters
+    ----------
+    res : RunResult
+        The run, without figures yet.
+    objective : Objective
+        Its objective (layout and solver); the hand-tuned gains' J on it is evaluated
+        here, locally (:func:`hand_tuned_cost`).
+
+    Returns
+    -------
+    RunResult
+        ``res`` with the best and hand-tuned rollouts of the reference case and the
+        hand-tuned gains' J on the objective.
+    """
+    cfg, run_dir = res.config, res.run_dir
+    hand = hand_tuned(cfg.controller).with_layout(cfg.layout)
+    hand_cost = hand_tuned_cost(cfg)
+    plot_convergence(run_dir / "convergence.png", res.history, cfg, hand_cost)
     if cfg.optimizer == "nsga2":
-        write_pareto(run_dir, hist)
+        write_pareto(run_dir, res.history, objective.gain_layout)
     scenario, plant, seed = reference_case(cfg)
     best_ro, hand_ro = (simulate(gains, scenario=scenario, plant=plant, seed=seed,
-                                 solver=objective.solver)
-                        for gains in (best_gains, hand_tuned(cfg.controller)
-                                      .with_layout(cfg.layout)))
+                                 solver=objective.solver) for gains in (res.best, hand))
     best_ro.plot(run_dir / "best_rollout")
-    return RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist, best_ro,
-                     hand_ro)
+    plot_tuned_vs_hand_tuned(run_dir / "tuned_vs_hand_tuned.png", best_ro, hand_ro,
+                             reference_label(cfg))
+    return dataclasses.replace(res, best_rollout=best_ro, hand_tuned_rollout=hand_ro,
+                               hand_tuned_cost=hand_cost)
 
 
 def write_results(cfg: TuneConfig, study: optuna.Study,
@@ -259,12 +506,25 @@ def reference_label(cfg: TuneConfig) -> str:
     return f"nominal plant {cfg.plant}, scenario {cfg.scenarios[0]}, seed {cfg.seed}"
 
 
-def cases_label(cfg: TuneConfig) -> str:
-    """What the tuning objective averages over, in words."""
-    if cfg.suite:
-        return f"the cases of suite {cfg.suite}"
-    return (f"{len(cfg.scenarios)} scenario(s)"
-            + (f" x {cfg.n_plants} randomised plants" if cfg.n_plants else ", nominal plant"))
+def search_time_s(hist: list[Record]) -> float:
+    """A study's search time from its trials' timestamps, s: the span from the first to
+    the last stored trial, scaled by n / (n - 1) for the first batch's own time (not
+    stamped). Compilation (before the first batch) is not in it; pauses between
+    sessions of a resumed study are.
+
+    Parameters
+    ----------
+    hist : list of Record
+        The evaluations, with ``completed_at``.
+
+    Returns
+    -------
+    float
+        Seconds (0 for fewer than two stamped trials).
+    """
+    stamps = sorted(r.completed_at for r in hist if r.completed_at is not None)
+    n = len(stamps)
+    return float((stamps[-1] - stamps[0]) * n / (n - 1)) if n > 1 else 0.0
 
 
 def write_history(path: Path, hist: list[Record], layout) -> None:
@@ -287,74 +547,3 @@ def write_history(path: Path, hist: list[Record], layout) -> None:
             w.writerow([r.number, f"{r.cost:.9g}", int(r.failed),
                         *(f"{r.parts[p]:.9g}" for p in parts),
                         *(f"{g:.9g}" for g in layout.from_normalized(r.z))])
-
-
-def plot_convergence(path: Path, hist: list[Record], cfg: TuneConfig) -> None:
-    """Plot every evaluation's J and the best so far against the number of evaluations.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        PNG to write (``convergence.png``).
-    hist : list of Record
-        The evaluations, in trial order.
-    cfg : TuneConfig
-        The resolved run configuration.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    costs = np.array([r.cost for r in hist])
-    fig = Figure(figsize=(7, 4))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(111)
-    ax.plot(np.arange(1, len(costs) + 1), costs, ".", ms=3, alpha=0.4, label="evaluation")
-    ax.plot(np.arange(1, len(costs) + 1), np.minimum.accumulate(costs), "-", lw=2,
-            label="best so far")
-    finite = costs[costs < 1e3]
-    if finite.size:
-        ax.set_ylim(0.95 * finite.min(), np.percentile(finite, 95) * 1.05)
-    ax.set_xlabel("evaluations")
-    ax.set_ylabel("cost J")
-    ax.set_title(f"{cfg.optimizer}: {cfg.controller}/{cfg.layout} on "
-                 + (cfg.suite if cfg.suite else f"{', '.join(cfg.scenarios)}, {cfg.plant}"))
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-
-
-def write_pareto(run_dir: Path, hist: list[Record]) -> None:
-    """Write the tracking/synchronisation Pareto front of a two-objective run.
-
-    Parameters
-    ----------
-    run_dir : pathlib.Path
-        Folder that gets ``pareto.csv`` (the non-dominated finished evaluations) and
-        ``pareto.png``.
-    hist : list of Record
-        The evaluations; failed ones are left out.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    pts = np.array([[r.parts["tracking_mm"], r.parts["sync_mm"]] for r in hist
-                    if not r.failed])
-    front = [i for i in range(len(pts))
-             if not np.any(np.all(pts <= pts[i], axis=1) & np.any(pts < pts[i], axis=1))]
-    with (run_dir / "pareto.csv").open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["tracking_mm", "sync_mm"])
-        w.writerows(pts[sorted(front, key=lambda i: pts[i, 0])].tolist())
-    fig = Figure(figsize=(6, 4.5))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(111)
-    ax.plot(pts[:, 0], pts[:, 1], ".", alpha=0.3, label="evaluations")
-    fp = pts[sorted(front, key=lambda i: pts[i, 0])]
-    ax.plot(fp[:, 0], fp[:, 1], "o-", color="tab:red", label="Pareto front")
-    ax.set_xlabel("tracking error (mm)")
-    ax.set_ylabel("pairwise difference error (mm)")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(run_dir / "pareto.png", dpi=100)
