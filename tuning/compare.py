@@ -133,7 +133,7 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
         "",
         "Tuned gains (study J: the tuning objective, the mean over "
         f"{tuned_on}; search time from the trials' timestamps, compilation excluded): "
-        + "; ".join(f"{c}: {r.best.as_dict()} (study J = {r.best_cost:.3f} after "
+        + "; ".join(f"{c}: {_gains_text(r.best)} (study J = {r.best_cost:.3f} after "
                     f"{r.n_evaluations} evaluations, {search_time_s(r.history):.0f} s)"
                     for c, r in runs.items()),
         "",
@@ -158,6 +158,12 @@ def compare(cfg: TuneConfig, n_eval_plants: int = 5, results_dir: Path | None = 
                 w.writerow([name, i, f"{costs[name][i]:.6g}",
                             *(f"{columns[name][k][i]:.6g}" for k in QUANTITIES)])
     return report
+
+
+def _gains_text(gains: GainSet) -> str:
+    """``Kp = 101.5 1/m, ...``: the gains to four significant digits, with their units."""
+    units = {spec.name: spec.unit for spec in gains.gain_layout.specs}
+    return ", ".join(f"{k} = {v:.4g} {units[k]}" for k, v in gains.as_dict().items())
 
 
 def check_compare(cfg: TuneConfig, n_eval_plants: int, results_dir: Path,

@@ -231,8 +231,8 @@ def plot_tuned_vs_hand_tuned(path: Path, best: Rollout, hand: Rollout, where: st
     """
     from pneuma_gym.plots import tracking_figure
 
-    fig = tracking_figure(best, hand, labels=(f"tuned (J = {best.cost.total:.4f})",
-                                              f"hand-tuned (J = {hand.cost.total:.4f})"))
-    fig.suptitle(f"Tuned vs hand-tuned {best.controller} gains on the {where}", fontsize=10)
+    fig = tracking_figure(best, hand, labels=("tuned", "hand-tuned"))
+    fig.suptitle(f"Tuned (J = {best.cost.total:.4f}) vs hand-tuned (J = "
+                 f"{hand.cost.total:.4f}) {best.controller} gains on the {where}", fontsize=10)
     fig.savefig(path, dpi=100)
     return path

@@ -357,9 +357,11 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     bar = None
     try:
         compile_s = warm_up(cfg, notify)
-    except BaseException:
+    except BaseException as exc:
         objective.close()
-        write_status(run_dir, "stopped", budget=cfg.budget, error="stopped while compiling")
+        write_status(run_dir, "interrupted" if isinstance(exc, KeyboardInterrupt)
+                     else "stopped", budget=cfg.budget, evaluations=done_before(study, cfg),
+                     error=f"while compiling: {type(exc).__name__}: {exc}")
         raise
 
     def on_batch(n: int, best: float) -> None:
@@ -420,6 +422,11 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         raise RunInterrupted(run_dir, len(hist), cfg.budget, tuple(written))
     write_status(run_dir, "finished", **status)
     return res
+
+
+def done_before(study: optuna.Study, cfg: TuneConfig) -> int:
+    """Finished evaluations in the study (for the status file)."""
+    return len(records(study, layout_for(cfg.controller, cfg.layout).size))
 
 
 def write_figures(res: RunResult, objective: Objective) -> RunResult:
