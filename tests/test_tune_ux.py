@@ -160,6 +160,7 @@ def test_settings_and_run_keys_partition_the_fields() -> None:
     assert settings_diff(old, cfg) == []
 
 
+@pytest.mark.slow  # four runs with figures, ~8 s
 def test_another_runs_folder_is_refused_naming_the_keys_and_force_moves_it_aside(
         tmp_path: Path, scenario: str, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
@@ -284,6 +285,7 @@ def test_ctrl_c_writes_what_finished_and_the_same_command_resumes(
 # ------------------------------------------------------------- 4. say what it did
 
 
+@pytest.mark.slow  # a run with figures and a slowed warm-up, ~3 s
 def test_compiling_is_announced_before_the_bar_and_kept_out_of_the_tuning_time(
         tmp_path: Path, scenario: str, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:

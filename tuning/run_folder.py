@@ -30,8 +30,6 @@ RUN_FILES: tuple[str, ...] = (
     "config.toml", "run_status.json", "best_gains.json", "history.csv", "study.journal",
     "study.journal.lock", "convergence.png", "best_rollout", "pareto.csv", "pareto.png",
     "tuned_vs_hand_tuned.png")
-#: what ``pneuma-tune compare`` writes into its ``--out`` besides the two run folders
-COMPARE_FILES: tuple[str, ...] = ("compare.md", "compare.csv")
 #: files whose presence without a ``config.toml`` means the folder holds a run's outputs
 #: that no config describes (a study journal alone may be a study made elsewhere)
 _OUTPUTS = ("best_gains.json", "history.csv")
