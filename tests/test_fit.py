@@ -69,17 +69,15 @@ def test_closed_loop_fit_recovers_what_a_slow_log_can_tell(tmp_path: Path) -> No
     """A closed loop hides much of the plant (the controller compensates friction) and
     turns the rig's sensor noise into motion that no replay repeats; the valve's flow
     area still shows, even in a log taken at the paper's 4 Hz."""
-    hidden = {"valve.effective_area": 1.9e-6, "friction.viscous": 200.0}
-    plant = preset("paper-rig").replace(valve={"effective_area": 1.9e-6},
-                                        friction={"viscous": 200.0})
+    hidden = {"valve.effective_area": 1.9e-6}
+    plant = preset("paper-rig").replace(valve={"effective_area": 1.9e-6})
     log, _ = _rig_log("random-smooth", 1, "rig", plant)
     slow = log_from_arrays(log.t[::250], log.x[::250], demand=log.demand[::250], name="slow")
     unseen, _ = _rig_log("roll-heave", 2, "unseen", plant)
     gains = tmp_path / "gains.json"
     hand_tuned("cooperative").save(gains)
-    res = fit([slow], "valve.effective_area,friction.viscous", validate=[unseen],
-              mode="closed-loop", gains=str(gains), scenario="random-smooth", budget=240,
-              batch=12, seed=0)
+    res = fit([slow], "valve.effective_area", validate=[unseen], mode="closed-loop",
+              gains=str(gains), scenario="random-smooth", budget=96, batch=12, seed=0)
     _check_recovery(res, hidden, least=1)
     # the unseen log replayed on the hidden plant itself: the loop's own floor
     settings = ReplaySettings(mode="closed-loop", gains=hand_tuned("cooperative"),

@@ -22,6 +22,7 @@ The method (``docs/fitting.md``):
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import shutil
 import tempfile
@@ -43,6 +44,7 @@ from pneuma_gym.fitting.statistics import (
     Confidence,
     confidence,
     jitter_points,
+    principal_probes,
     regression_jacobian,
     regression_points,
 )
@@ -59,17 +61,10 @@ from tuning.search import Search, open_study, records
 OUTPUTS = ("fitted_plant.toml", "fit_report.md", "fit_summary.json", "fit_config.toml",
            "study.journal")
 #: Most residual evaluations of the least-squares polish (each Jacobian costs 2P more).
-POLISH_EVALUATIONS = 8
-#: Distance in z (each coordinate +-) of the points of the polish's Jacobian.
-JACOBIAN_POLISH_STEP = 2e-3
-#: Distances in z of the points (2P at each) that probe the jitter band around the optimum.
-BAND_PROBE_STEPS = (2e-3, 5e-3)
-#: Local CMA-ES runs after the global search (:func:`_restarts`): their number, start
-#: spread and step in z, population and replays each.
-RESTARTS = 4
-RESTART_SPREAD = 0.01
-RESTART_POPULATION = 12
-RESTART_BUDGET = 144
+POLISH_EVALUATIONS = 24
+#: Distance in z (each coordinate +-) of the points of the polish's Jacobian, and the
+#: scale of its first trust region.
+JACOBIAN_POLISH_STEP = 1e-3
 
 
 @dataclass(frozen=True)
@@ -162,6 +157,7 @@ class _Inputs:
     space: ParameterSpace
     settings: ReplaySettings
     problem: FitProblem
+    search: FitProblem
     validation: FitProblem | None
 
 
@@ -190,7 +186,10 @@ def prepare(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
     validation = (FitProblem(space, tuple(prepare_log(lg, settings, base)
                                           for lg in val_logs), settings, threads=threads)
                   if val_logs else None)
-    return _Inputs(base, space, settings, problem, validation)
+    fast = dataclasses.replace(settings, fast=True)
+    search = FitProblem(space, tuple(prepare_log(lg, fast, base) for lg in fit_logs), fast,
+                        threads=threads)
+    return _Inputs(base, space, settings, problem, search, validation)
 
 
 def _check_run_dir(cfg: FitConfig, run_dir: Path) -> None:
@@ -215,67 +214,43 @@ def _check_run_dir(cfg: FitConfig, run_dir: Path) -> None:
 
 
 # --- the search, the polish and the intervals --------------------------------------------
-def _restarts(problem: FitProblem, z0: np.ndarray, cost0: float, n: int, seed: int,
-              seen: list[tuple[np.ndarray, float]]) -> tuple[np.ndarray, float, np.ndarray]:
-    """n local CMA-ES runs in lockstep (one batch of n populations per generation) from
-    points RESTART_SPREAD around z0, each with step RESTART_SPREAD and RESTART_BUDGET
-    replays. The replay's cost has pockets (a leg that sticks a tick earlier in one of
-    many segments), and the global search settles in one of them: these runs find the
-    neighbouring pockets. Returns the best point and cost of all and the (n, P) optima."""
-    import cma
-
-    rng = np.random.default_rng(seed)
-    p = len(z0)
-    pop = RESTART_POPULATION
-    runs = [cma.CMAEvolutionStrategy(
-        np.clip(z0 + RESTART_SPREAD * rng.standard_normal(p), -1, 1), RESTART_SPREAD,
-        {"seed": seed * 1000 + k + 1, "bounds": [-1.0, 1.0], "popsize": pop,
-         "verbose": -9}) for k in range(n)]
-    for _ in range(RESTART_BUDGET // pop):
-        asked = [np.array(es.ask()) for es in runs]
-        batch = np.vstack(asked)
-        costs = problem.evaluate(batch).cost
-        seen.extend(zip(batch, costs, strict=True))
-        for k, es in enumerate(runs):
-            es.tell(list(asked[k]), list(costs[k * pop:(k + 1) * pop]))
-    optima = np.array([es.result.xbest for es in runs])
-    values = np.array([es.result.fbest for es in runs])
-    k = int(np.argmin(values))
-    if values[k] < cost0:
-        return optima[k], float(values[k]), optima
-    return z0, cost0, optima
-
-
 def _polish(problem: FitProblem, z0: np.ndarray, cost0: float,
             seen: list[tuple[np.ndarray, float]]) -> tuple[np.ndarray, float, bool]:
-    """scipy least_squares from z0 on the residuals, with a regression Jacobian; returns
-    the better of (z0, cost0) and its result, and whether the polish improved it."""
+    """scipy least_squares (trust region) from z0 on the residual vector, with a regression
+    Jacobian (:func:`~pneuma_gym.fitting.statistics.regression_jacobian`, 2P points
+    JACOBIAN_POLISH_STEP around the point). It works on the step from z0, scaled by
+    JACOBIAN_POLISH_STEP, so that its first trust region is that small: the cost is a
+    narrow valley with cliffs (a leg that sticks in another segment) a few 1e-3 apart, and
+    a first step of the size of z itself would spend the evaluations on shrinking the
+    region. Returns the better of (z0, cost0) and its result, and whether it improved."""
     from scipy.optimize import least_squares
 
     cache: dict[bytes, np.ndarray] = {}
 
-    def fun(z: np.ndarray) -> np.ndarray:
-        key = np.asarray(z, dtype=float).tobytes()
+    def fun(dz: np.ndarray) -> np.ndarray:
+        key = np.asarray(dz, dtype=float).tobytes()
         if key not in cache:
+            z = z0 + dz
             r, failed = problem.residuals(z[None])
             cache[key] = r[0]
-            seen.append((np.array(z), float(problem.penalty if failed[0]
-                                            else np.mean(r[0] ** 2))))
+            seen.append((z, float(problem.penalty if failed[0] else np.mean(r[0] ** 2))))
         return cache[key]
 
-    def jac(z: np.ndarray) -> np.ndarray:
+    def jac(dz: np.ndarray) -> np.ndarray:
+        z = z0 + dz
         points = regression_points(z, JACOBIAN_POLISH_STEP, 2 * problem.space.size,
                                    seed=len(seen))
         r, failed = problem.residuals(points)
         seen.extend((pt, float(problem.penalty if f else np.mean(ri ** 2)))
                     for pt, ri, f in zip(points, r, failed, strict=True))
-        return regression_jacobian(z, points, fun(z), r)
+        return regression_jacobian(z, points, fun(dz), r)
 
-    res = least_squares(fun, z0, jac=jac, bounds=(-1.0, 1.0), method="trf",
+    res = least_squares(fun, np.zeros_like(z0), jac=jac, bounds=(-1.0 - z0, 1.0 - z0),
+                        x_scale=np.full_like(z0, JACOBIAN_POLISH_STEP), method="trf",
                         max_nfev=POLISH_EVALUATIONS)
     cost = float(np.mean(fun(res.x) ** 2))
     if cost < cost0:
-        return np.asarray(res.x), cost, True
+        return np.clip(z0 + res.x, -1.0, 1.0), cost, True
     return z0, cost0, False
 
 
@@ -294,13 +269,17 @@ def _confidence(problem: FitProblem, z: np.ndarray,
     costs = problem.evaluate(jit).cost
     seen.extend(zip(jit, costs, strict=True))
     jitter = float(np.std(np.append(costs, np.mean(r0[0] ** 2))))
-    # probe the band around the optimum evenly, not only where the search happened to look
-    probes = np.vstack([regression_points(z, step, 2 * p, seed=11 + i)
-                        for i, step in enumerate(BAND_PROBE_STEPS)])
+    clusters = problem.clusters()
+
+    def conf_of_seen() -> Confidence:
+        zs = np.array([s[0] for s in seen])
+        cs = np.array([s[1] for s in seen])
+        return confidence(problem.space, z, r0[0], jac, clusters, zs, cs, jitter)
+
+    # probe along the valley of the linearised interval, then count what is in the band
+    probes = principal_probes(z, conf_of_seen().covariance_z)
     seen.extend(zip(probes, problem.evaluate(probes).cost, strict=True))
-    zs = np.array([s[0] for s in seen])
-    cs = np.array([s[1] for s in seen])
-    return confidence(problem.space, z, r0[0], jac, problem.clusters(), zs, cs, jitter)
+    return conf_of_seen()
 
 
 def _log_fits(problem: FitProblem, z_start: np.ndarray, z_fit: np.ndarray
@@ -363,7 +342,7 @@ def run_fit(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
             run_dir = Path(stack.enter_context(tempfile.TemporaryDirectory()))
         study = open_study(cfg, run_dir)  # type: ignore[arg-type]
         study_space = FitStudySpace(space)
-        objective = FitObjective(problem, cfg.dask_scheduler or None, cfg.dask_timeout)
+        objective = FitObjective(inputs.search, cfg.dask_scheduler or None, cfg.dask_timeout)
         z_start = space.z(space.base_values())
         bar = None
 
@@ -393,10 +372,11 @@ def run_fit(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
     if not history:
         raise ConfigError("the search finished no replay (budget 0?)")
     best = min(history, key=lambda r: r.cost)
-    seen = [(r.z, r.cost) for r in history]
-    z, cost, polished = best.z, best.cost, False
+    # the search replays with the fast solver; from here on every cost is the default one's
+    z, polished = best.z, False
+    cost = float(problem.evaluate(z[None]).cost[0])
+    seen = [(z, cost)]
     if cfg.polish and not best.failed:
-        z, cost, _ = _restarts(problem, z, cost, RESTARTS, cfg.seed, seen)
         z, cost, polished = _polish(problem, z, cost, seen)
     conf = _confidence(problem, z, seen)
     start_cost = float(problem.evaluate(z_start[None]).cost[0])

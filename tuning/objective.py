@@ -24,6 +24,7 @@ from pneuma_gym.evaluation import evaluate
 from pneuma_gym.plant import Solver
 from pneuma_gym.randomization import DomainRandomization
 from tuning.config import ClusterError
+from tuning.study_space import GainStudySpace
 
 _log = logging.getLogger(__name__)
 
@@ -250,6 +251,11 @@ class Objective(DaskBatches):
     def size(self) -> int:
         """G, the number of normalised gains of a candidate."""
         return self.gain_layout.size
+
+    @property
+    def study_space(self) -> GainStudySpace:
+        """How the study stores a candidate: the physical gains by name."""
+        return GainStudySpace(self.gain_layout)
 
     @property
     def gain_layout(self) -> GainLayout:

@@ -37,6 +37,7 @@ from tuning.figures import plot_convergence, plot_tuned_vs_hand_tuned, write_par
 from tuning.objective import Objective
 from tuning.run_folder import check_run_folder, check_storage_free, make_room, write_status
 from tuning.search import Record, Search, open_study, records
+from tuning.study_space import GainStudySpace
 
 
 @dataclass(frozen=True)
@@ -353,6 +354,8 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     objective = make_objective(cfg)
     study = open_study(cfg, run_dir)
     (run_dir / "config.toml").write_text(cfg.to_toml())
+    # the resolved settings, for optuna's own tools (optuna-dashboard shows them)
+    study.set_user_attr("config", dataclasses.asdict(cfg))
     write_status(run_dir, "running", budget=cfg.budget)
     bar = None
     try:
@@ -426,7 +429,8 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
 
 def done_before(study: optuna.Study, cfg: TuneConfig) -> int:
     """Finished evaluations in the study (for the status file)."""
-    return len(records(study, layout_for(cfg.controller, cfg.layout).size))
+    return len(records(study, layout_for(cfg.controller, cfg.layout).size,
+                   GainStudySpace(layout_for(cfg.controller, cfg.layout))))
 
 
 def write_figures(res: RunResult, objective: Objective) -> RunResult:
@@ -482,7 +486,7 @@ def write_results(cfg: TuneConfig, study: optuna.Study,
         (and nothing written) when no trial has finished.
     """
     layout = layout_for(cfg.controller, cfg.layout)
-    hist = records(study, layout.size)
+    hist = records(study, layout.size, GainStudySpace(layout))
     if not hist:
         return None
     best = min(hist, key=lambda r: r.cost)

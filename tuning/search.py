@@ -22,13 +22,13 @@ import socket
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 import optuna
 
 from tuning.config import ConfigError, TuneConfig
 from tuning.objective import BatchResult, DaskBatches
+from tuning.study_space import StudySpace, ZSpace
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -161,9 +161,11 @@ class TrialSeededRandomSampler(optuna.samplers.RandomSampler):
     def __init__(self, seed: int) -> None:
         super().__init__(seed=seed)
         self.base_seed = seed
-        #: normalised gains that trial 0 takes (the warm start): exactly one trial gets
-        #: them however many workers start at once
-        self.warm_start: np.ndarray | None = None
+        #: the parameters trial 0 takes (the warm start): exactly one trial gets them
+        #: however many workers start at once
+        self.warm_start: dict[str, float] | None = None
+        #: the parameter names in the order of z (the i-th draws as ``z<i>`` always did)
+        self.names: list[str] = []
 
     def sample_independent(self, study, trial, param_name, param_distribution):
         """Draw one parameter of a trial from (seed, trial number, parameter name) alone.
@@ -175,21 +177,25 @@ class TrialSeededRandomSampler(optuna.samplers.RandomSampler):
         trial : optuna.trial.FrozenTrial
             The trial; trial 0 takes the warm start if one is set.
         param_name : str
-            ``"z<i>"``, the i-th normalised gain.
+            The i-th parameter of z (``z<i>``, or a physical name listed in ``names``).
         param_distribution : optuna.distributions.FloatDistribution
-            Its range.
+            Its range (log-uniform for a ``log`` distribution: uniform in z).
 
         Returns
         -------
         float
-            The value, uniform in the range.
+            The value, uniform in the range (in its logarithm for a log distribution).
         """
         if trial.number == 0 and self.warm_start is not None:
-            return float(self.warm_start[int(param_name[1:])])
-        rng = np.random.default_rng([self.base_seed, trial.number,
-                                     sum(map(ord, param_name))])
+            return float(self.warm_start[param_name])
+        index = self.names.index(param_name) if param_name in self.names else None
+        key = f"z{index}" if index is not None else param_name
+        rng = np.random.default_rng([self.base_seed, trial.number, sum(map(ord, key))])
         lo, hi = param_distribution.low, param_distribution.high
-        return float(lo + (hi - lo) * rng.random())
+        r = rng.random()
+        if getattr(param_distribution, "log", False):
+            return float(min(hi, max(lo, np.exp(np.log(lo) + (np.log(hi) - np.log(lo)) * r))))
+        return float(lo + (hi - lo) * r)
 
 
 def _sampler(cfg: TuneConfig, n_existing: int = 0) -> optuna.samplers.BaseSampler:
@@ -255,38 +261,6 @@ def _count_trials(cfg: TuneConfig, storage) -> int:
         return 0
 
 
-class StudySpace(Protocol):
-    """How a candidate z in [-1, 1]^size is stored as the parameters of an optuna trial."""
-
-    def distributions(self) -> dict[str, optuna.distributions.BaseDistribution]:
-        """Parameter name -> distribution, in the order of z."""
-
-    def to_params(self, z: np.ndarray) -> dict[str, float]:
-        """The trial parameters of z (size,)."""
-
-    def from_params(self, params: dict[str, float]) -> np.ndarray:
-        """z (size,) of a trial's parameters."""
-
-
-@dataclass(frozen=True)
-class ZSpace:
-    """Trials hold z itself: parameters ``z0 .. z<size-1>`` in [-1, 1]."""
-
-    size: int
-
-    def distributions(self) -> dict[str, optuna.distributions.BaseDistribution]:
-        """``z<i>`` -> FloatDistribution(-1, 1)."""
-        return dict(_distributions(self.size))
-
-    def to_params(self, z: np.ndarray) -> dict[str, float]:
-        """``z<i>`` -> z[i]."""
-        return {f"z{j}": float(z[j]) for j in range(self.size)}
-
-    def from_params(self, params: dict[str, float]) -> np.ndarray:
-        """z from ``z<i>``."""
-        return np.array([params[f"z{i}"] for i in range(self.size)])
-
-
 def records(study: optuna.Study, size: int, space: StudySpace | None = None) -> list[Record]:
     """The study's finished trials, in trial order.
 
@@ -315,10 +289,6 @@ def records(study: optuna.Study, size: int, space: StudySpace | None = None) -> 
     return out
 
 
-def _distributions(size: int) -> dict[str, optuna.distributions.FloatDistribution]:
-    return {f"z{i}": optuna.distributions.FloatDistribution(-1.0, 1.0) for i in range(size)}
-
-
 def _record_attrs(rec: Record) -> dict[str, object]:
     """What a trial stores besides its objective values: the cost, whether it failed, its
     parts as one table (read back by :func:`records`) and each part again as a numeric
@@ -344,7 +314,7 @@ class Search:
                  space: StudySpace | None = None):
         self.cfg, self.objective, self.study, self.z0 = cfg, objective, study, z0
         self.size = objective.size
-        self.space = space or ZSpace(self.size)
+        self.space = space or getattr(objective, "study_space", None) or ZSpace(self.size)
         self.on_batch = on_batch or (lambda n, best: None)
         self._cache = {_key(r.z): r for r in records(study, self.size, self.space)}
 
@@ -446,7 +416,9 @@ class Search:
         dist = self.space.distributions()
         fail_stale_trials(self.study)
         if isinstance(self.study.sampler, TrialSeededRandomSampler):
-            self.study.sampler.warm_start = self.z0
+            self.study.sampler.names = list(dist)
+            self.study.sampler.warm_start = (self.space.to_params(self.z0)
+                                             if self.z0 is not None else None)
         elif self.z0 is not None and not self.study.trials:
             # two workers starting on an empty study at the same instant may both enqueue
             # it; skip_if_exists narrows that to simultaneous starts

@@ -24,6 +24,7 @@ from pneuma_gym.errors import unknown_choice
 from tuning.config import OPTIMIZER_DESCRIPTIONS, ConfigError, TuneConfig, load_toml
 from tuning.run_folder import read_status, settings
 from tuning.search import Record, open_study, records
+from tuning.study_space import GainStudySpace
 
 #: ``pneuma-tune export --format`` choices
 FORMATS = ("json", "toml")
@@ -150,7 +151,8 @@ def load_run(run_dir: str | Path) -> RunView:
         hist: list[Record] = []
     else:
         states = dict(Counter(t.state.name for t in study.get_trials(deepcopy=False)))
-        hist = records(study, layout_for(cfg.controller, cfg.layout).size)
+        hist = records(study, layout_for(cfg.controller, cfg.layout).size,
+                   GainStudySpace(layout_for(cfg.controller, cfg.layout)))
     return RunView(run_dir, cfg, read_status(run_dir), states, hist)
 
 

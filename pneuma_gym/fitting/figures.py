@@ -70,7 +70,7 @@ def correlation_figure(path: str | Path, names: Sequence[str], corr: np.ndarray,
     """Heat map of the correlation matrix (P, P); |r| > ``limit`` marked."""
     plt = _pyplot()
     p = len(names)
-    fig, ax = plt.subplots(figsize=(1.0 + 0.7 * p, 0.8 + 0.6 * p))
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.5 + 0.7 * p), max(3.5, 1.2 + 0.6 * p)))
     im = ax.imshow(corr, vmin=-1, vmax=1, cmap="RdBu_r")
     for i in range(p):
         for j in range(p):

@@ -51,7 +51,7 @@ from pneuma_gym.params import PlantParams
 from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import Solver, pack_for
 from pneuma_gym.plant.openloop import _run_batch
-from pneuma_gym.plant.pack import PackedPlant, stack_packed
+from pneuma_gym.plant.pack import PackedPlant, PlantBatch, stack_packed
 from pneuma_gym.plant.sensors import platform_seeds
 from pneuma_gym.plant.state import InitialState, initial_state
 from pneuma_gym.rollout_kernel import N_REC_CL, new_loop_state
@@ -105,6 +105,14 @@ class ReplaySettings:
         Residual channels: ``x`` (positions) and optionally ``p_cap``, ``p_rod``.
     position_sigma, pressure_sigma : float
         Noise levels that scale the residuals, m and Pa.
+    noise_streams : int
+        Closed loop: replay each candidate under this many sensor-noise streams and
+        compare their mean positions with the log (the rig's own noise stream is unknown;
+        one stream's reaction to its noise would bias the fit toward that stream).
+    fast : bool
+        Replay with :meth:`Solver.fast` (one RK4 step per tick, split only for stability):
+        about a fifth faster, a few um off the default solver over 2 s, much less within
+        the restarted segments of an open-loop replay (the fit's global search uses it).
     """
 
     mode: str = "open-loop"
@@ -116,6 +124,8 @@ class ReplaySettings:
     channels: tuple[str, ...] = ("x",)
     position_sigma: float = 2e-5
     pressure_sigma: float = 500.0
+    noise_streams: int = 4
+    fast: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -133,6 +143,9 @@ class ReplaySettings:
         if bad or not self.channels or "x" not in self.channels:
             raise ParameterError(f"channels {self.channels!r}: use x, optionally with "
                                  f"p_cap and p_rod (valid: {', '.join(CHANNELS)})")
+        if not (isinstance(self.noise_streams, int) and 1 <= self.noise_streams <= 64):
+            raise ParameterError(f"noise_streams = {self.noise_streams!r} must be a whole "
+                                 "number in 1..64")
         for name in ("position_sigma", "pressure_sigma", "control_period"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -210,7 +223,7 @@ def _pressure_pair(log: LogLike, i: int) -> np.ndarray | None:
                      np.asarray(log.p_rod[i], dtype=float)])
 
 
-def _open_loop_grid(log: LogLike, base: PlantParams) -> Solver:
+def _open_loop_grid(log: LogLike, base: PlantParams, fast: bool = False) -> Solver:
     t = np.asarray(log.t, dtype=float)
     step = np.diff(t)
     dt = float(np.median(step))
@@ -223,6 +236,8 @@ def _open_loop_grid(log: LogLike, base: PlantParams) -> Solver:
             f"control tick), but the step at {where} is {step[i - 1]:g} s against "
             f"{dt:g} s; resample the log, or replay it in closed loop")
     dt = float(round(dt, 12))
+    if fast:
+        return Solver.fast(dt)
     physics = Solver().physics_dt
     return Solver(control_period=dt, physics_dt=dt / max(1, math.ceil(dt / physics - 1e-9)))
 
@@ -269,7 +284,7 @@ def prepare_log(log: LogLike, settings: ReplaySettings, base: PlantParams) -> Pr
         if log.u is None:
             raise ParameterError(f"log {log.name!r} has no valve commands (u1..u3), which an "
                                  "open-loop replay needs; replay it in closed loop")
-        solver = _open_loop_grid(log, base)
+        solver = _open_loop_grid(log, base, settings.fast)
         n = len(t)
         ticks = np.arange(n)
         inputs = np.ascontiguousarray(log.u, dtype=float)
@@ -286,7 +301,8 @@ def prepare_log(log: LogLike, settings: ReplaySettings, base: PlantParams) -> Pr
               if p0 is not None else None)
         record_every = 1
     else:
-        solver = Solver(control_period=settings.control_period)
+        solver = (Solver.fast(settings.control_period) if settings.fast
+                  else Solver(control_period=settings.control_period))
         dt = solver.control_period
         ticks_f = (t - t[0]) / dt
         ticks = np.round(ticks_f).astype(np.int64)
@@ -491,17 +507,23 @@ class FitProblem:
             settings = self.settings
             gains = settings.gains
             assert gains is not None  # ReplaySettings checked it
+            k = settings.noise_streams
+            batch_k = PlantBatch(*(np.ascontiguousarray(np.repeat(a, k, axis=0))
+                                   for a in batch))
             configs = np.ascontiguousarray(np.repeat(
                 pack_controllers(gains.gain_layout, np.array([gains.values]),
-                                 settings.options, log.solver.control_period), b_n, axis=0))
-            states = new_loop_state(y, mode)
-            fail_codes = np.full(b_n, -1, dtype=np.int64)
+                                 settings.options, log.solver.control_period), b_n * k,
+                axis=0))
+            states = new_loop_state(np.repeat(y, k, axis=0), np.repeat(mode, k, axis=0))
+            fail_codes = np.full(b_n * k, -1, dtype=np.int64)
             every = log.record_every
-            records = np.zeros((b_n, (log.n_ticks + every - 1) // every, N_REC_CL))
-            closed_loop_batch_recorded(log.inputs, configs, batch, stepping, states, seeds,
-                                       every, records, fail_codes)
-            failed |= fail_codes >= 0
-            out[:] = records[:, log.sample_ticks // every, :9]
+            records = np.zeros((b_n * k, (log.n_ticks + every - 1) // every, N_REC_CL))
+            closed_loop_batch_recorded(log.inputs, configs, batch_k, stepping, states,
+                                       np.tile(platform_seeds(0, k), b_n), every, records,
+                                       fail_codes)
+            failed |= (fail_codes >= 0).reshape(b_n, k).any(axis=1)
+            picked = records[:, log.sample_ticks // every, :9]
+            out[:] = picked.reshape(b_n, k, n, 9).mean(axis=1)
         return Traces(x=out[:, :, plant_layout.R_X:plant_layout.R_X + 3],
                       p_cap=out[:, :, plant_layout.R_P_CAP:plant_layout.R_P_CAP + 3],
                       p_rod=out[:, :, plant_layout.R_P_ROD:plant_layout.R_P_ROD + 3],

@@ -28,7 +28,8 @@ has not reached its minimum -- the search needs a larger budget -- and then no p
 is called identifiable: its interval describes a point that is not the estimate.
 
 The reported 95 % interval is the union of the linearised interval z* +- 1.96 sd (mapped
-to physical units through each parameter's scale) and the band's range. A parameter is
+to physical units through each parameter's scale), the band's range and the replay's
+resolution, +-:data:`RESOLUTION_REL` of the value, within the fit's bounds. A parameter is
 *identifiable* when that interval lies within :data:`IDENTIFIABLE_REL` of its value and no
 other parameter correlates with it beyond :data:`CORRELATION_LIMIT` in absolute value.
 """
@@ -53,6 +54,11 @@ JACOBIAN_STEP = 1e-3
 JITTER_STEP = 1e-4
 #: How many jitter standard deviations above the best cost the band reaches.
 JITTER_SIGMAS = 2.0
+#: Narrowest 95 % half-width, relative to the value: the resolution of a log replay.
+#: Fits of known plants to noisy synthetic logs (docs/fitting.md) landed up to 0.86 % off
+#: the truth where the intervals above were 0.01-0.1 % wide: the search stops in a narrow
+#: valley short of its floor, which no local statistic sees.
+RESOLUTION_REL = 0.01
 
 
 def regression_points(z: np.ndarray, step: float, n: int, seed: int = 0) -> np.ndarray:
@@ -89,6 +95,32 @@ def cluster_covariance(residuals: np.ndarray, jac: np.ndarray,
     return bread @ (scores.T @ scores) @ bread * factor
 
 
+def principal_probes(z: np.ndarray, cov: np.ndarray,
+                     multiples: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0)) -> np.ndarray:
+    """(2 P len(multiples), P) points z +- k sd along each principal axis of the covariance
+    ``cov`` (P, P) of z, inside [-1, 1]: where the cost valley runs, so that the band's
+    range tests the linearised interval against the cost itself."""
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    sd = np.sqrt(np.maximum(vals, 0.0))
+    steps = [k * sgn * sd[j] * vecs[:, j] for j in range(len(z)) for k in multiples
+             for sgn in (-1.0, 1.0)]
+    return np.clip(z + np.array(steps), -1.0, 1.0)
+
+
+def band_height(jitter: float, s2: float, jac: np.ndarray, cov: np.ndarray, m: int
+                ) -> float:
+    """How far above the best cost the band reaches: JITTER_SIGMAS jitters, or the rise of
+    the cost at which a likelihood-ratio test rejects one parameter at 95 % (1.96^2 s^2 / M
+    times the sandwich's inflation of the variance over the independent-residual one,
+    its median over the parameters), whichever is larger."""
+    naive = np.diag(np.linalg.pinv(jac.T @ jac)) * s2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.diag(cov) / naive
+    ratio = ratio[np.isfinite(ratio)]
+    inflation = float(np.median(ratio)) if ratio.size else 1.0
+    return max(JITTER_SIGMAS * jitter, Z95**2 * s2 * max(1.0, inflation) / m)
+
+
 @dataclass(frozen=True)
 class Confidence:
     """Uncertainty of a fit at its optimum (module docstring).
@@ -111,6 +143,8 @@ class Confidence:
         Standard deviation of the cost under perturbations of JITTER_STEP.
     band_size : int
         Evaluated candidates in the jitter band (the best one included).
+    covariance_z : numpy.ndarray
+        (P, P) the sandwich covariance of the estimate in z.
     predicted_drop : float
         How much a Gauss-Newton step on the linearised residuals would lower the cost.
     singular : bool
@@ -127,6 +161,7 @@ class Confidence:
     s2: float
     jitter: float
     band_size: int
+    covariance_z: np.ndarray
     predicted_drop: float
     singular: bool
 
@@ -199,11 +234,17 @@ def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
     lin_lo = space.values(np.clip(z - Z95 * sd, -1.0, 1.0))
     lin_hi = space.values(np.clip(z + Z95 * sd, -1.0, 1.0))
     best = float(np.min(costs)) if len(costs) else float(residuals @ residuals) / m
-    band = np.asarray(evaluated)[np.asarray(costs) <= best + JITTER_SIGMAS * jitter]
+    band = np.asarray(evaluated)[np.asarray(costs) <= best + band_height(
+        jitter, s2, jac, cov, m)]
     band_values = space.values(band) if len(band) else values[None]
-    low = np.minimum(lin_lo, np.minimum(band_values.min(axis=0), values))
-    high = np.maximum(lin_hi, np.maximum(band_values.max(axis=0), values))
+    floor = RESOLUTION_REL * np.abs(values)
+    lows = np.array([p.low for p in space.parameters])
+    highs = np.array([p.high for p in space.parameters])
+    low = np.maximum(lows, np.minimum.reduce([lin_lo, band_values.min(axis=0), values - floor]))
+    high = np.minimum(highs, np.maximum.reduce([lin_hi, band_values.max(axis=0),
+                                                values + floor]))
     return Confidence(names=space.names, values=values, low=low, high=high,
                       linear_low=lin_lo, linear_high=lin_hi, correlation=corr, s2=s2,
-                      jitter=float(jitter), band_size=len(band), predicted_drop=drop,
+                      jitter=float(jitter), band_size=len(band), covariance_z=cov,
+                      predicted_drop=drop,
                       singular=singular)
