@@ -25,7 +25,7 @@ from pneuma_gym.fitting.logs import log_from_arrays
 from tuning.fit import fit
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-from mystery_rig import mystery_plant  # noqa: E402
+from mystery_rig import mystery_plant
 
 TRUTH = {"branches[0].friction_scale": 1.5, "branches[1].friction_scale": 1.1,
          "branches[2].friction_scale": 0.6, "branches[0].null_offset": 0.03,

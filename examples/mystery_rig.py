@@ -10,7 +10,8 @@ fit on) and ``rig_check.csv`` (roll-heave, to validate on). The plant itself sta
 this file, as a real rig's parameters stay in the rig.
 
 ``check`` runs the gains of ``tuned-on-fitted/`` and ``tuned-on-paper-rig/`` (two
-``pneuma-tune run`` folders) on the mystery plant and prints their costs.
+``pneuma-tune run`` folders) on the mystery plant and prints their costs (the mean over 5
+sensor-noise seeds).
 """
 
 from __future__ import annotations
@@ -41,17 +42,20 @@ def write_logs(folder: Path) -> None:
         print(f"wrote {folder / f'{name}.csv'} ({ro.t[-1]:.0f} s of {scenario})")
 
 
-def check(folder: Path, scenario: str = "paper-heave") -> None:
-    print(f"on the mystery plant, {scenario}, sensor seed 0:")
+def check(folder: Path, scenario: str = "paper-heave", seeds: int = 5) -> None:
+    print(f"on the mystery plant, {scenario}, mean over sensor seeds 0..{seeds - 1}:")
     print(f"{'gains':32} {'J':>8} {'tracking_mm':>12} {'sync_mm':>9}")
     for label in ("tuned-on-fitted", "tuned-on-paper-rig"):
         path = folder / label / "best_gains.json"
         if not path.is_file():
             sys.exit(f"{path} is missing: run the README's pneuma-tune run step first")
-        ro = pneuma_gym.simulate(gains=path, controller="cooperative", scenario=scenario,
-                                 plant=mystery_plant())
-        c = ro.cost
-        print(f"{label:32} {c.total:8.4f} {c.tracking_mm:12.4f} {c.sync_mm:9.4f}")
+        costs = [pneuma_gym.simulate("cooperative", path, scenario=scenario,
+                                     plant=mystery_plant(), seed=s).cost
+                 for s in range(seeds)]
+        mean = {k: sum(getattr(c, k) for c in costs) / seeds
+                for k in ("total", "tracking_mm", "sync_mm")}
+        print(f"{label:32} {mean['total']:8.4f} {mean['tracking_mm']:12.4f} "
+              f"{mean['sync_mm']:9.4f}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -108,11 +108,11 @@ def test_logs_a_replay_cannot_use_are_refused(rollout) -> None:
                  gains=hand_tuned("cooperative"))
     uneven = log_from_arrays(np.r_[rollout.t[:10], rollout.t[10:20] + 5e-4], rollout.x[:20],
                              u=rollout.command[:20], name="uneven")
-    with pytest.raises(ParameterError, match="evenly spaced samples.*row 10"):
+    with pytest.raises(ParameterError, match=r"evenly spaced samples.*row 10"):
         _problem(uneven)
     off_grid = log_from_arrays(rollout.t[:20] + np.r_[0, 3e-4, np.zeros(18)],
                                rollout.x[:20], demand=rollout.demand[:20], name="off")
-    with pytest.raises(ParameterError, match="not on the 0.001 s control grid"):
+    with pytest.raises(ParameterError, match=r"not on the 0\.001 s control grid"):
         _problem(off_grid, mode="closed-loop", gains=hand_tuned("cooperative"))
     with pytest.raises(ParameterError, match="has no p_rod columns"):
         _problem(log_from_arrays(rollout.t, rollout.x, u=rollout.command, name="x"),

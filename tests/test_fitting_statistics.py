@@ -75,7 +75,7 @@ def test_the_95_percent_intervals_cover_the_truth_about_95_percent(common: float
 
 def test_the_jitter_band_widens_the_interval_to_the_near_best_candidates() -> None:
     rng = np.random.default_rng(3)
-    z_true, z_hat, resid, a, labels = _linear_fit(rng, 600, 1, 0.0)
+    _, z_hat, resid, a, labels = _linear_fit(rng, 600, 1, 0.0)
     best = resid @ resid / 600
     far = z_hat + np.array([0.5, 0.0])  # as good as the best, as far as the jitter tells
     worse = z_hat + np.array([0.0, 0.5])
@@ -101,7 +101,7 @@ def test_correlated_parameters_are_not_identifiable() -> None:
 
 def test_a_fit_away_from_its_minimum_is_not_converged() -> None:
     rng = np.random.default_rng(5)
-    z_true, z_hat, resid, a, labels = _linear_fit(rng, 600, 1, 0.0, noise_sd=0.01)
+    _, z_hat, resid, a, labels = _linear_fit(rng, 600, 1, 0.0, noise_sd=0.01)
     off = z_hat + np.array([0.01, 0.0])
     r_off = resid + a @ (off - z_hat)
     at_min = confidence(SPACE, z_hat, resid, a, labels, z_hat[None],
