@@ -143,7 +143,7 @@ def test_the_command_writes_a_plant_usable_everywhere_and_resumes(
     assert "in 36 replays" in text and _trials(out) == 36
 
 
-def _trials(run_dir: Path) -> int:
+def _trials(run_dir: Path, names: set[str] | None = None) -> int:
     import optuna
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
@@ -151,7 +151,8 @@ def _trials(run_dir: Path) -> int:
     storage = JournalStorage(JournalFileBackend(str(run_dir / "study.journal")))
     (summary,) = optuna.get_all_study_summaries(storage)
     study = optuna.load_study(study_name=summary.study_name, storage=storage)
-    assert set(study.trials[0].params) == {f"branches[{i}].null_offset" for i in range(3)}
+    assert set(study.trials[0].params) == (names or {f"branches[{i}].null_offset"
+                                                      for i in range(3)})
     assert "rms_x_um[rig]" in study.trials[0].user_attrs  # a numeric attribute per part
     return len(study.trials)
 
@@ -201,3 +202,49 @@ def test_a_bad_log_names_its_line(tmp_path: Path, capsys: pytest.CaptureFixture)
     code, _, err = _run(capsys, "--log", str(bad), "--out", str(tmp_path / "o"))
     assert code == 2 and "line 3" in err and "x2_m" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_saved_config_resumes_the_fit(rig_csv: Path, tmp_path: Path,
+                                          capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "fit"
+    assert _run(capsys, "--log", str(rig_csv), "--out", str(out), "--budget", "12",
+                "--batch", "12", "--params", "valve.effective_area", "--no-progress",
+                "--no-polish")[0] == 0
+    code, text, err = _run(capsys, "--config", str(out / "fit_config.toml"), "--budget", "24")
+    assert code == 0, err
+    assert "in 24 replays" in text and _trials(out, {"valve.effective_area"}) == 24
+
+
+def test_confounded_parameters_are_reported(rig_csv: Path, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture) -> None:
+    """The shared friction scale multiplies the Coulomb and static friction: the logs
+    cannot tell the two apart, and the report says so."""
+    out = tmp_path / "fit"
+    code, text, err = _run(capsys, "--log", str(rig_csv), "--out", str(out), "--budget", "48",
+                           "--batch", "12", "--params", "friction.coulomb,branches.friction_scale",
+                           "--no-progress")
+    assert code == 0, err
+    report = (out / "fit_report.md").read_text()
+    assert ("**Warning:** the logs cannot tell apart `friction.coulomb` and "
+            "`branches.friction_scale`") in report
+    assert "(not identifiable)" in text
+    summary = json.loads((out / "fit_summary.json").read_text())
+    assert summary["parameters"]["friction.coulomb"]["correlated_with"] == [
+        "branches.friction_scale"]
+
+
+@pytest.mark.slow
+def test_a_fit_on_a_dask_cluster_gives_the_local_result(rig_csv: Path, tmp_path: Path) -> None:
+    from distributed import LocalCluster
+
+    from pneuma_gym.fitting.logs import read_log
+
+    log = read_log(rig_csv)
+    settings = {"budget": 24, "batch": 12, "polish": False, "seed": 3}
+    local = fit([log], "branches[*].null_offset", **settings)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        remote = fit([log], "branches[*].null_offset", dask_scheduler=cluster.scheduler_address,
+                     **settings)
+    assert [r.cost for r in remote.history] == [r.cost for r in local.history]
+    assert remote.values == local.values
