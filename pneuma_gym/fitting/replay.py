@@ -37,7 +37,6 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
@@ -46,6 +45,7 @@ from pneuma_gym.controllers.config import Options, pack_controllers
 from pneuma_gym.controllers.gains import GainSet
 from pneuma_gym.errors import ParameterError, did_you_mean
 from pneuma_gym.fitting.kernels import closed_loop_batch_recorded
+from pneuma_gym.fitting.logs import RigLog
 from pneuma_gym.fitting.parameters import ParameterSpace
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant import layout as plant_layout
@@ -65,18 +65,6 @@ REST_WINDOW_S = 0.2
 #: Residuals are grouped into clusters of this many s (or of one segment, if longer) for
 #: the confidence intervals (:mod:`pneuma_gym.fitting.statistics`).
 CLUSTER_BLOCK_S = 1.0
-
-
-class LogLike(Protocol):
-    """What the replay reads of a log (:class:`pneuma_gym.fitting.logs.RigLog`)."""
-
-    name: str
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray | None
-    p_cap: np.ndarray | None
-    p_rod: np.ndarray | None
-    demand: np.ndarray | None
 
 
 @dataclass(frozen=True)
@@ -216,21 +204,21 @@ def _rest_positions(t: np.ndarray, x: np.ndarray, sigma: float) -> np.ndarray:
     return out
 
 
-def _pressure_pair(log: LogLike, i: int) -> np.ndarray | None:
+def _pressure_pair(log: RigLog, i: int) -> np.ndarray | None:
     if log.p_cap is None or log.p_rod is None:
         return None
     return np.stack([np.asarray(log.p_cap[i], dtype=float),
                      np.asarray(log.p_rod[i], dtype=float)])
 
 
-def _open_loop_grid(log: LogLike, base: PlantParams, fast: bool = False) -> Solver:
+def _open_loop_grid(log: RigLog, base: PlantParams, fast: bool = False) -> Solver:
     t = np.asarray(log.t, dtype=float)
     step = np.diff(t)
     dt = float(np.median(step))
     bad = np.nonzero(np.abs(step - dt) > 1e-6 * dt + 1e-9)[0]
     if bad.size:
         i = int(bad[0]) + 1
-        where = log.where(i) if hasattr(log, "where") else f"row {i}"
+        where = log.where(i)
         raise ParameterError(
             f"log {log.name!r}: an open-loop replay needs evenly spaced samples (one per "
             f"control tick), but the step at {where} is {step[i - 1]:g} s against "
@@ -242,13 +230,13 @@ def _open_loop_grid(log: LogLike, base: PlantParams, fast: bool = False) -> Solv
     return Solver(control_period=dt, physics_dt=dt / max(1, math.ceil(dt / physics - 1e-9)))
 
 
-def prepare_log(log: LogLike, settings: ReplaySettings, base: PlantParams) -> PreparedLog:
+def prepare_log(log: RigLog, settings: ReplaySettings, base: PlantParams) -> PreparedLog:
     """Map ``log`` onto the control grid of its replay and estimate its start state.
 
     Parameters
     ----------
     log
-        A :class:`~pneuma_gym.fitting.logs.RigLog` (or anything with its fields).
+        A measured log.
     settings
         The replay.
     base
