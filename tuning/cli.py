@@ -203,9 +203,9 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     p_fit = sub.add_parser("fit", help="fit plant parameters to measured logs "
                                        "(docs/fitting.md): fitted_plant.toml and a report",
                            description="Identify plant parameters from measured logs: a "
-                                       "global search over the named parameters, local "
-                                       "restarts and a least-squares polish, 95 % intervals, "
-                                       "correlations and residuals (docs/fitting.md). Writes "
+                                       "global search over the named parameters, a "
+                                       "least-squares polish, 95 % intervals, correlations "
+                                       "and residuals (docs/fitting.md). Writes "
                                        "fitted_plant.toml, fit_report.md, fit_summary.json "
                                        "and figures/ into --out; the same command resumes.")
     add_arguments(p_fit, cls=FitConfig)
