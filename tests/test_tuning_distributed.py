@@ -20,9 +20,11 @@ from optuna.storages.journal import JournalFileBackend
 
 import tuning.objective
 import tuning.search
+from pneuma_gym.controllers.gains import layout_for
 from tuning.config import TuneConfig
 from tuning.run import make_objective, tune
 from tuning.search import Search, open_study
+from tuning.study_space import GainStudySpace
 
 PNEUMA_TUNE = Path(sys.executable).with_name("pneuma-tune")
 COMPLETE = optuna.trial.TrialState.COMPLETE
@@ -273,7 +275,7 @@ def test_a_worker_does_not_wait_for_trials_in_flight_and_overshoot_is_bounded(
 def _orphan(cfg: TuneConfig, **attrs: object) -> int:
     """A RUNNING trial left by a worker that died (asked from another study handle)."""
     study = open_study(cfg, Path(cfg.out))
-    trial = study.ask(tuning.search._distributions(4))
+    trial = study.ask(GainStudySpace(layout_for(cfg.controller, cfg.layout)).distributions())
     for k, v in attrs.items():
         trial.set_user_attr(k, v)
     return trial.number

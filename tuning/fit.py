@@ -14,9 +14,11 @@ The method (``docs/fitting.md``):
    for the validation logs; then ``fitted_plant.toml``, ``fit_report.md``,
    ``fit_summary.json`` and figures in the output folder.
 
->>> from tuning.fit import fit                                  # doctest: +SKIP
->>> res = fit(["rig.csv"], "branches[*].null_offset", out="runs/fit")  # doctest: +SKIP
->>> res.values, res.plant                                       # doctest: +SKIP
+From Python (a log file, or a :class:`~pneuma_gym.fitting.logs.RigLog`)::
+
+    from tuning.fit import fit
+    res = fit(["rig.csv"], "branches[*].null_offset", out="runs/fit")
+    res.values, res.plant, res.confidence.identifiable
 """
 
 from __future__ import annotations
