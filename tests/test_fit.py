@@ -170,6 +170,8 @@ def test_other_settings_in_the_same_folder_need_force(
     assert (out / "fitted_plant.toml").read_bytes() == before
     code, _, err = _run(capsys, *base, "--params", "valve.effective_area", "--force")
     assert code == 0, err
+    assert "moved the earlier fit" in err
+    assert (out / "previous-1" / "fitted_plant.toml").read_bytes() == before
     summary = json.loads((out / "fit_summary.json").read_text())
     assert list(summary["parameters"]) == ["valve.effective_area"]
 

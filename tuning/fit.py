@@ -5,8 +5,9 @@ The method (``docs/fitting.md``):
 1. every log is checked and mapped onto its replay (:mod:`pneuma_gym.fitting.replay`)
    before anything is written;
 2. a global search (CMA-ES by default) over the scaled parameters z in [-1, 1]^P replays
-   the logs on batches of candidate plants, in parallel on all cores or on a Dask
-   cluster, and keeps every replay in an optuna study (journal, resume, as ``run``);
+   the logs on batches of candidate plants (with ``Solver.fast()``), in parallel on all
+   cores or on a Dask cluster, and keeps every replay in an optuna study (journal,
+   resume, as ``run``);
 3. scipy's ``least_squares`` polishes the best candidate on the residual vector (its
    Jacobian a linear fit of the residuals around the point, see
    :mod:`pneuma_gym.fitting.statistics`);
@@ -26,7 +27,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import shutil
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -194,25 +195,32 @@ def prepare(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
     return _Inputs(base, space, settings, problem, search, validation)
 
 
-def _check_run_dir(cfg: FitConfig, run_dir: Path) -> None:
-    """Refuse a folder that holds a fit of other settings (unless --force, which clears
-    the previous fit's files); a folder of the same settings resumes."""
+def _check_run_dir(cfg: FitConfig, run_dir: Path) -> Path | None:
+    """Refuse a folder that holds a fit of other settings, unless --force, which moves
+    the earlier fit's files into ``previous-<n>/`` (nothing is deleted); a folder of the
+    same settings resumes. Returns the folder the files went to, or None."""
+    import os
+
+    from tuning.run_folder import previous_folder
+
     check_output_dir(run_dir, "--out", ConfigError)
     stored = run_dir / "fit_config.toml"
-    present = [n for n in OUTPUTS if (run_dir / n).exists()]
+    present = [n for n in (*OUTPUTS, "figures") if (run_dir / n).exists()]
     if not present:
-        return
+        return None
     old = read_toml(stored, "fit config", ConfigError) if stored.exists() else None
     diff = differing_settings(old, cfg) if old is not None else ["(no fit_config.toml)"]
     if not diff:
-        return
+        return None
     if not cfg.force:
         raise ConfigError(f"--out {str(run_dir)!r} holds a fit of other settings ("
                           f"{'; '.join(diff)}); choose another --out, or give --force to "
-                          "replace it")
+                          "move it into previous-<n>/ and start over")
+    target = previous_folder(run_dir)
+    target.mkdir()
     for name in present:
-        (run_dir / name).unlink()
-    shutil.rmtree(run_dir / "figures", ignore_errors=True)
+        os.replace(run_dir / name, target / name)
+    return target
 
 
 # --- the search, the polish and the intervals --------------------------------------------
@@ -337,7 +345,10 @@ def run_fit(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
     with contextlib.ExitStack() as stack:
         if write:
             run_dir = Path(cfg.out)
-            _check_run_dir(cfg, run_dir)
+            moved = _check_run_dir(cfg, run_dir)
+            if moved is not None:
+                print(f"--force: moved the earlier fit in {run_dir} to {moved}/",
+                      file=sys.stderr)
             run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / "fit_config.toml").write_text(cfg.to_toml())
         else:

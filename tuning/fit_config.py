@@ -81,7 +81,7 @@ class FitConfig:
                                minimum=1)
     out: str = _opt("runs/fit", "output folder")
     force: bool = _opt(False, "start over in an --out that holds a fit of other settings "
-                              "(its study and outputs are replaced)")
+                              "(its files are moved into <out>/previous-<n>/)")
     progress: bool = _opt(True, "show a progress bar")
 
     def __post_init__(self) -> None:
