@@ -282,6 +282,36 @@ def test_ctrl_c_writes_what_finished_and_the_same_command_resumes(
     assert read_status(out)["state"] == "finished"
 
 
+def test_ctrl_c_leaves_no_running_trial_in_an_optuna_sampled_study(
+        tmp_path: Path, scenario: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """tpe asks its batch's trials from the study before evaluating them: Ctrl-C marks
+    them FAIL (before, they stayed RUNNING in the journal for good)."""
+    import optuna
+
+    from tuning.config import TuneConfig
+    from tuning.search import open_study
+
+    original = tuning.objective.Objective.__call__
+    calls = []
+
+    def interrupted_in_the_second_batch(obj: tuning.objective.Objective, z: np.ndarray):
+        calls.append(len(z))
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return original(obj, z)
+
+    monkeypatch.setattr(tuning.objective.Objective, "__call__",
+                        interrupted_in_the_second_batch)
+    out = tmp_path / "run"
+    assert main(_argv("run", scenario, out, "--optimizer", "tpe", "--budget", "16")) == 130
+    cfg = TuneConfig(scenarios=[scenario], optimizer="tpe", budget=16, batch=8, fast=True,
+                     out=str(out))
+    states = [t.state for t in open_study(cfg, out).trials]
+    assert states.count(optuna.trial.TrialState.COMPLETE) == 8
+    assert states.count(optuna.trial.TrialState.FAIL) == 8
+    assert optuna.trial.TrialState.RUNNING not in states
+
+
 # ------------------------------------------------------------- 4. say what it did
 
 
