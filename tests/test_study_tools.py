@@ -91,3 +91,19 @@ def test_optuna_dashboard_reads_a_fit_study(tmp_path: Path) -> None:
                                                                   "friction.viscous"}
     attrs = {a["key"] for a in detail["trials"][0]["user_attrs"]}
     assert "rms_x_um[rig]" in attrs
+
+
+def test_studies_made_before_with_z_parameters_still_read() -> None:
+    """Journals written before the gains were stored by name hold z0 .. z3: a resumed run
+    reads them as they are."""
+    import numpy as np
+
+    from tuning.study_space import GainStudySpace, ZSpace
+
+    layout = layout_for("cooperative", "shared")
+    z = np.array([0.1, -0.4, 0.7, -1.0])
+    space = GainStudySpace(layout)
+    np.testing.assert_allclose(space.from_params(ZSpace(4).to_params(z)), z)
+    np.testing.assert_allclose(space.from_params(space.to_params(z)), z, atol=1e-12)
+    assert all(lo <= v <= hi for v, lo, hi in zip(space.to_params(z).values(), layout.lower,
+                                                  layout.upper, strict=True))
