@@ -245,20 +245,27 @@ def test_compare_refuses_a_study_folder_of_other_settings_before_tuning(
 # ------------------------------------------------------------------- 3. Ctrl-C
 
 
+def _interrupt_at_batch(monkeypatch: pytest.MonkeyPatch, batch: int):
+    """Make the objective raise KeyboardInterrupt (Ctrl-C) at its ``batch``-th call;
+    returns the original ``__call__``."""
+    original = tuning.objective.Objective.__call__
+    calls = []
+
+    def interrupted(obj: tuning.objective.Objective, z: np.ndarray):
+        calls.append(len(z))
+        if len(calls) == batch:
+            raise KeyboardInterrupt
+        return original(obj, z)
+
+    monkeypatch.setattr(tuning.objective.Objective, "__call__", interrupted)
+    return original
+
+
 @pytest.mark.slow  # three runs with figures, ~8 s
 def test_ctrl_c_writes_what_finished_and_the_same_command_resumes(
         tmp_path: Path, scenario: str, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    original = tuning.objective.Objective.__call__
-    calls = []
-
-    def interrupted_after_two_batches(obj: tuning.objective.Objective, z: np.ndarray):
-        calls.append(len(z))
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return original(obj, z)
-
-    monkeypatch.setattr(tuning.objective.Objective, "__call__", interrupted_after_two_batches)
+    original = _interrupt_at_batch(monkeypatch, 3)
     out = tmp_path / "run"
     argv = _argv("run", scenario, out, "--budget", "32")
     assert main(argv) == 130
@@ -291,17 +298,7 @@ def test_ctrl_c_leaves_no_running_trial_in_an_optuna_sampled_study(
     from tuning.config import TuneConfig
     from tuning.search import open_study
 
-    original = tuning.objective.Objective.__call__
-    calls = []
-
-    def interrupted_in_the_second_batch(obj: tuning.objective.Objective, z: np.ndarray):
-        calls.append(len(z))
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return original(obj, z)
-
-    monkeypatch.setattr(tuning.objective.Objective, "__call__",
-                        interrupted_in_the_second_batch)
+    _interrupt_at_batch(monkeypatch, 2)
     out = tmp_path / "run"
     assert main(_argv("run", scenario, out, "--optimizer", "tpe", "--budget", "16")) == 130
     cfg = TuneConfig(scenarios=[scenario], optimizer="tpe", budget=16, batch=8, fast=True,

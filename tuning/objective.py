@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
@@ -54,7 +55,7 @@ class BatchResult:
     failed: np.ndarray
 
 
-class DaskBatches:
+class DaskBatches(ABC):
     """Batches of candidates z (B, size) -> :class:`BatchResult`, evaluated in this process
     or on a Dask cluster that may lose workers and schedulers (:meth:`_dask`).
 
@@ -69,17 +70,17 @@ class DaskBatches:
     _client: Any
 
     @property
+    @abstractmethod
     def size(self) -> int:
         """Length of one candidate vector z."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _local(self, z: np.ndarray) -> BatchResult:
         """Costs of ``z`` (B, size) evaluated in this process."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _remote_call(self, chunk: np.ndarray) -> tuple[Callable[..., BatchResult], tuple]:
         """(function, arguments) that evaluate ``chunk`` (b, size) on a Dask worker."""
-        raise NotImplementedError
 
     def __call__(self, z: np.ndarray) -> BatchResult:
         z = np.atleast_2d(np.asarray(z, dtype=float))
