@@ -6,14 +6,14 @@ Two replays (``docs/fitting.md``):
   sample (the log must be evenly sampled; its spacing becomes the control period). Since a
   pneumatic leg integrates its valve command, a small model error makes a long free replay
   drift; ``segment_s`` > 0 restarts the replay every ``segment_s`` seconds from the measured
-  state (*N-step prediction error*, a form of multiple shooting): positions and velocities
-  from a local straight-line fit to the measured positions (+-:data:`ANCHOR_WINDOW_S`),
-  chamber pressures from the log where it has them, everything else (spool, unlogged
+  positions (*N-step prediction error*, a form of multiple shooting): each leg moved to a
+  local quadratic fit of its measured positions (+-:data:`ANCHOR_WINDOW_S`), chamber
+  pressures from the log where it has them, everything else (velocities, spool, unlogged
   pressures, supply line) carried over from the end of the previous segment;
 * **closed loop** -- the demand (the log's demand columns, or a scenario) and the
-  controller with its gains re-run the loop on the simulator's control grid, and the
-  simulated positions are read at the log's sample times: logs slower than the loop (the
-  paper logged at 4 Hz) work too.
+  controller with its gains re-run the loop on the simulator's control grid, under
+  ``noise_streams`` sensor-noise streams whose mean positions are read at the log's sample
+  times: logs slower than the loop (the paper logged at 4 Hz) work too.
 
 The replay simulates the *true* positions and compares them with the *measured* ones. In
 open loop the sensor model is switched off (no noise, no quantisation), so a perfect model
