@@ -9,7 +9,11 @@ from pathlib import Path
 import numpy as np
 
 from pneuma_gym.fitting import figures
-from pneuma_gym.fitting.statistics import CORRELATION_LIMIT, IDENTIFIABLE_REL
+from pneuma_gym.fitting.statistics import (
+    CORRELATION_LIMIT,
+    IDENTIFIABLE_REL,
+    RESOLUTION_REL,
+)
 from pneuma_gym.params import save
 from tuning.fit_result import FitResult, LogFit
 
@@ -64,7 +68,9 @@ def report(res: FitResult, command: str = "") -> str:
     lines += [
         "95 % intervals: the linearised interval (cluster-robust, from a regression "
         "Jacobian) joined with the range of every candidate whose cost lies within the "
-        f"cost's jitter band ({conf.band_size} candidates; jitter {conf.jitter:.3g}). "
+        f"cost's jitter band ({conf.band_size} candidates; jitter {conf.jitter:.3g}), and "
+        f"never narrower than +-{RESOLUTION_REL:.0%} of the value (the resolution of a log "
+        "replay, measured on synthetic logs of known plants). "
         f"Identifiable: interval within {IDENTIFIABLE_REL:.0%} of the value and no "
         f"|correlation| above {CORRELATION_LIMIT:g} (docs/fitting.md).", "",
         "| parameter | unit | start | fitted | 95 % interval | +- % | identifiable |",
