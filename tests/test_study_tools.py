@@ -107,3 +107,13 @@ def test_studies_made_before_with_z_parameters_still_read() -> None:
     np.testing.assert_allclose(space.from_params(space.to_params(z)), z, atol=1e-12)
     assert all(lo <= v <= hi for v, lo, hi in zip(space.to_params(z).values(), layout.lower,
                                                   layout.upper, strict=True))
+
+
+def test_a_storage_that_cannot_be_opened_is_one_line(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture) -> None:
+    url = f"sqlite:///{tmp_path}/no/such/folder/study.db"
+    code = main(["run", "--storage", url, "--force", "--budget", "8", "--no-progress",
+                 "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"--storage {url!r} cannot be opened: " in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -179,14 +179,9 @@ def check_storage_free(cfg: TuneConfig) -> None:
     """
     if not cfg.storage:
         return
-    import optuna
+    from tuning.search import study_names
 
-    try:
-        names = optuna.study.get_all_study_names(storage=cfg.storage)
-    except Exception as exc:  # sqlalchemy's and the drivers' errors are many
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(f"--storage {cfg.storage!r} cannot be opened: "
-                          f"{type(exc).__name__}: {first}") from None
+    names = study_names(cfg.storage)
     if cfg.name in names:
         raise ConfigError(
             f"--force: --storage {cfg.storage!r} already holds a study {cfg.name!r}, which "

@@ -77,6 +77,27 @@ def _key(z: np.ndarray) -> tuple[float, ...]:
     return tuple(np.round(np.asarray(z, dtype=float), 12))
 
 
+def storage_error(url: str, exc: Exception, what: str = "--storage") -> ConfigError:
+    """The one-line error for an optuna storage URL that cannot be opened: its first line
+    of ``exc`` (sqlalchemy's and the drivers' errors are many and long)."""
+    first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return ConfigError(f"{what} {url!r} cannot be opened: {type(exc).__name__}: {first}")
+
+
+def study_names(url: str, what: str = "--storage") -> list[str]:
+    """The names of the studies in the optuna storage ``url``.
+
+    Raises
+    ------
+    ConfigError
+        The storage cannot be opened (:func:`storage_error`).
+    """
+    try:
+        return optuna.study.get_all_study_names(storage=url)
+    except Exception as exc:  # sqlalchemy's and the drivers' errors are many
+        raise storage_error(url, exc, what) from None
+
+
 def open_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study:
     """Create or load the study of ``cfg`` (journal file in ``run_dir`` by default).
 
@@ -105,9 +126,7 @@ def open_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study:
             storage: str | optuna.storages.BaseStorage = optuna.storages.get_storage(
                 cfg.storage)
         except Exception as exc:  # sqlalchemy's and the drivers' errors are many
-            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise ConfigError(f"--storage {cfg.storage!r} cannot be opened: "
-                              f"{type(exc).__name__}: {first}") from None
+            raise storage_error(cfg.storage, exc) from None
     else:
         from optuna.storages import JournalStorage
         from optuna.storages.journal import JournalFileBackend

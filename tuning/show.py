@@ -23,7 +23,7 @@ from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.errors import unknown_choice
 from tuning.config import OPTIMIZER_DESCRIPTIONS, ConfigError, TuneConfig, load_toml
 from tuning.run_folder import read_status, settings
-from tuning.search import Record, open_study, records
+from tuning.search import Record, open_study, records, study_names
 from tuning.study_space import GainStudySpace
 
 #: ``pneuma-tune export --format`` choices
@@ -87,12 +87,7 @@ class RunView:
 def _existing_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study | None:
     """The run's study if it exists (None otherwise); never creates one."""
     if cfg.storage:
-        try:
-            names = optuna.study.get_all_study_names(storage=cfg.storage)
-        except Exception as exc:  # sqlalchemy's and the drivers' errors are many
-            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise ConfigError(f"the run's --storage {cfg.storage!r} cannot be opened: "
-                              f"{type(exc).__name__}: {first}") from None
+        names = study_names(cfg.storage, "the run's --storage")
     else:
         journal = run_dir / "study.journal"
         if not journal.is_file() or journal.stat().st_size == 0:
