@@ -277,7 +277,8 @@ def test_protocol_is_physics_level() -> None:
 
 @pytest.mark.parametrize("name", [*FULL, *QUICK])
 def test_suite_is_frozen(name: str) -> None:
-    assert set(protocol.FROZEN_FINGERPRINTS) == set(protocol.list_suites())
+    assert set(protocol.FROZEN_FINGERPRINTS) == {*protocol.list_suites(),
+                                                 *protocol.list_procedural_suites()}
     actual = protocol.fingerprint(name)
     committed = protocol.FROZEN_FINGERPRINTS[name]
     assert actual == committed, (

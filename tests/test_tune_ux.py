@@ -19,7 +19,7 @@ import tuning.objective
 import tuning.run
 from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.params import PRESET_DESCRIPTIONS, PRESETS
-from pneuma_gym.protocol import SUITES
+from pneuma_gym.protocol import PROCEDURAL_SUITES, SUITES
 from pneuma_gym.rollout import simulate
 from pneuma_gym.scenarios import SCENARIOS
 from tuning.cli import main
@@ -495,7 +495,7 @@ def test_show_an_unstarted_or_killed_run(tmp_path: Path, scenario: str,
 
 @pytest.mark.parametrize(("what", "names"), [
     ("scenarios", list(SCENARIOS)), ("plants", list(PRESETS)),
-    ("optimizers", list(OPTIMIZERS)), ("suites", list(SUITES))])
+    ("optimizers", list(OPTIMIZERS)), ("suites", [*SUITES, *PROCEDURAL_SUITES])])
 def test_list(what: str, names: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["list", what]) == 0
     lines = capsys.readouterr().out.strip().splitlines()

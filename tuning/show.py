@@ -316,9 +316,13 @@ def list_text(what: str) -> str:
         items = dict(OPTIMIZER_DESCRIPTIONS)
         note = ""
     else:
-        from pneuma_gym.protocol import SUITES
+        from pneuma_gym.protocol import MAX_SAMPLE_CASES, PROCEDURAL_SUITES, SUITES
 
         items = {name: f"{len(s.cases)} cases: {s.description}" for name, s in SUITES.items()}
+        items.update({name: f"procedural, a new case per draw: {g.description}; "
+                            f"--suite {g.sample_name(64)} tunes on its first 64 draws "
+                            f"(any N in 1..{MAX_SAMPLE_CASES})"
+                      for name, g in PROCEDURAL_SUITES.items()})
         note = "(docs/benchmark-protocol.md)"
     width = max(map(len, items))
     lines = [f"{name:<{width}}  {text}" for name, text in items.items()]

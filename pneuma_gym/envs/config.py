@@ -92,8 +92,10 @@ class EnvConfig:
         A benchmark suite (:func:`pneuma_gym.protocol.list_suites`, e.g. ``"train-v0"``):
         every episode is one of its cases (scenario, plant and sensor seed as the
         protocol fixes them), drawn uniformly, so training and evaluation envs built on
-        different suites never share a seed. Replaces ``scenario``, ``plant`` and
-        ``randomization``, which must then keep their defaults.
+        different suites never share a seed. A procedural suite (``"train-proc-v0"``)
+        draws a new case at every reset (deterministic by the reset seed); its fixed
+        sample ``"train-proc-v0@N"`` is a suite of N cases. Replaces ``scenario``,
+        ``plant`` and ``randomization``, which must then keep their defaults.
 
     Raises
     ------
@@ -154,10 +156,10 @@ class EnvConfig:
 
     def _check_suite(self) -> None:
         """A registered suite, and no other source of episodes beside it."""
-        from pneuma_gym.protocol import get_suite
+        from pneuma_gym.protocol import resolve_suite
 
         _check_type("suite", self.suite, (str,))
-        get_suite(self.suite)  # ParameterError with a suggestion for an unknown name
+        resolve_suite(self.suite)  # ParameterError with a suggestion for an unknown name
         given = [name for name, default in (("scenario", "paper-heave"),
                                              ("plant", "paper-rig"), ("randomization", None))
                  if getattr(self, name) != default]

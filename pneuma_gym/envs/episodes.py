@@ -3,7 +3,9 @@
 An :class:`EpisodeSource` resolves the scenarios and the base plant once. At a reset it
 either draws an episode from the env's generator (:meth:`EpisodeSource.draw`) or builds
 the one an :class:`EpisodeCase` names (:meth:`EpisodeSource.from_case`) -- the hook for a
-fixed list of cases (a benchmark suite), passed as ``reset(options={"case": case})``.
+fixed list of cases, passed as ``reset(options={"case": case})``. With a benchmark suite
+the draws are the suite's cases, or, for a procedural suite (``"train-proc-v0"``), a new
+case per reset: the draw of an index the reset generator draws.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant.integrator import Solver, pack_for
 from pneuma_gym.plant.pack import PackedPlant
 from pneuma_gym.plant.sensors import platform_seeds
-from pneuma_gym.protocol import RealizedCase, get_suite
+from pneuma_gym.protocol import ProceduralSuite, RealizedCase, resolve_suite
+from pneuma_gym.protocol.procedural import DRAW_INDEX_END
 from pneuma_gym.randomization import DomainRandomization
 from pneuma_gym.run_inputs import SampledDemand, sample_demand
 
@@ -92,7 +95,7 @@ class EpisodeCase:
 
 class EpisodeSource:
     """Draws episodes: one of the scenarios (``random-smooth`` with a seed drawn per
-    episode) and the nominal or a randomised plant.
+    episode) and the nominal or a randomised plant; or a case of a benchmark suite.
 
     Parameters
     ----------
@@ -105,6 +108,10 @@ class EpisodeSource:
     solver : Solver
     options : PIDOptions, CooperativeOptions or None
         Checked against every sampled demand.
+    suite : str or None
+        A benchmark suite name (:func:`pneuma_gym.protocol.resolve_suite`): every episode
+        is one of its cases, or for a procedural suite a new draw; replaces the scenarios,
+        plant and randomisation.
 
     Raises
     ------
@@ -126,8 +133,13 @@ class EpisodeSource:
         self.options = options
         self._cache: dict[int, SampledDemand] = {}
         self.suite_cases: tuple[RealizedCase, ...] = ()
+        self.procedural: ProceduralSuite | None = None
         if suite is not None:
-            self.suite_cases = tuple(get_suite(suite).realize_all())
+            resolved = resolve_suite(suite)
+            if isinstance(resolved, ProceduralSuite):
+                self.procedural = resolved
+            else:
+                self.suite_cases = tuple(resolved.realize_all())
         self._suite_episodes: dict[int, Episode] = {}
         if suite is None:  # sample the fixed scenarios now: one that cannot run raises here
             for i, scen in enumerate(self.scenarios):
@@ -139,8 +151,11 @@ class EpisodeSource:
 
         Draws, in this order: the scenario index (only with several scenarios), the
         ``random-smooth`` seed (only for that scenario), the plant (only with
-        randomisation), the noise seed.
+        randomisation), the noise seed. With a suite: the case index; with a procedural
+        suite: the draw index, in ``0 .. 2**63 - 1``.
         """
+        if self.procedural is not None:
+            return self.suite_episode(int(rng.integers(0, DRAW_INDEX_END, dtype=np.int64)))
         if self.suite_cases:
             n = len(self.suite_cases)
             return self.suite_episode(int(rng.integers(n)) if n > 1 else 0)
@@ -161,13 +176,23 @@ class EpisodeSource:
     def suite_episode(self, i: int) -> Episode:
         """Case ``i`` of the suite: its scenario, plant and sensor-noise seed exactly as
         :func:`pneuma_gym.protocol.evaluate_suite` runs them (the episode's cost is the
-        case's J).
+        case's J). For a procedural suite, draw ``i`` (case ``i`` of every fixed sample
+        ``"<suite>@N"`` with ``N > i``).
 
         Raises
         ------
         ValueError
-            No suite, or ``i`` outside 0 .. n_cases - 1.
+            No suite, or ``i`` outside 0 .. n_cases - 1 (procedural: 0 .. 2**63 - 1).
         """
+        if self.procedural is not None:
+            if (isinstance(i, bool) or not isinstance(i, (int, np.integer))
+                    or not 0 <= i < DRAW_INDEX_END):
+                raise ValueError(f"suite_case = {i!r} must be a draw index in "
+                                 f"0..2**63-1 of {self.procedural.name!r}")
+            case = self.procedural.realize(int(i))
+            demand = sample_demand(case.scenario, case.plant, self.solver, self.options)
+            return self._episode(case.scenario.name, demand, case.plant,
+                                 np.uint64(case.noise_seed))
         n = len(self.suite_cases)
         if not n:
             raise ValueError("reset option 'suite_case' needs an env made with suite=...")

@@ -5,6 +5,9 @@ overrides, a plant seed or the nominal preset, a sensor seed). Registered suites
 (:func:`list_suites`, :func:`get_suite`): ``train-v0`` (tuning, RL training), ``val-v0``
 (model selection), ``test-v0`` (reporting), and their quick variants ``train-v0-quick``,
 ``val-v0-quick``, ``test-v0-quick`` (a few shortened cases of the parent, same seeds).
+The procedural suite ``train-proc-v0`` (:class:`ProceduralSuite`, :func:`resolve_suite`)
+draws a new training case per draw index; ``"train-proc-v0@64"`` names the fixed suite of
+its first 64 draws.
 The splits draw scenario, plant and sensor seeds from the disjoint ranges of
 :data:`SEED_RANGES`, so training and evaluation seeds never meet. Every suite has a
 committed fingerprint (:mod:`pneuma_gym.protocol.fingerprints`); changing a suite means
@@ -22,7 +25,9 @@ Modules
     :mod:`~pneuma_gym.protocol.tables` (splits, seed ranges, families, randomisation),
     :mod:`~pneuma_gym.protocol.cases` (the case record and its realisation),
     :mod:`~pneuma_gym.protocol.suite` (the suite record, quick variants),
-    :mod:`~pneuma_gym.protocol.registry` (the v0 definitions, :func:`get_suite`),
+    :mod:`~pneuma_gym.protocol.procedural` (procedural suites and their v0 ranges),
+    :mod:`~pneuma_gym.protocol.registry` (the v0 definitions, :func:`resolve_suite`,
+    :func:`get_suite`),
     :mod:`~pneuma_gym.protocol.fingerprints` (hashing and the committed values),
     :mod:`~pneuma_gym.protocol.suite_evaluation` (:func:`evaluate_suite`).
     See ``docs/benchmark-protocol.md``.
@@ -34,9 +39,19 @@ from pneuma_gym.protocol.fingerprints import (
     FrozenSuiteError,
     check_frozen,
     fingerprint,
+    procedural_record,
     suite_record,
 )
-from pneuma_gym.protocol.registry import SUITES, VERSION, get_suite, list_suites
+from pneuma_gym.protocol.procedural import MAX_SAMPLE_CASES, ProceduralSuite
+from pneuma_gym.protocol.registry import (
+    PROCEDURAL_SUITES,
+    SUITES,
+    VERSION,
+    get_suite,
+    list_procedural_suites,
+    list_suites,
+    resolve_suite,
+)
 from pneuma_gym.protocol.suite import Suite, quick_variant, suite_name
 from pneuma_gym.protocol.suite_evaluation import SuiteEvaluation, evaluate_suite
 from pneuma_gym.protocol.tables import (
@@ -52,6 +67,8 @@ __all__ = [
     "FAMILIES",
     "FAMILY_GROUPS",
     "FROZEN_FINGERPRINTS",
+    "MAX_SAMPLE_CASES",
+    "PROCEDURAL_SUITES",
     "RANDOMIZATION_V0",
     "SEED_KINDS",
     "SEED_RANGES",
@@ -60,6 +77,7 @@ __all__ = [
     "VERSION",
     "Case",
     "FrozenSuiteError",
+    "ProceduralSuite",
     "RealizedCase",
     "Suite",
     "SuiteEvaluation",
@@ -67,9 +85,12 @@ __all__ = [
     "evaluate_suite",
     "fingerprint",
     "get_suite",
+    "list_procedural_suites",
     "list_suites",
+    "procedural_record",
     "quick_variant",
     "realize",
+    "resolve_suite",
     "suite_name",
     "suite_record",
 ]

@@ -4,7 +4,11 @@
 name, version and split; per case the record (id, family, scenario name and overrides,
 base preset, plant and sensor seeds), the resolved scenario (space, duration, every
 generator parameter), the demand sampled on the 1 ms control grid (legs and pose), and
-every field of the realised plant parameters.
+every field of the realised plant parameters. The fingerprint of a procedural suite
+(:func:`procedural_record`) covers its definition (name, version, split, families and
+draw kinds, ranges, leg limits, entropy, randomisation, seed ranges) and the records of a
+fixed sample of its first :data:`FINGERPRINT_DRAWS` draws, so a change of its ranges or of
+what its draws produce is detected.
 
 Rounding
     Sampled demands are rounded to :data:`DEMAND_QUANTUM` (1e-9 m or rad) and hashed as
@@ -21,6 +25,7 @@ Rounding
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import numbers
@@ -30,9 +35,12 @@ from typing import Any
 
 import numpy as np
 
+from pneuma_gym.errors import ParameterError
 from pneuma_gym.params import to_dict
-from pneuma_gym.protocol.registry import get_suite
+from pneuma_gym.protocol.procedural import ProceduralSuite
+from pneuma_gym.protocol.registry import PROCEDURAL_SUITES, get_suite, resolve_suite
 from pneuma_gym.protocol.suite import Suite
+from pneuma_gym.protocol.tables import SEED_RANGES
 
 DEMAND_QUANTUM = 1e-9
 """Grid of the sampled demands before hashing, m (legs, h) or rad (alpha, beta)."""
@@ -43,6 +51,10 @@ SIGNIFICANT_DIGITS = 12
 FINGERPRINT_DT = 1e-3
 """Control period of the sampled demands that are hashed, s (the default solver's)."""
 
+FINGERPRINT_DRAWS = 32
+"""Draws ``0 .. FINGERPRINT_DRAWS - 1`` of a procedural suite are hashed with its
+definition."""
+
 FROZEN_FINGERPRINTS: Mapping[str, str] = MappingProxyType({
     "train-v0": "b2a8646aec7bad39abc6aa00a8bbfec016be76f396359f591a94c6d2b8e5bd6d",
     "val-v0": "bd041705c6e7f6fa7478810f46801b2eb543799932228888064faa7bda929431",
@@ -50,8 +62,11 @@ FROZEN_FINGERPRINTS: Mapping[str, str] = MappingProxyType({
     "train-v0-quick": "c71c814532401951a1c8b679868dabe55a17a46ab92ee0a3ae1f21b97ff5a33a",
     "val-v0-quick": "779358099705401d3a01a5b846ee41adb5238ff39b2721bfd8c51863db3728a4",
     "test-v0-quick": "67db7a67d97bdba0773da1ac4e2ec1ecf1be96cab959dde70f27b6534da9a62b",
+    "train-proc-v0": "924e8a85602fecf7a1d09e6e88cab2a6feec6e1227016f1221a4a1e2c3af7d1d",
 })
-"""The committed SHA-256 of every registered suite; the tests recompute and compare."""
+"""The committed SHA-256 of every registered suite and procedural suite; the tests
+recompute and compare. A sample ``"<procedural suite>@N"`` is checked through its
+generator's value."""
 
 
 class FrozenSuiteError(RuntimeError):
@@ -120,54 +135,116 @@ def suite_record(suite: str | Suite) -> dict[str, Any]:
             "quick": suite.quick, "cases": cases}
 
 
-def fingerprint(suite: str | Suite) -> str:
-    """SHA-256 (hex) of :func:`suite_record`, serialised as sorted, compact JSON.
+def procedural_record(suite: str | ProceduralSuite) -> dict[str, Any]:
+    """The canonical content that :func:`fingerprint` hashes for a procedural suite.
 
     Parameters
     ----------
     suite
-        A registered name or a :class:`~pneuma_gym.protocol.suite.Suite`.
+        A registered procedural suite's name or a
+        :class:`~pneuma_gym.protocol.procedural.ProceduralSuite`.
+
+    Returns
+    -------
+    dict
+        ``name``, ``version``, ``split``, ``plant``, ``entropy``, ``family_kinds``,
+        ``ranges``, ``leg_limits_mm``, ``randomization``, ``seed_ranges`` (the split's,
+        as ``[start, stop)``) and ``sample``: the :func:`suite_record` of its first
+        :data:`FINGERPRINT_DRAWS` draws.
+
+    Raises
+    ------
+    ParameterError
+        A name that is not a registered procedural suite.
+    """
+    generator = resolve_suite(suite)
+    if not isinstance(generator, ProceduralSuite):
+        raise ParameterError(f"benchmark suite {generator.name!r} is not a procedural suite")
+    seeds = SEED_RANGES[generator.split]
+    return {
+        "name": generator.name, "version": generator.version, "split": generator.split,
+        "plant": generator.plant, "entropy": str(generator.entropy),
+        "family_kinds": _canonical(dict(generator.family_kinds)),
+        "ranges": _canonical({k: dict(v) for k, v in generator.ranges.items()}),
+        "leg_limits_mm": _canonical(dict(generator.leg_limits_mm)),
+        "randomization": _canonical(dataclasses.asdict(generator.randomization)),
+        "seed_ranges": {kind: [r.start, r.stop] for kind, r in seeds.items()},
+        "sample": suite_record(generator.sample(FINGERPRINT_DRAWS)),
+    }
+
+
+def fingerprint(suite: str | Suite | ProceduralSuite) -> str:
+    """SHA-256 (hex) of :func:`suite_record` (or, for a procedural suite, of
+    :func:`procedural_record`), serialised as sorted, compact JSON.
+
+    Parameters
+    ----------
+    suite
+        A registered name (:func:`~pneuma_gym.protocol.registry.resolve_suite`), a
+        :class:`~pneuma_gym.protocol.suite.Suite` or a
+        :class:`~pneuma_gym.protocol.procedural.ProceduralSuite`.
 
     Returns
     -------
     str
         64 hex digits.
     """
-    text = json.dumps(suite_record(suite), sort_keys=True, separators=(",", ":"))
+    resolved = resolve_suite(suite)
+    record = (procedural_record(resolved) if isinstance(resolved, ProceduralSuite)
+              else suite_record(resolved))
+    text = json.dumps(record, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def check_frozen(suite: str | Suite) -> str:
+def check_frozen(suite: str | Suite | ProceduralSuite) -> str:
     """Recompute a suite's fingerprint and compare it with the committed value.
+
+    A sample of a procedural suite (``"train-proc-v0@64"``) is frozen when its generator
+    is and its cases are the generator's first draws; both are checked.
 
     Parameters
     ----------
     suite
-        A registered name or a :class:`~pneuma_gym.protocol.suite.Suite`.
+        A registered name, a :class:`~pneuma_gym.protocol.suite.Suite` or a
+        :class:`~pneuma_gym.protocol.procedural.ProceduralSuite`.
 
     Returns
     -------
     str
-        The fingerprint (equal to the committed one).
+        The fingerprint (equal to the committed one; for a sample, the sample's own
+        fingerprint, after its generator's was found equal to the committed one).
 
     Raises
     ------
     FrozenSuiteError
-        No committed value for the suite's name, or a different fingerprint.
+        No committed value for the suite's name, a different fingerprint, or a sample
+        that differs from its generator's draws.
     """
-    suite = get_suite(suite)
-    actual = fingerprint(suite)
-    committed = FROZEN_FINGERPRINTS.get(suite.name)
+    resolved = resolve_suite(suite)
+    if isinstance(resolved, Suite) and resolved.generator is not None:
+        generator = PROCEDURAL_SUITES.get(resolved.generator)
+        if generator is None:
+            raise FrozenSuiteError(
+                f"suite {resolved.name!r} is a sample of {resolved.generator!r}, which is "
+                "not a registered procedural suite")
+        check_frozen(generator)
+        if resolved != generator.sample(len(resolved)):
+            raise FrozenSuiteError(
+                f"suite {resolved.name!r} differs from the first {len(resolved)} draws of "
+                f"{generator.name!r}; changing a suite means a new version name")
+        return fingerprint(resolved)
+    actual = fingerprint(resolved)
+    committed = FROZEN_FINGERPRINTS.get(resolved.name)
     if committed is None:
         raise FrozenSuiteError(
-            f"suite {suite.name!r} has no committed fingerprint (its fingerprint is "
+            f"suite {resolved.name!r} has no committed fingerprint (its fingerprint is "
             f"{actual}); a new suite gets a new version name and its value in "
             "FROZEN_FINGERPRINTS"
         )
     if actual != committed:
         raise FrozenSuiteError(
-            f"suite {suite.name!r} has drifted: fingerprint {actual} differs from the "
-            f"committed {committed}. A case, demand, plant or seed changed; changing a "
-            "suite means a new version name, not an edit of this one"
+            f"suite {resolved.name!r} has drifted: fingerprint {actual} differs from the "
+            f"committed {committed}. A case, demand, plant, seed or range changed; changing "
+            "a suite means a new version name, not an edit of this one"
         )
     return actual

@@ -14,6 +14,7 @@ seeds and shortens the cases. All demands keep the legs within +-30 mm (``random
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from types import MappingProxyType
@@ -21,6 +22,12 @@ from typing import Any
 
 from pneuma_gym.errors import ParameterError, unknown_choice
 from pneuma_gym.protocol.cases import Case
+from pneuma_gym.protocol.procedural import (
+    MAX_SAMPLE_CASES,
+    SAMPLE_SEPARATOR,
+    ProceduralSuite,
+    train_proc_v0,
+)
 from pneuma_gym.protocol.suite import Suite, quick_variant, suite_name
 from pneuma_gym.protocol.tables import SEED_RANGES
 
@@ -157,18 +164,91 @@ SUITES: Mapping[str, Suite] = MappingProxyType(_registry())
 """The registered suites (read-only), in the order of :func:`list_suites`."""
 
 
+PROCEDURAL_SUITES: Mapping[str, ProceduralSuite] = MappingProxyType(
+    {g.name: g for g in (train_proc_v0(),)})
+"""The registered procedural suites (read-only): generators of cases, ``train-proc-v0``."""
+
+
 def list_suites() -> list[str]:
-    """Names of the registered suites: the full ones, then the quick variants."""
+    """Names of the registered suites: the full ones, then the quick variants.
+
+    The procedural suites are listed by :func:`list_procedural_suites`.
+    """
     return list(SUITES)
 
 
-def get_suite(name: str | Suite) -> Suite:
-    """A registered suite by name (a :class:`Suite` is returned as it is).
+def list_procedural_suites() -> list[str]:
+    """Names of the registered procedural suites (``train-proc-v0``)."""
+    return list(PROCEDURAL_SUITES)
+
+
+@functools.lru_cache(maxsize=32)
+def _sample(name: str, n: int) -> Suite:
+    """The first ``n`` draws of a registered procedural suite (built once)."""
+    return PROCEDURAL_SUITES[name].sample(n)
+
+
+def _sample_of(name: str) -> Suite:
+    """The suite a name ``"<procedural suite>@<N>"`` names."""
+    base, _, count = name.partition(SAMPLE_SEPARATOR)
+    if base not in PROCEDURAL_SUITES:
+        raise ParameterError(
+            f"benchmark suite {name!r}: '@N' names a sample of a procedural suite, and "
+            + unknown_choice("procedural suite", base, PROCEDURAL_SUITES))
+    if not (count.isascii() and count.isdigit() and str(int(count)) == count
+            and 1 <= int(count) <= MAX_SAMPLE_CASES):
+        raise ParameterError(
+            f"benchmark suite {name!r}: the number of cases after '@' must be a whole "
+            f"number in 1..{MAX_SAMPLE_CASES} written without sign or leading zeros, "
+            f"got {count!r}")
+    return _sample(base, int(count))
+
+
+def resolve_suite(name: str | Suite | ProceduralSuite) -> Suite | ProceduralSuite:
+    """What a suite name names: the one place where suite names are resolved.
 
     Parameters
     ----------
     name
-        One of :func:`list_suites`, e.g. ``"train-v0"`` or ``"test-v0-quick"``.
+        A registered suite (:func:`list_suites`), a registered procedural suite
+        (:func:`list_procedural_suites`), or ``"<procedural suite>@<N>"``: the fixed
+        sample of its first N draws, ``1 <= N <= MAX_SAMPLE_CASES`` (e.g.
+        ``"train-proc-v0@64"``). A :class:`Suite` or :class:`ProceduralSuite` is returned
+        as it is.
+
+    Returns
+    -------
+    Suite or ProceduralSuite
+        The suite, the generator, or the sample (built once per name and process).
+
+    Raises
+    ------
+    ParameterError
+        Unknown name (with a suggestion and the valid choices), or a bad ``@N``.
+    """
+    if isinstance(name, (Suite, ProceduralSuite)):
+        return name
+    if isinstance(name, str):
+        if name in SUITES:
+            return SUITES[name]
+        if name in PROCEDURAL_SUITES:
+            return PROCEDURAL_SUITES[name]
+        if SAMPLE_SEPARATOR in name:
+            return _sample_of(name)
+    choices = [*SUITES, *PROCEDURAL_SUITES,
+               *(f"{g}{SAMPLE_SEPARATOR}N" for g in PROCEDURAL_SUITES)]
+    raise ParameterError(unknown_choice("benchmark suite", str(name), choices))
+
+
+def get_suite(name: str | Suite) -> Suite:
+    """A suite with a fixed list of cases, by name (a :class:`Suite` is returned as it is).
+
+    Parameters
+    ----------
+    name
+        One of :func:`list_suites`, e.g. ``"train-v0"`` or ``"test-v0-quick"``, or a
+        fixed sample of a procedural suite, ``"train-proc-v0@64"``
+        (:func:`resolve_suite`).
 
     Returns
     -------
@@ -177,11 +257,14 @@ def get_suite(name: str | Suite) -> Suite:
     Raises
     ------
     ParameterError
-        Unknown name, with a suggestion and the valid choices.
+        Unknown name, with a suggestion and the valid choices; or the name of a
+        procedural suite itself, which has no fixed list of cases (the message gives the
+        ``@N`` form).
     """
-    if isinstance(name, Suite):
-        return name
-    try:
-        return SUITES[name]
-    except (KeyError, TypeError):
-        raise ParameterError(unknown_choice("benchmark suite", str(name), SUITES)) from None
+    suite = resolve_suite(name)
+    if isinstance(suite, ProceduralSuite):
+        raise ParameterError(
+            f"benchmark suite {suite.name!r} is procedural (a new case at every draw) and "
+            f"has no fixed list of cases here; name the sample of its first N draws as "
+            f"'{suite.sample_name(64)}' (N in 1..{MAX_SAMPLE_CASES})")
+    return suite

@@ -43,6 +43,11 @@ class Suite:
         One line on what the suite is for.
     randomization : DomainRandomization
         Ranges of the plant draws.
+    generator : str or None
+        For a fixed sample of a procedural suite
+        (:class:`~pneuma_gym.protocol.procedural.ProceduralSuite`): the generator's name;
+        the cases are its first ``len(cases)`` draws and the name is
+        ``"<generator>@<len(cases)>"``. None for a defined suite.
 
     Raises
     ------
@@ -59,16 +64,20 @@ class Suite:
     quick: bool = False
     description: str = ""
     randomization: DomainRandomization = field(default=RANDOMIZATION_V0, repr=False)
+    generator: str | None = None
 
     def __post_init__(self) -> None:
         if self.split not in SPLITS:
             raise ParameterError(unknown_choice("split", str(self.split), SPLITS))
-        expected = suite_name(self.split, self.version, self.quick)
-        if self.name != expected:
-            raise ParameterError(
-                f"suite name {self.name!r} must be {expected!r} (split-version[-quick])"
-            )
         cases = tuple(self.cases)
+        if self.generator is not None:
+            expected = f"{self.generator}@{len(cases)}"
+            form = "generator@number-of-cases"
+        else:
+            expected = suite_name(self.split, self.version, self.quick)
+            form = "split-version[-quick]"
+        if self.name != expected:
+            raise ParameterError(f"suite name {self.name!r} must be {expected!r} ({form})")
         if not cases or not all(isinstance(c, Case) for c in cases):
             raise ParameterError(f"suite {self.name!r} needs a non-empty sequence of Case")
         ids = [c.case_id for c in cases]
