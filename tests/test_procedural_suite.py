@@ -385,3 +385,33 @@ def test_pneuma_tune_runs_on_a_sample(tmp_path: Path, capsys: pytest.CaptureFixt
         f"pneuma-tune: error: --suite: benchmark suite {NAME!r} is procedural (a new case "
         f"at every draw) and has no fixed list of cases here; name the sample of its first "
         f"N draws as '{NAME}@64' (N in 1..10000)"]
+
+
+# ----------------------------------------------------------------- agents
+
+
+def test_agents_train_on_the_generator_and_evaluate_on_a_sample(tmp_path: Path) -> None:
+    """``--env-kwargs suite:train-proc-v0`` trains on fresh draws; a sample is a suite for
+    ``agents.evaluate``; the bare generator is refused as an evaluation suite."""
+    import yaml
+
+    import agents  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads)
+    from agents import evaluate
+    from agents.train import main
+
+    env_id = "PneumaGym/GainScheduling-v0"
+    conf = tmp_path / "tiny.yml"
+    conf.write_text(yaml.safe_dump({env_id: {
+        "n_timesteps": 128, "policy": "MlpPolicy", "n_envs": 2, "normalize": True,
+        "n_steps": 64, "batch_size": 64, "n_epochs": 1,
+        "policy_kwargs": "dict(net_arch=[8])"}}))
+    out = tmp_path / "run"
+    assert main(["--env", env_id, "--conf-file", str(conf), "--env-kwargs",
+                 f"suite:{NAME}", "--eval-suite", "val-v0-quick", "--eval-freq", "128",
+                 "--out", str(out), "--no-progress"]) == 0
+    config = (out / "config.json").read_text()
+    assert f'"suite": "{NAME}"' in config
+    j = evaluate.evaluate_run(out, f"{NAME}@2", which="final")
+    assert j.shape == (2,) and np.all(np.isfinite(j))
+    assert main(["--env", env_id, "--conf-file", str(conf), "--eval-suite", NAME,
+                 "--out", str(tmp_path / "x"), "--no-progress"]) == 2
