@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import agents  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads, see agents)
+
+# isort: split
 import dataclasses
 import math
+import pickle
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import MappingProxyType
@@ -187,6 +191,10 @@ def test_draws_are_deterministic_and_a_sample_is_a_prefix() -> None:
     assert GEN.case(12345678901) == fresh.case(12345678901)
     assert GEN.case(3) != GEN.case(4)
     assert protocol.fingerprint(fresh) == protocol.fingerprint(NAME)
+    copied = pickle.loads(pickle.dumps(GEN))  # e.g. to a subprocess env
+    assert copied == GEN and copied.case(99) == GEN.case(99)
+    with pytest.raises(TypeError):
+        copied.ranges["roll"] = {}  # type: ignore[index]
 
 
 def test_every_family_and_kind_is_drawn() -> None:
@@ -395,7 +403,6 @@ def test_agents_train_on_the_generator_and_evaluate_on_a_sample(tmp_path: Path) 
     ``agents.evaluate``; the bare generator is refused as an evaluation suite."""
     import yaml
 
-    import agents  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads)
     from agents import evaluate
     from agents.train import main
 

@@ -102,8 +102,8 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
             Seeds ``np_random`` (Gymnasium's convention).
         options : dict or None
             ``{"case": EpisodeCase(...)}`` plays that episode, ``{"suite_case": i}`` case
-            ``i`` of the env's ``suite``, instead of a draw from
-            ``np_random``; None or ``{}`` draws.
+            ``i`` of the env's ``suite`` (of a procedural suite: draw ``i``), instead of
+            a draw from ``np_random``; None or ``{}`` draws.
 
         Returns
         -------

@@ -302,6 +302,13 @@ class ProceduralSuite:
     plant: str = "paper-rig"
 
     def __post_init__(self) -> None:
+        # read-only copies (a caller's dict cannot change the generator afterwards)
+        object.__setattr__(self, "family_kinds", _frozen(
+            {f: tuple(k) for f, k in self.family_kinds.items()}))
+        object.__setattr__(self, "ranges", _frozen(
+            {k: _frozen({key: tuple(r) for key, r in v.items()})
+             for k, v in self.ranges.items()}))
+        object.__setattr__(self, "leg_limits_mm", _frozen(dict(self.leg_limits_mm)))
         if self.split not in SPLITS:
             raise ParameterError(f"procedural suite {self.name!r}: split {self.split!r} "
                                  f"must be one of {', '.join(SPLITS)}")
@@ -323,6 +330,13 @@ class ProceduralSuite:
             self._check_ranges(kind, where)
         if set(self.leg_limits_mm) != set(FAMILIES):
             raise ParameterError(f"{where}: leg_limits_mm needs every family")
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickle through plain dicts (a mapping proxy cannot be pickled)."""
+        return (type(self), (
+            self.name, self.version, self.split, self.description, dict(self.family_kinds),
+            {k: dict(v) for k, v in self.ranges.items()}, dict(self.leg_limits_mm),
+            self.entropy, self.randomization, self.plant))
 
     def _check_ranges(self, kind: str, where: str) -> None:
         keys = _KINDS[kind][1]
