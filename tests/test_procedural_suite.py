@@ -331,6 +331,17 @@ def test_env_draws_a_new_context_per_reset_seed(env_id: str) -> None:
     again = [context(s) for s in range(1, 3)]
     assert again == others[:2]
 
+    def unseeded_run() -> list[bytes]:  # one seeded reset, then resets without a seed
+        env.reset(seed=7)
+        demands = [env.unwrapped.episode.demand.tobytes()]
+        for _ in range(3):
+            env.reset()
+            demands.append(env.unwrapped.episode.demand.tobytes())
+        return demands
+
+    run = unseeded_run()
+    assert len(set(run)) == 4 and unseeded_run() == run  # fresh per reset, reproducible
+
 
 def test_env_draw_i_is_case_i_of_every_sample() -> None:
     """``suite_case = i`` plays draw i, the case ``proc-000i`` that evaluate_suite runs."""
