@@ -166,3 +166,29 @@ def test_the_per_episode_tuner_in_scale_mode_corrects_given_gains() -> None:
         [300.0, 15.0, 250.0, 20.0 * 2 ** 0.5])
     with pytest.raises(ValueError, match="unknown action_mode 'relative'; valid choices"):
         gym.make("PneumaGym/GainTuning-v0", action_mode="relative")
+
+
+def test_the_per_episode_tuner_refuses_base_gains_it_would_ignore(tmp_path) -> None:
+    """In absolute mode (GainTuning-v0's default) action 0 is the centre of the layout's
+    bounds whatever base_gains say, so base gains there are refused, naming the mode that
+    uses them; a best_gains.json too. Bad base gains still get their own error first."""
+    for kw in ({}, {"action_mode": "absolute"}):
+        with pytest.raises(ParameterError, match=r"base_gains = \(150\.0, 30\.0, 250\.0, "
+                           r"20\.0\) has no effect with action_mode='absolute'.*"
+                           r"pass action_mode='scale' or drop base_gains"):
+            gym.make("PneumaGym/GainTuning-v0", scenario=SHORT, base_gains=GAINS, **kw)
+    path = tmp_path / "best_gains.json"
+    path.write_text(json.dumps({"controller": "cooperative", "layout": "shared",
+                                "gains": dict(zip(("Kp_a", "Ki_a", "Kp_d", "Ki_d"), GAINS,
+                                                  strict=True))}))
+    with pytest.raises(ParameterError, match=r"best_gains\.json' has no effect with "
+                                             r"action_mode='absolute'"):
+        gym.make("PneumaGym/GainTuning-v0", scenario=SHORT, base_gains=path)
+    with pytest.raises(ParameterError, match="base_gains must be 4 numbers"):
+        gym.make("PneumaGym/GainTuning-v0", scenario=SHORT, base_gains=[1.0])
+    # without base gains absolute mode is as before: action 0 plays the bounds' centre
+    env = gym.make("PneumaGym/GainTuning-v0", scenario=SHORT)
+    layout = env.unwrapped.layout
+    _, infos = _episode(env, np.zeros(4, np.float32))
+    assert list(infos[-1]["gains"].values()) == pytest.approx(
+        list(layout.from_normalized(np.zeros(4))))

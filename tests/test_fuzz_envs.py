@@ -224,11 +224,12 @@ def env_cases(draw: st.DrawFn, env_ids: tuple[str, ...] = ENV_IDS) -> EnvCase:
     else:
         controller = draw(st.sampled_from(CONTROLLERS))
         gain_layout = draw(st.sampled_from(LAYOUTS))
-        kw.update(controller=controller, gain_layout=gain_layout,
-                  action_mode=draw(st.sampled_from(ACTION_MODES)),
+        action_mode = draw(st.sampled_from(ACTION_MODES))
+        kw.update(controller=controller, gain_layout=gain_layout, action_mode=action_mode,
                   max_scale=draw(st.floats(1.0, 100.0, exclude_min=True)),
                   options=draw(controller_options(controller)))
-        if draw(st.booleans()):
+        # GainTuning-v0 refuses base gains in absolute mode (they would have no effect)
+        if (env_id != GAIN_TUNING or action_mode == "scale") and draw(st.booleans()):
             kw["base_gains"] = draw(physical_gains(controller, gain_layout))
         shape = (layout_for(controller, gain_layout).size,)
         ticks = draw(st.integers(1, 100))

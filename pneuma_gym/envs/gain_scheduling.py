@@ -9,7 +9,10 @@ Controller memory (integrators, filters) carries over, so a gain change is bumpl
 ``Box(-1, 1, (G,), float32)``, G as in GainTuning-v0. With ``action_mode="scale"``
 (default) the gains are ``base * max_scale ** action`` (action 0 = the base gains, by
 default the hand-tuned ones; ``max_scale`` default 4); with ``"absolute"`` the action is
-the normalised gain vector itself. Out-of-range actions are clipped; NaN/inf, a wrong
+the normalised gain vector itself, and the base gains are the gains the episode starts
+from: the gain channels of the reset observation and the reference of the first
+step's action-rate cost (the action that holds them is their normalised vector, not 0).
+Out-of-range actions are clipped; NaN/inf, a wrong
 shape or anything but real numbers raise :class:`~pneuma_gym.errors.CommandError` (a
 ValueError) and leave the env's state as it was (the episode goes on with the next valid
 action). A step after the episode ended raises RuntimeError: call ``reset()``.
@@ -171,9 +174,10 @@ class GainSchedulingEnv(IntervalEnv):
     gain_layout : {"shared", "per-loop"}
     action_mode : {"scale", "absolute"}
     base_gains : sequence of float, str, Path or None
-        Physical gains of action 0 in scale mode, or the path of a ``best_gains.json``
-        (of this controller; a shared-layout file serves a per-loop env); None for the
-        hand-tuned ones.
+        Physical gains of action 0 in scale mode (in absolute mode: the gains the episode
+        starts from, shown in the reset observation), or the path of a
+        ``best_gains.json`` (of this controller; a shared-layout file serves a per-loop
+        env); None for the hand-tuned ones.
     max_scale : float
     **shared
         The shared arguments of :class:`~pneuma_gym.envs.config.EnvConfig`

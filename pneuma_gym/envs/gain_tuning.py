@@ -10,8 +10,12 @@ policies (the observation describes the plant and the scenario of this episode).
 ``Box(-1, 1, (G,), float32)``: the normalised gains of the chosen controller and layout
 (G = 3 PID shared, 9 PID per-loop, 4 cooperative shared, 12 cooperative per-loop), mapped
 to physical gains on a log scale by :meth:`~pneuma_gym.controllers.gains.GainLayout.
-from_normalized`; with ``action_mode="scale"`` the gains are ``base_gains * max_scale **
-action`` instead (:mod:`pneuma_gym.envs.gain_actions`). Out-of-range actions are
+from_normalized`, so action 0 is the centre of the bounds (geometric means), not any
+given gains; with ``action_mode="scale"`` the gains are ``base_gains * max_scale **
+action`` instead (:mod:`pneuma_gym.envs.gain_actions`), so action 0 plays ``base_gains``
+(default the hand-tuned gains). ``base_gains`` belongs to scale mode: given with
+``action_mode="absolute"`` (the default) it is refused (ParameterError naming both),
+rather than ignored. Out-of-range actions are
 clipped; NaN/inf, a wrong shape or anything but real numbers raise
 :class:`~pneuma_gym.errors.CommandError` (a ValueError) and leave the env's state as it
 was (the episode goes on with the next valid action).
@@ -75,6 +79,7 @@ compiled, parallel call, with bit for bit the results of N independent envs.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Unpack
 
 import numpy as np
@@ -95,12 +100,22 @@ from pneuma_gym.envs.features import (
 from pneuma_gym.envs.gain_actions import GainActions
 from pneuma_gym.envs.rows import KernelRows, Rows, StepBatch, object_array
 from pneuma_gym.envs.task import Task, check_actions
+from pneuma_gym.errors import ParameterError
 
 #: info key -> CostBreakdown field, in the order of the info dict
 _COST_INFO = (("cost", "total"), ("tracking_mm", "tracking_mm"), ("sync_mm", "sync_mm"),
               ("effort", "effort"), ("chatter", "chatter"),
               ("end_stop_fraction", "end_stop_fraction"), ("failed", "failed"))
 _OWN_ARGS = ("controller", "gain_layout", "action_mode", "base_gains", "max_scale")
+
+
+def _shown(value: object, limit: int = 60) -> str:
+    """A path as its quoted text, anything else as ``repr(value)`` cut to ``limit``
+    characters."""
+    if isinstance(value, str | Path):
+        return repr(str(value))
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 class TuningRows(KernelRows):
@@ -241,12 +256,13 @@ class GainTuningEnv(PneumaEnv):
     controller : {"cooperative", "pid"}
     gain_layout : {"shared", "per-loop"}
     action_mode : {"absolute", "scale"}
-        ``"absolute"`` (default): the action is the normalised gain vector; ``"scale"``:
-        the gains are ``base_gains * max_scale ** action`` (a contextual correction of
-        given gains, e.g. tuned ones).
+        ``"absolute"`` (default): the action is the normalised gain vector (action 0 =
+        the centre of the layout's bounds); ``"scale"``: the gains are ``base_gains *
+        max_scale ** action`` (a contextual correction of given gains, e.g. tuned ones).
     base_gains : sequence of float, str, Path or None
-        Scale mode: the gains of action 0, or the path of a ``best_gains.json``; None for
-        the hand-tuned ones.
+        Scale mode only: the gains of action 0, or the path of a ``best_gains.json``;
+        None for the hand-tuned ones. Given in absolute mode it raises ParameterError
+        (it would have no effect).
     max_scale : float
         > 1, scale mode.
     **shared
@@ -259,7 +275,8 @@ class GainTuningEnv(PneumaEnv):
     TypeError
         An unknown argument (with a suggestion and the valid names).
     ValueError
-        An unknown controller or layout, or a bad shared argument.
+        An unknown controller or layout, a bad shared argument, or ``base_gains`` with
+        ``action_mode="absolute"`` (ParameterError).
     """
 
     def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
@@ -269,6 +286,13 @@ class GainTuningEnv(PneumaEnv):
         layout = layout_for(controller, gain_layout)
         actions = GainActions(layout, action_mode, resolve_base_gains(base_gains, layout),
                               max_scale)
+        if base_gains is not None and actions.mode == "absolute":
+            raise ParameterError(
+                f"base_gains = {_shown(base_gains)} has no effect with action_mode="
+                "'absolute' (the default of GainTuning-v0: the action is the normalised "
+                "gain vector, action 0 the centre of the layout's bounds); base_gains "
+                "belongs to action_mode='scale' (action 0 plays them): pass "
+                "action_mode='scale' or drop base_gains")
         super().__init__(GainTuning(config, actions))
 
     @property
