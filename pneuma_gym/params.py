@@ -35,11 +35,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from pneuma_gym.errors import ParameterError, unknown_choice
+from pneuma_gym.errors import ParameterError, did_you_mean, unknown_choice
 from pneuma_gym.toml_files import read_toml
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
@@ -645,32 +646,69 @@ def preset(name: str) -> PlantParams:
         raise ParameterError(unknown_choice("plant preset", name, PRESETS)) from None
 
 
+#: the preset a plant file without a ``base`` key starts from (the default plant of the
+#: envs and of ``pneuma-tune``)
+DEFAULT_PRESET = "paper-rig"
+#: the keys of a gains file (``best_gains.json``, ``pneuma-tune export``): a document
+#: holding them is named as one when it is given as a plant
+_GAIN_FILE_KEYS = frozenset({"controller", "gains"})
+
+
+def _what_a_plant_is() -> str:
+    return (f"a plant is a preset name ({', '.join(PRESETS)}) or a plant TOML file "
+            "(docs/model.md, 'Plant files')")
+
+
+def _gains_file(path: str | Path) -> ParameterError:
+    return ParameterError(f"plant {str(path)!r} is a gains file (best_gains.json format); "
+                          f"{_what_a_plant_is()}")
+
+
 def load(path: str | Path) -> PlantParams:
-    """Load parameters from TOML. An optional top-level ``preset = "name"`` is the base
-    that the file's tables override; without it the base is ``ideal``.
+    """Load parameters from a plant TOML file: a base preset with the file's tables
+    merged in.
+
+    The base is the preset named by a top-level ``base = "name"`` (one of
+    :data:`PRESETS`; ``preset = "name"``, the older spelling, means the same), else
+    :data:`DEFAULT_PRESET` (``paper-rig``, the default plant), so a file that changes a
+    few fields changes the default plant in those fields only. A file written by
+    :func:`save` holds every field, so its base does not matter.
 
     Parameters
     ----------
     path : str or pathlib.Path
         TOML file with the tables of :func:`to_dict` (any subset) and optionally
-        ``preset = "name"``.
+        ``base = "name"``.
 
     Returns
     -------
     PlantParams
-        The preset (``ideal`` without one) with the file's values merged in.
+        The base preset with the file's values merged in.
 
     Raises
     ------
     ParameterError
-        If the file cannot be read or parsed, names an unknown preset, section or key, or
-        holds a value outside its range.
+        If the file cannot be read or parsed, is empty (no base and no table), is a
+        gains file, names an unknown base preset (or both ``base`` and ``preset``), an
+        unknown section or key, or holds a value outside its range.
     """
-    data = read_toml(path, "parameter file", ParameterError)
-    base_name = data.pop("preset", "ideal")
-    if not isinstance(base_name, str):
-        raise ParameterError(f"'preset' in {str(path)!r} must be a string, got "
-                             f"{_short(base_name)}")
+    data = read_toml(path, "plant file", ParameterError)
+    name = repr(str(path))
+    if not data:
+        raise ParameterError(
+            f"plant file {name} is empty: give the tables to change (they overlay "
+            f"the {DEFAULT_PRESET!r} preset) or base = \"<preset>\" ({', '.join(PRESETS)})")
+    if set(data) >= _GAIN_FILE_KEYS:
+        raise _gains_file(path)
+    if "base" in data and "preset" in data:
+        raise ParameterError(f"plant file {name} gives both 'base' and 'preset' (the older "
+                             "name of 'base'): keep one")
+    key = "base" if "base" in data else "preset"
+    base_name = data.pop(key, DEFAULT_PRESET)
+    if not isinstance(base_name, str) or base_name not in PRESETS:
+        raise ParameterError(f"{key} = {_short(base_name)} in plant file {name} must be a "
+                             f"preset name, one of {', '.join(PRESETS)}"
+                             f"{did_you_mean(str(base_name), PRESETS)}")
     return from_dict(_merge_params(to_dict(preset(base_name)), data))
 
 
@@ -695,7 +733,9 @@ def resolve(plant: str | Path | PlantParams) -> PlantParams:
     Parameters
     ----------
     plant : str, pathlib.Path or PlantParams
-        A preset name, a ``.toml`` path or a parameter set (returned as is).
+        A preset name, a ``.toml`` path (see :func:`load`) or a parameter set (returned
+        as is). A string that looks like a path (it holds a ``/`` or a ``.``, or names an
+        existing file) is taken as one.
 
     Returns
     -------
@@ -705,17 +745,55 @@ def resolve(plant: str | Path | PlantParams) -> PlantParams:
     Raises
     ------
     ParameterError
-        For an unknown preset, an unreadable file, or any other type.
+        For an unknown preset (with a suggestion), a path that does not exist, a folder,
+        a gains file (``best_gains.json``) or another file that is not a plant TOML, an
+        unreadable or invalid file, or any other type.
     """
     if isinstance(plant, PlantParams):
         return plant
+    if isinstance(plant, str) and plant in PRESETS:
+        return preset(plant)
     if isinstance(plant, Path) or (isinstance(plant, str) and plant.endswith(".toml")):
         return load(plant)
     if isinstance(plant, str):
+        if _looks_like_path(plant):
+            _not_a_plant_file(Path(plant))
         return preset(plant)
     raise ParameterError(
         f"plant must be a preset name, a .toml path or PlantParams, got {plant!r}"
     )
+
+
+def _looks_like_path(text: str) -> bool:
+    """A preset name holds neither a path separator nor a dot; a path usually does."""
+    if "\x00" in text:
+        return False
+    return any(c in text for c in "/\\.") or (text != "" and os.path.exists(text))
+
+
+def _not_a_plant_file(path: Path) -> None:
+    """Raise the error for ``path`` given as a plant, not being a ``.toml`` file."""
+    name = repr(str(path))
+    try:
+        if not path.exists():
+            raise ParameterError(f"plant {name}: no such file; {_what_a_plant_is()}")
+        if path.is_dir():
+            raise ParameterError(f"plant {name} is a folder; {_what_a_plant_is()}")
+        with path.open("rb") as f:
+            head = f.read(1 << 20)
+    except OSError as exc:
+        raise ParameterError(f"plant {name} cannot be read ({exc.strerror or exc}); "
+                             f"{_what_a_plant_is()}") from None
+    import json
+
+    try:
+        doc = json.loads(head.decode("utf-8-sig"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        doc = None
+    if isinstance(doc, dict) and set(doc) >= _GAIN_FILE_KEYS:
+        raise _gains_file(path)
+    raise ParameterError(f"plant {name} is not a plant TOML file (its name does not end in "
+                         f".toml); {_what_a_plant_is()}")
 
 
 def plant_label(plant: str | Path | PlantParams) -> str:

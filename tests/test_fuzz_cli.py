@@ -273,8 +273,8 @@ def test_tune_run_input_files(tmp_path: Path, tune_main, flag: str, suffix: str,
     out = fresh_out(tmp_path)
     before = snapshot(out)
     res = call(tune_main, _tune_argv("run", out, flag, str(path)))
-    if kind == "empty" and flag in ("--plant", "--config"):
-        assert res.heavy, res.err  # an empty TOML file: the ideal preset, no settings
+    if kind == "empty" and flag == "--config":
+        assert res.heavy, res.err  # an empty config: no settings (an empty plant: refused)
         return
     assert_rejected(res, [str(path)], out, before)
 

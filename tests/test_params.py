@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -17,6 +18,7 @@ import pytest
 
 from pneuma_gym.errors import ParameterError
 from pneuma_gym.params import (
+    DEFAULT_PRESET,
     PRESETS,
     Branch,
     Cylinder,
@@ -150,11 +152,91 @@ def test_load_preset_with_partial_override(tmp_path: Path) -> None:
     assert [b.null_offset for b in p.branches] == [0.010, -0.015, 0.0]
 
 
-def test_load_without_preset_uses_ideal(tmp_path: Path) -> None:
+def test_a_partial_file_overlays_the_default_plant_or_its_base(tmp_path: Path) -> None:
+    """Without a base a file changes the default plant (paper-rig) in its own fields
+    only; ``base = "ideal"`` (or the older ``preset``) starts from that preset instead."""
     path = tmp_path / "p.toml"
     path.write_text("[cylinder]\npiston_mass = 0.5\n")
-    assert load(path) == preset("ideal").replace(cylinder={"piston_mass": 0.5})
+    assert DEFAULT_PRESET == "paper-rig"
+    assert load(path) == preset("paper-rig").replace(cylinder={"piston_mass": 0.5})
     assert resolve(str(path)) == load(path)
+    for key in ("base", "preset"):
+        path.write_text(f'{key} = "ideal"\n[cylinder]\npiston_mass = 0.5\n')
+        assert load(path) == preset("ideal").replace(cylinder={"piston_mass": 0.5})
+    path.write_text('base = "ideal"\n')  # a preset by file: not empty
+    assert load(path) == preset("ideal")
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("", r"plant file '.*p\.toml' is empty: give the tables to change \(they overlay the "
+         r"'paper-rig' preset\) or base = \"<preset>\" \(ideal, paper-rig\)"),
+    ("# only a comment\n\n", "is empty"),
+    ('base = "paper-rgi"\n', r"base = 'paper-rgi' in plant file '.*' must be a preset name, "
+                              r"one of ideal, paper-rig \(did you mean 'paper-rig'\?\)"),
+    ("base = 3\n", r"base = 3 in plant file .* one of ideal, paper-rig"),
+    ('base = "ideal"\npreset = "ideal"\n', "gives both 'base' and 'preset'"),
+    ('controller = "pid"\nlayout = "shared"\n[gains]\nKp = 40.0\n',
+     r"plant '.*p\.toml' is a gains file \(best_gains\.json format\); a plant is a preset "
+     r"name \(ideal, paper-rig\) or a plant TOML file"),
+], ids=["empty", "comment", "unknown-base", "base-not-a-name", "base-and-preset",
+        "exported-gains"])
+def test_plant_files_that_are_no_plant_are_refused(text: str, match: str,
+                                                   tmp_path: Path) -> None:
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    with pytest.raises(ParameterError, match=match):
+        load(path)
+
+
+def test_a_plant_argument_that_is_a_path_is_named_as_one(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """A path-looking plant that is no plant TOML says what it is (no such file, a
+    folder, a gains file, another file), not "unknown plant preset"."""
+    from pneuma_gym.controllers.defaults import hand_tuned
+
+    monkeypatch.chdir(tmp_path)
+    hand_tuned("pid").save(tmp_path / "best_gains.json")
+    (tmp_path / "notes.txt").write_text("[friction]\ncoulomb = 1.0\n")
+    (tmp_path / "rigs").mkdir()
+    kinds = " or a plant TOML file"
+    for arg, says in (("best_gains.json", "'best_gains.json' is a gains file (best_gains.json "
+                                         "format); a plant is a preset name (ideal, paper-rig)"),
+                      ("gains.json", "plant 'gains.json': no such file; a plant is a preset"),
+                      ("runs/x/fitted_plant", "plant 'runs/x/fitted_plant': no such file"),
+                      ("rigs", "plant 'rigs' is a folder"),
+                      ("notes.txt", "plant 'notes.txt' is not a plant TOML file (its name "
+                                    "does not end in .toml)"),
+                      ("missing.toml", "plant file 'missing.toml' does not exist")):
+        with pytest.raises(ParameterError) as exc:
+            resolve(arg)
+        assert says in str(exc.value), (arg, str(exc.value))
+        assert "unknown plant preset" not in str(exc.value)
+        assert arg.endswith(".toml") or kinds in str(exc.value)
+    with pytest.raises(ParameterError, match="unknown plant preset 'paper-rgi' "
+                                             r"\(did you mean 'paper-rig'\?\)"):
+        resolve("paper-rgi")
+
+
+def test_saved_and_fitted_plants_load_as_the_same_plant(tmp_path: Path) -> None:
+    """A file written by save (so fitted_plant.toml of pneuma-tune fit) holds every field,
+    so it loads as the plant it was written from whatever the default base is: a plant on
+    the ideal base included, and the fit's own writer."""
+    from pneuma_gym.fitting.parameters import parameter_space
+    from tuning.fit import fitted_plant
+
+    plant = preset("ideal").replace(branches=[{"null_offset": 0.02}, {}, {"payload": 1.5}],
+                                    friction={"coulomb": 12.5})
+    path = tmp_path / "plant.toml"
+    save(plant, path)
+    assert load(path) == plant
+    assert set(tomllib.loads(path.read_text())) == {*to_dict(plant)}
+    space = parameter_space(plant, ["branches[*].null_offset"], None)
+    fitted = fitted_plant(space, np.array([0.001, -0.002, 0.003]))
+    save(fitted, tmp_path / "fitted_plant.toml")
+    back = load(tmp_path / "fitted_plant.toml")
+    assert back == fitted and back.branches[2].payload == 1.5
+    assert back.friction.coulomb == 12.5
 
 
 @pytest.mark.parametrize(

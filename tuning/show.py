@@ -311,7 +311,8 @@ def list_text(what: str) -> str:
         from pneuma_gym.params import PRESET_DESCRIPTIONS, PRESETS
 
         items = {name: PRESET_DESCRIPTIONS.get(name, "") for name in PRESETS}
-        note = "(or a .toml parameter file: pneuma_gym.params.save writes one)"
+        note = ("(or a plant .toml file: its tables overlay paper-rig, or the preset its "
+                "base = \"name\" names; docs/model.md, Plant files)")
     elif what == "optimizers":
         items = dict(OPTIMIZER_DESCRIPTIONS)
         note = ""
