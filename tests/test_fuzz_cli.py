@@ -87,12 +87,17 @@ def call(main: Callable[[list[str]], int], argv: list[str]) -> Outcome:
 _COUNTER = iter(range(10**9))
 
 
-def fresh_out(tmp_path: Path) -> Path:
-    """A new output folder that already holds a run's files (to check nothing is
-    overwritten)."""
+#: files of a pre-filled output folder of each command: its own outputs and a user's file
+_PREFILLED = {"run": ("config.toml", "best_gains.json", "history.csv", "notes.txt"),
+              "compare": ("compare.md", "notes.txt"), "bench": ("benchmark.md", "notes.txt")}
+
+
+def fresh_out(tmp_path: Path, command: str = "run") -> Path:
+    """A new output folder that already holds files of ``command``'s (to check nothing is
+    overwritten; a folder of another command's outputs is refused before anything)."""
     folder = tmp_path / f"out{next(_COUNTER)}"
     folder.mkdir()
-    for name in ("config.toml", "best_gains.json", "history.csv", "notes.txt"):
+    for name in _PREFILLED[command]:
         (folder / name).write_bytes(f"keep {name}\n".encode())
     return folder
 
@@ -225,7 +230,7 @@ def test_tune_run_numeric_flags(tmp_path: Path, tune_main, flag: str, text: str)
 @fuzz(60)
 @given(text=_VALUES)
 def test_tune_compare_eval_plants(tmp_path: Path, tune_main, text: str) -> None:
-    out = fresh_out(tmp_path)
+    out = fresh_out(tmp_path, "compare")
     before = snapshot(out)
     res = call(tune_main, _tune_argv("compare", out, f"--eval-plants={text}"))
     parsed = _as_int(text)
@@ -361,7 +366,7 @@ def test_tune_compare_checks_before_the_first_study(tmp_path: Path, tune_main) -
     (tmp_path / "afile").write_text("x")
     for argv, named in ((["--warm-start", str(gains)], str(gains)),
                         (["--results", str(tmp_path / "afile")], "afile")):
-        out = fresh_out(tmp_path)
+        out = fresh_out(tmp_path, "compare")
         before = snapshot(out)
         assert_rejected(call(tune_main, _tune_argv("compare", out, *argv)), [named], out,
                         before)
@@ -370,7 +375,7 @@ def test_tune_compare_checks_before_the_first_study(tmp_path: Path, tune_main) -
 @fuzz(40)
 @given(text=st.one_of(st.text(max_size=8), st.sampled_from(["quick", "full", "Quick", ""])))
 def test_tune_bench_suite(tmp_path: Path, tune_main, text: str) -> None:
-    out = fresh_out(tmp_path)
+    out = fresh_out(tmp_path, "bench")
     before = snapshot(out)
     res = call(tune_main, ["bench", f"--suite={text}", "--out", str(out), "--no-progress"])
     if text in ("quick", "full"):

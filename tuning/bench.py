@@ -360,17 +360,21 @@ def _sweep_config(plan: BenchPlan, out: Path, level: float, controller: str, see
 
 
 def check_bench(plan: BenchPlan, out: Path, dask_scheduler: str = "") -> None:
-    """Every study folder of the benchmark, checked before the first study runs: a folder
-    of the same settings is reused or resumed, one of other settings (a changed plan, or
-    another command's run) is refused (:func:`tuning.run_folder.check_run_folder`).
+    """The benchmark's folder and every study folder in it, checked before the first
+    study runs: an ``out`` that holds another command's outputs or only files pneuma-tune
+    does not write is refused (:func:`tuning.run_folder.check_folder_owner`); a study
+    folder of the same settings is reused or resumed, one of other settings (a changed
+    plan, or another command's run) is refused (:func:`tuning.run_folder.check_run_folder`).
 
     Raises
     ------
     ConfigError
-        A bad ``dask_scheduler`` address, or a study folder of other settings.
+        A bad ``dask_scheduler`` address, an ``out`` of other outputs, or a study folder
+        of other settings.
     """
-    from tuning.run_folder import check_run_folder
+    from tuning.run_folder import check_folder_owner, check_run_folder
 
+    check_folder_owner(out, "bench")
     hint = "pneuma-tune bench with the plan that made it"
     configs = [_config(plan, key, out, dask_scheduler) for key in run_keys(plan)]
     configs += [_sweep_config(plan, out, level, controller, seed, dask_scheduler)

@@ -25,7 +25,7 @@ from pneuma_gym.rollout import simulate
 from pneuma_gym.toml_files import check_output_dir
 from tuning.config import MAXIMA, ConfigError, TuneConfig, cases_label
 from tuning.run import RunResult, check_inputs, search_time_s, tune
-from tuning.run_folder import check_run_folder
+from tuning.run_folder import check_folder_owner, check_run_folder
 
 #: the compared gains: column name -> (controller, tuned?)
 ENTRIES: dict[str, tuple[str, bool]] = {
@@ -181,7 +181,8 @@ def check_compare(cfg: TuneConfig, n_eval_plants: int, results_dir: Path,
         ``n_eval_plants`` not a whole number in [1, 1000] (the ``n_plants`` limit of
         :data:`~tuning.config.MAXIMA`);
         a gains file as ``--warm-start`` (compare tunes both controllers, a file holds
-        one's gains); an ``--out`` or ``--results`` that cannot be a folder; a study
+        one's gains); an ``--out`` or ``--results`` that cannot be a folder, an ``--out``
+        of another command's outputs or of unrelated files; a study
         folder ``<out>/pid`` or ``<out>/cooperative`` of other settings (unless
         ``force``).
     ParameterError, ScenarioError
@@ -197,6 +198,7 @@ def check_compare(cfg: TuneConfig, n_eval_plants: int, results_dir: Path,
                           "and a gains file holds one's; use 'hand-tuned' or 'none'")
     check_output_dir(cfg.out, "--out", ConfigError)
     check_output_dir(results_dir, "--results", ConfigError)
+    check_folder_owner(cfg.out, "compare")
     configs = study_configs(cfg)
     for sub in configs.values():
         check_inputs(sub)

@@ -196,26 +196,33 @@ def prepare(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
 
 
 def _check_run_dir(cfg: FitConfig, run_dir: Path) -> Path | None:
-    """Refuse a folder that holds a fit of other settings, unless --force, which moves
-    the earlier fit's files into ``previous-<n>/`` (nothing is deleted); a folder of the
-    same settings resumes. Returns the folder the files went to, or None."""
+    """Refuse a folder that holds another command's outputs or only unrelated files
+    (:func:`tuning.run_folder.check_folder_owner`, with or without --force), or a fit of
+    other settings unless --force, which moves the earlier fit's files into
+    ``previous-<n>/`` (nothing is deleted); a folder of the same settings resumes.
+    Returns the folder the files went to, or None."""
     import os
 
-    from tuning.run_folder import previous_folder
+    from tuning.run_folder import check_folder_owner, previous_folder
 
     check_output_dir(run_dir, "--out", ConfigError)
+    check_folder_owner(run_dir, "fit")
     stored = run_dir / "fit_config.toml"
     present = [n for n in (*OUTPUTS, "figures") if (run_dir / n).exists()]
     if not present:
         return None
     old = read_toml(stored, "fit config", ConfigError) if stored.exists() else None
-    diff = differing_settings(old, cfg) if old is not None else ["(no fit_config.toml)"]
-    if not diff:
-        return None
+    if old is None:
+        problem = (f"holds {', '.join(present)} but no fit_config.toml, so which settings "
+                   "made them is unknown")
+    else:
+        diff = differing_settings(old, cfg)
+        if not diff:
+            return None
+        problem = f"holds a fit of other settings ({'; '.join(diff)})"
     if not cfg.force:
-        raise ConfigError(f"--out {str(run_dir)!r} holds a fit of other settings ("
-                          f"{'; '.join(diff)}); choose another --out, or give --force to "
-                          "move it into previous-<n>/ and start over")
+        raise ConfigError(f"--out {str(run_dir)!r} {problem}; choose another --out, or give "
+                          "--force to move it into previous-<n>/ and start over")
     target = previous_folder(run_dir)
     target.mkdir()
     for name in present:

@@ -8,6 +8,11 @@ old -> new) unless ``force``, which moves the old run's files into
 :data:`tuning.config.RUN_KEYS` (budget, worker, workers, Dask scheduler and timeout,
 out, progress) say how long and where a run goes, not what it tunes: they may differ.
 
+A folder is also one *command's*: one that holds another ``pneuma-tune`` command's
+outputs (a plant fit, a benchmark, a comparison: :data:`COMMAND_FILES`), or only files
+no command writes, is refused by :func:`check_folder_owner`, ``force`` or not: ``force``
+moves aside only a run's own files, so a run never writes into a fit's study journal.
+
 ``run_status.json`` says what the last process that worked on the folder did: running,
 finished, interrupted (Ctrl-C), or stopped by an error; ``pneuma-tune show`` reads it.
 """
@@ -18,6 +23,7 @@ import dataclasses
 import datetime
 import json
 import os
+import re
 import socket
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +40,22 @@ RUN_FILES: tuple[str, ...] = (
 #: that no config describes (a study journal alone may be a study made elsewhere)
 _OUTPUTS = ("best_gains.json", "history.csv")
 STATUS_FILE = "run_status.json"
+#: what each ``pneuma-tune`` command writes at the top of its ``--out`` folder (files and
+#: folders), to tell whose a folder is. ``study.journal`` is run's and fit's: its study
+#: names tell them apart (a fit's start with ``fit-``). ``previous-<n>/`` (``--force``)
+#: and hidden names (``.``...) are nobody's and never count.
+COMMAND_FILES: dict[str, tuple[str, ...]] = {
+    "run": RUN_FILES,
+    "fit": ("fit_config.toml", "fitted_plant.toml", "fit_report.md", "fit_summary.json",
+            "figures", "study.journal", "study.journal.lock"),
+    "bench": ("benchmark.md", "benchmark.csv", "benchmark", "runs", "sweep"),
+    "compare": ("compare.md", "compare.csv", "pid", "cooperative"),
+}
+#: what a folder of each command's outputs is called in messages
+COMMAND_KINDS = {"run": "a tuning run", "fit": "a plant fit", "bench": "a benchmark",
+                 "compare": "a controller comparison"}
+_JOURNAL = ("study.journal", "study.journal.lock")
+_NOBODYS = re.compile(r"previous-\d+|\..*")
 
 
 @dataclass(frozen=True)
@@ -113,6 +135,132 @@ def previous_folder(run_dir: Path) -> Path:
     return run_dir / f"previous-{n}"
 
 
+def journal_study_names(path: Path) -> list[str]:
+    """The names of the studies an optuna journal file creates, read without opening it
+    as a storage (nothing is written; unreadable lines are skipped).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        A ``study.journal``.
+
+    Returns
+    -------
+    list of str
+        The study names in the order they were created (empty for a missing, empty or
+        unreadable file).
+    """
+    names: list[str] = []
+    try:
+        with path.open("rb") as f:
+            for line in f:
+                if b'"study_name"' not in line:
+                    continue
+                try:
+                    op = json.loads(line)
+                except ValueError:
+                    continue
+                if isinstance(op, dict) and op.get("op_code") == 0 and isinstance(
+                        op.get("study_name"), str):
+                    names.append(op["study_name"])
+    except OSError:
+        return []
+    return names
+
+
+def folder_owners(folder: Path) -> tuple[dict[str, list[str]], list[str]]:
+    """Whose outputs a folder holds: command -> its names present, and the names no
+    ``pneuma-tune`` command writes.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        An existing folder.
+
+    Returns
+    -------
+    (dict of str to list of str, list of str)
+        :data:`COMMAND_FILES` commands with the names of theirs that are present (a
+        name two commands write is listed under both, a study journal under the
+        commands its study names belong to), and the other names, sorted. Hidden names
+        and ``previous-<n>`` are in neither.
+
+    Raises
+    ------
+    ConfigError
+        The folder cannot be listed.
+    """
+    try:
+        entries = sorted(os.listdir(folder))
+    except OSError as exc:
+        raise ConfigError(f"{str(folder)!r} cannot be listed: {exc.strerror or exc}") from None
+    journal_owners = ("run", "fit")
+    if "study.journal" in entries and (folder / "study.journal").is_file():
+        names = journal_study_names(folder / "study.journal")
+        fits = [n.startswith("fit-") for n in names]
+        if names and all(fits):
+            journal_owners = ("fit",)
+        elif names and not any(fits):
+            journal_owners = ("run",)
+    owners: dict[str, list[str]] = {}
+    unknown: list[str] = []
+    for entry in entries:
+        if _NOBODYS.fullmatch(entry):
+            continue
+        commands = [c for c, names in COMMAND_FILES.items() if entry in names
+                    and (entry not in _JOURNAL or c in journal_owners)]
+        if not commands:
+            unknown.append(entry)
+        for c in commands:
+            owners.setdefault(c, []).append(entry)
+    return owners, unknown
+
+
+def check_folder_owner(folder: str | Path, command: str, flag: str = "--out") -> None:
+    """Refuse a folder that holds another command's outputs, or only files that no
+    ``pneuma-tune`` command writes, for the outputs of ``command``.
+
+    A folder that does not exist, is empty or holds ``command``'s own outputs passes
+    (the user's own files beside them stay, as ever); whether those outputs may be
+    resumed or replaced is the command's own check. ``--force`` never applies here: it
+    moves aside only the command's own outputs, never another command's or a user's.
+
+    Parameters
+    ----------
+    folder : str or pathlib.Path
+        The output folder.
+    command : str
+        ``"run"``, ``"fit"``, ``"bench"`` or ``"compare"`` (:data:`COMMAND_FILES`).
+    flag : str
+        The flag that named the folder, for the message.
+
+    Raises
+    ------
+    ConfigError
+        Naming the folder, what it holds (the other command and its files, or the
+        unknown files) and what to do.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return
+    owners, unknown = folder_owners(folder)
+    own = set(owners.pop(command, []))
+    for other, names in owners.items():
+        if set(names) - own:  # not only names both commands write
+            raise ConfigError(
+                f"{flag} {str(folder)!r} holds {COMMAND_KINDS[other]} (pneuma-tune {other}: "
+                f"{', '.join(names)}); pick another {flag} for pneuma-tune {command} "
+                f"(--force moves aside only pneuma-tune {command}'s own outputs, never "
+                "another command's)")
+    if unknown and not own:
+        shown = ", ".join(unknown[:6]) + (f", ... ({len(unknown)} in all)"
+                                          if len(unknown) > 6 else "")
+        raise ConfigError(
+            f"{flag} {str(folder)!r} holds files that pneuma-tune does not write ({shown}); "
+            f"pick a new or empty {flag} for pneuma-tune {command} (--force does not "
+            "move files it did not write)")
+
+
 def check_run_folder(cfg: TuneConfig, force: bool = False, hint: str = "") -> FolderCheck:
     """Whether the run of ``cfg`` may use its ``--out`` folder, without changing anything.
 
@@ -134,13 +282,16 @@ def check_run_folder(cfg: TuneConfig, force: bool = False, hint: str = "") -> Fo
     Raises
     ------
     ConfigError
-        Without ``force``: a ``config.toml`` of other settings (naming each key, old ->
-        new), one that is not a pneuma-tune config, or run outputs without one.
+        A folder of another command's outputs or of files pneuma-tune does not write
+        (:func:`check_folder_owner`, ``force`` or not); without ``force``: a
+        ``config.toml`` of other settings (naming each key, old -> new), one that is not
+        a pneuma-tune config, or run outputs without one.
     """
     run_dir = Path(cfg.out)
     config = run_dir / "config.toml"
     if not run_dir.is_dir():
         return FolderCheck(run_dir, "new")
+    check_folder_owner(run_dir, "run")
     differences: list[tuple[str, Any, Any]] = []
     if config.is_file():
         try:
