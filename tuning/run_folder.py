@@ -295,7 +295,10 @@ def check_run_folder(cfg: TuneConfig, force: bool = False, hint: str = "") -> Fo
     differences: list[tuple[str, Any, Any]] = []
     if config.is_file():
         try:
-            differences = settings_diff(load_toml(config), cfg)
+            values = load_toml(config)
+            if not values:  # not a run's: a run writes every setting
+                raise ConfigError(f"{config} is empty")
+            differences = settings_diff(values, cfg)
         except ConfigError as exc:
             problem = f"its config.toml is not a pneuma-tune run config ({exc})"
         else:

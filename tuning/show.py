@@ -2,10 +2,12 @@
 list the names the flags take.
 
 A run folder is read through its ``config.toml`` (the settings), ``run_status.json`` (what
-the last process did) and its study (through :func:`tuning.search.open_study` and
-:func:`tuning.search.records`, opened only if it exists: reading a run writes nothing to
-it). A folder whose study holds fewer trials than its budget is reported as unfinished,
-with the command that resumes it.
+the last process did) and its study (loaded with ``optuna.load_study`` and read by
+:func:`tuning.search.records`, only if it exists: reading a run writes nothing to it, not
+even the record that ``create_study(load_if_exists=True)`` appends to a journal). A
+folder whose study holds fewer trials than its budget is reported as unfinished, with the
+command that resumes it. A config.toml, a journal or a study that cannot be read is named
+(exit 2 in the CLI), never taken for a run without trials.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.errors import unknown_choice
 from tuning.config import OPTIMIZER_DESCRIPTIONS, ConfigError, TuneConfig, load_toml
 from tuning.run_folder import read_status, settings
-from tuning.search import Record, open_study, records, study_names
+from tuning.search import Record, records, study_names
+from tuning.search import _check_journal as check_journal  # read-only
 from tuning.study_space import GainStudySpace
 
 #: ``pneuma-tune export --format`` choices
@@ -85,25 +88,40 @@ class RunView:
 
 
 def _existing_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study | None:
-    """The run's study if it exists (None otherwise); never creates one."""
+    """The run's study if it exists (None otherwise); never creates one, never writes
+    (``optuna.load_study``: ``open_study``'s ``create_study(load_if_exists=True)``
+    appends a record to a journal even when the study is there)."""
+    storage: str | optuna.storages.BaseStorage
     if cfg.storage:
         names = study_names(cfg.storage, "the run's --storage")
+        storage = cfg.storage
     else:
         journal = run_dir / "study.journal"
+        if journal.exists() and not journal.is_file():
+            raise ConfigError(f"{journal} is not a file (a run's study journal is)")
         if not journal.is_file() or journal.stat().st_size == 0:
             return None
+        try:
+            check_journal(journal)  # optuna skips the lines it cannot parse: no studies
+        except ConfigError:
+            raise ConfigError(f"{journal} is not an optuna journal (its first line is no "
+                              "journal record)") from None
         from optuna.storages import JournalStorage
         from optuna.storages.journal import JournalFileBackend
 
         try:
-            names = optuna.study.get_all_study_names(
-                JournalStorage(JournalFileBackend(str(journal))))
+            storage = JournalStorage(JournalFileBackend(str(journal)))
+            names = optuna.study.get_all_study_names(storage)
         except Exception as exc:  # a journal that is not one
             raise ConfigError(f"{journal} is not a readable optuna journal "
                               f"({type(exc).__name__})") from None
     if cfg.name not in names:
         return None
-    return open_study(cfg, run_dir)
+    try:
+        return optuna.load_study(study_name=cfg.name, storage=storage)
+    except Exception as exc:  # a storage that changed under us, a broken record
+        raise ConfigError(f"the study {cfg.name!r} of {run_dir} cannot be read "
+                          f"({type(exc).__name__})") from None
 
 
 def load_run(run_dir: str | Path) -> RunView:
@@ -136,8 +154,12 @@ def load_run(run_dir: str | Path) -> RunView:
                 else "")
         raise ConfigError(f"{str(run_dir)!r} is not a run folder: it has no config.toml"
                           f"{hint}")
+    values = load_toml(config)
+    if not values:
+        raise ConfigError(f"{config} is empty: not the config.toml of a run (pneuma-tune "
+                          "run writes every setting into it)")
     try:
-        cfg = TuneConfig(**load_toml(config))
+        cfg = TuneConfig(**values)
     except TypeError as exc:
         raise ConfigError(f"{config}: {exc}") from None
     study = _existing_study(cfg, run_dir)
