@@ -218,8 +218,12 @@ REAL_KINDS = "biuf"
 
 
 def _shown(value: Any, limit: int = 80) -> str:
-    text = repr(value)
+    text = " ".join(repr(value).split())  # one line: numpy wraps long arrays
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+#: the Python and numpy scalars an object array of actions may hold
+_REAL_SCALARS = (bool, int, float, np.bool_, np.integer, np.floating)
 
 
 def action_array(actions: Any, shape: tuple[int, ...], what: str = "action",
@@ -253,7 +257,15 @@ def action_array(actions: Any, shape: tuple[int, ...], what: str = "action",
     try:
         a = np.asarray(actions)
         if a.dtype.kind == "O":
+            # numpy would turn None into NaN and "1.5" into 1.5: name the element
+            odd = next((x for x in a.flat if not isinstance(x, _REAL_SCALARS)), a)
+            if odd is not a:
+                raise CommandError(
+                    f"{what} must be real numbers (bool, int or float) of shape {shape}, "
+                    f"got {_shown(odd)} ({type(odd).__name__}) in {_shown(actions)}")
             a = a.astype(np.float64)
+    except CommandError:
+        raise
     except (TypeError, ValueError):
         raise CommandError(f"{what} must be an array of real numbers of shape {shape}, "
                            f"got {_shown(actions)}") from None
