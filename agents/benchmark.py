@@ -35,6 +35,9 @@ from pneuma_gym.controllers.gains import GainSet
 
 FIXED_CONTROLLER, FIXED_LAYOUT = "cooperative", "shared"
 
+#: the program name of the command line (in its usage and its error lines)
+PROG = "python -m agents.benchmark"
+
 
 class StaleRunError(ValueError):
     """A finished run of the benchmark folder was made with other settings than the
@@ -232,7 +235,7 @@ def check_inputs(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | N
 
 def main(argv: list[str] | None = None) -> int:
     """The command line of ``python -m agents.benchmark``; returns the exit status."""
-    p = argparse.ArgumentParser(prog="python -m agents.benchmark", description=__doc__,
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--suite", default="quick", help="plan: quick | full (default quick)")
     p.add_argument("--out", type=Path, default=None,
@@ -253,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         results = args.results or out
         check_inputs(plan, out, results, args.fixed_from, args.tuner_csv)
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     command = "python -m agents.benchmark " + " ".join(
         sys.argv[1:] if argv is None else argv)
@@ -261,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         path = run_benchmark(plan, out, results, args.fixed_from, not args.no_progress,
                              command, args.tuner_csv)
     except (FileNotFoundError, StaleRunError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {path}")
     return 0

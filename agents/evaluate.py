@@ -9,114 +9,31 @@ Plays every case of ``--suite`` (default ``test-v0``) once, in the order of
 (default) or final model, observations normalised with the statistics saved beside it,
 and the env arguments of the training (the suite replacing its ``suite``). The J of a
 case is minus its episode return over the env's ``reward_scale``. The baseline is the
-fixed-gain controller the env works around: the action that plays the env's base gains
-(``base_gains``, default hand-tuned; GainScheduling and GainTuning: 0 in ``scale`` mode,
-the normalised base gains in ``absolute`` mode), no residual (ValveControl
-``residual``), and for ValveControl ``direct`` the base controller itself
-(``base_controller`` with ``base_gains``), run by
-:func:`pneuma_gym.protocol.evaluate_suite` -- not zero valve commands. Prints both per
-case and their interquartile means (:func:`pneuma_gym.stats.iqm`).
+fixed controller the env works around (:mod:`agents.baseline`): the env's base gains
+(``base_gains``, default hand-tuned) for GainScheduling and GainTuning, the base
+controller without residual for ValveControl ``residual``, and the base controller itself
+for ValveControl ``direct`` -- not zero valve commands; the table names its gains. Prints
+both per case, their interquartile means (:func:`pneuma_gym.stats.iqm`) and the agent's
+change against the baseline.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agents.train import TrainError, TrainSpec, eval_env_kwargs, load_config
+from agents.baseline import Policy, baseline_j, baseline_name, play_suite, relative_change
+from agents.train import TrainError, TrainSpec, load_config
 
+PROG = "python -m agents.evaluate"
 WHICH = ("best", "final")
 #: model and statistics file of each choice of ``which``
 _FILES = {"best": ("best_model.zip", "best_vecnormalize.pkl"),
           "final": ("model.zip", "vecnormalize.pkl")}
-
-Policy = Callable[[np.ndarray], np.ndarray]
-
-
-def play_suite(env_id: str, env_kwargs: Mapping[str, Any], suite: str,
-               policy: Policy) -> np.ndarray:
-    """Play every case of a suite once with a policy and return each case's J.
-
-    The native vector env holds one sub-env per case, reset to case i with
-    ``{"suite_case": i}``; all step together (one compiled call per step) until every
-    case has ended; rewards are summed in float64.
-
-    Parameters
-    ----------
-    env_id : str
-        A PneumaGym id.
-    env_kwargs : mapping
-        Env arguments (those a suite replaces are dropped).
-    suite : str
-        A registered suite.
-    policy : callable
-        ``policy(obs) -> actions``: (n_cases, O) float32 -> (n_cases, A).
-
-    Returns
-    -------
-    numpy.ndarray
-        (n_cases,) J per case, in suite order: minus the episode return over
-        ``env_kwargs["reward_scale"]`` (default 1).
-    """
-    import gymnasium as gym
-
-    import pneuma_gym  # noqa: F401  (registers the ids)
-    from pneuma_gym.protocol import get_suite
-
-    n = len(get_suite(suite))
-    kw = eval_env_kwargs(env_kwargs)
-    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
-                       suite=suite, **kw).unwrapped
-    obs, _ = vec.reset_envs(range(n), options=[{"suite_case": i} for i in range(n)])
-    returns = np.zeros(n)
-    running = np.ones(n, dtype=bool)
-    while running.any():
-        obs, reward, terminated, truncated, _ = vec.step(np.asarray(policy(obs)))
-        returns[running] += reward[running]
-        running &= ~(terminated | truncated)
-    vec.close()
-    return -returns / float(env_kwargs.get("reward_scale", 1.0))
-
-
-def baseline_j(env_id: str, env_kwargs: Mapping[str, Any], suite: str) -> np.ndarray:
-    """J per case of the fixed controller the env works around (see the module doc).
-
-    Parameters
-    ----------
-    env_id, env_kwargs, suite
-        As :func:`play_suite`.
-
-    Returns
-    -------
-    numpy.ndarray
-        (n_cases,) J per case, in suite order.
-    """
-    import gymnasium as gym
-
-    import pneuma_gym  # noqa: F401
-    from pneuma_gym.controllers.gains import layout_for
-    from pneuma_gym.envs.controller_configs import resolve_base_gains
-    from pneuma_gym.protocol import evaluate_suite
-
-    kw = eval_env_kwargs(env_kwargs)
-    task = gym.make(env_id, suite=suite, **kw).unwrapped.task
-    if getattr(task, "mode", None) == "direct":  # ValveControl without a controller
-        controller = kw.get("base_controller", "cooperative")
-        gains = resolve_base_gains(kw.get("base_gains"), layout_for(controller, "shared"))
-        return evaluate_suite(controller, gains, suite, options=kw.get("options"),
-                              weights=kw.get("weights"), solver=kw.get("solver")).per_case[0]
-    if hasattr(task, "actions"):  # the gain envs: the action that plays the base gains
-        action = task.actions.base_action()
-    else:  # ValveControl residual: no residual
-        action = np.zeros(task.action_space.shape)
-    action = np.asarray(action, dtype=float)  # float64: float32 gains shift J by ~1e-6
-    return play_suite(env_id, env_kwargs, suite,
-                      lambda obs: np.broadcast_to(action, (obs.shape[0], *action.shape)))
 
 
 def load_agent(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Policy]:
@@ -214,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     from pneuma_gym.protocol import get_suite
     from pneuma_gym.stats import iqm
 
-    p = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", type=Path, help="run folder written by agents.train")
     p.add_argument("--suite", default="test-v0", help="benchmark suite (default test-v0)")
@@ -229,20 +146,22 @@ def main(argv: list[str] | None = None) -> int:
             raise TrainError(f"{args.run}: env_kwargs of its config.json is not a mapping")
         agent = evaluate_run(args.run, args.suite, args.which)
     except (TrainError, ParameterError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     spec = config["spec"]
-    base = baseline_j(spec["env_id"], config["hyperparams"]["env_kwargs"], args.suite)
+    env_kwargs = config["hyperparams"]["env_kwargs"]
+    base = baseline_j(spec["env_id"], env_kwargs, args.suite)
     width = max(len(c) for c in (*case_ids, "IQM"))
     print(f"{spec['algo']} on {spec['env_id']} ({args.which} model of {args.run}), "
           f"suite {args.suite}: J per case (lower is better)")
+    print(f"baseline: {baseline_name(spec['env_id'], env_kwargs)}; change: agent against "
+          "baseline")
     print(f"{'case':{width}}  {'agent':>10}  {'baseline':>10}  {'change':>8}")
     for case, a, b in zip(case_ids, agent, base, strict=True):
-        print(f"{case:{width}}  {a:10.4f}  {b:10.4f}  {100 * (a - b) / b:+7.1f}%")
+        print(f"{case:{width}}  {a:10.4f}  {b:10.4f}  {relative_change(a, b):>8}")
     a, b = iqm(agent), iqm(base)
-    print(f"{'IQM':{width}}  {a:10.4f}  {b:10.4f}  {100 * (a - b) / b:+7.1f}%")
+    print(f"{'IQM':{width}}  {a:10.4f}  {b:10.4f}  {relative_change(a, b):>8}")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -28,6 +28,9 @@ from agents.benchmark import read_curve
 ENV = "PneumaGym/GainScheduling-v0"
 FIXED = Path("results/agents/fixed_gains.json")
 
+#: the program name of the command line (in its usage and its error lines)
+PROG = "python -m agents.experiments"
+
 
 @dataclass(frozen=True)
 class Experiment:
@@ -125,7 +128,7 @@ def write_results(curves: dict[str, np.ndarray], fixed_val: np.ndarray, results:
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; returns the exit status (2 without the fixed gains' file)."""
-    p = argparse.ArgumentParser(prog="python -m agents.experiments", description=__doc__,
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("runs/agent-experiments"))
     p.add_argument("--results", type=Path, default=Path("results"))
@@ -134,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                         "results/agents/fixed_gains.json)")
     args = p.parse_args(argv)
     if "\x00" not in str(args.fixed) and not args.fixed.exists():
-        print(f"error: {args.fixed} does not exist: run python -m agents.benchmark first",
+        print(f"{PROG}: error: {args.fixed} does not exist: run python -m agents.benchmark first",
               file=sys.stderr)
         return 2
     from pneuma_gym import protocol
@@ -150,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         check_output_dir(args.out, "--out", ParameterError)
         check_output_dir(args.results, "--results", ParameterError)
     except ParameterError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     base = args.out / "fixed_gains.json"
     args.out.mkdir(parents=True, exist_ok=True)

@@ -49,6 +49,13 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from agents.baseline import (
+    baseline_j,
+    baseline_label,
+    baseline_name,
+    eval_env_kwargs,
+    relative_change,
+)
 from agents.hyperparams import (
     ALGOS,
     HyperparamError,
@@ -61,10 +68,10 @@ from agents.hyperparams import (
 )
 from pneuma_gym.toml_files import check_output_dir, read_text
 
+#: the program name of the command line (in its usage and its error lines)
+PROG = "python -m agents.train"
 #: algorithms with a replay buffer (saved in every checkpoint)
 OFF_POLICY = ("sac", "td3")
-#: env arguments that a suite replaces (dropped from the evaluation env's arguments)
-SUITE_REPLACES = ("scenario", "plant", "randomization", "suite")
 #: keys of the spec that may differ between a run and its resumption
 RESUME_FREE = ("progress",)
 #: complete checkpoints kept in ``checkpoints/`` (older ones are deleted)
@@ -235,6 +242,11 @@ class TrainResult:
     start_timesteps : int
         The model's step counter when the last session began: 0, or the step of the
         checkpoint a resumed run continued from.
+    base_val_j : float or None
+        The validation J of the fixed controller the env works around (its base gains:
+        :func:`agents.baseline.baseline_j`, named by
+        :func:`agents.baseline.baseline_name`), the figure ``best_val_j`` is compared
+        with; None without evaluations.
     """
 
     run_dir: Path
@@ -243,6 +255,16 @@ class TrainResult:
     best_val_j: float | None
     steps_per_s: float
     start_timesteps: int = 0
+    base_val_j: float | None = None
+
+    def summary(self, baseline: str = "base gains") -> str:
+        """``best val J 2.5484 (base gains 2.6012, -2.0 %)``, or ``no evaluations``."""
+        if self.best_val_j is None:
+            return "no evaluations"
+        if self.base_val_j is None:
+            return f"best val J {self.best_val_j:.4f}"
+        return (f"best val J {self.best_val_j:.4f} ({baseline} {self.base_val_j:.4f}, "
+                f"{relative_change(self.best_val_j, self.base_val_j)})")
 
     def to_json(self) -> dict[str, Any]:
         """The result as JSON values."""
@@ -304,14 +326,6 @@ def check_env_kwargs(spec: TrainSpec, r: Resolved) -> None:
 
     with _env_errors():
         make_sb3_vec_env(spec.env_id, n_envs=1, seed=spec.seed, **r.env_kwargs).close()
-
-
-def eval_env_kwargs(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """The training env's arguments without those a suite replaces and without the
-    action-rate penalty: evaluations score J itself, the figure the tuners report (the
-    penalty only shapes training)."""
-    return {k: v for k, v in env_kwargs.items()
-            if k not in SUITE_REPLACES and k != "action_rate_penalty"}
 
 
 def _check_optional_packages(spec: TrainSpec) -> None:
@@ -396,7 +410,7 @@ def _env_errors() -> Iterator[None]:
 # --------------------------------------------------------------------------- callbacks
 
 
-def _callbacks() -> tuple[type, type, type]:
+def _callbacks() -> tuple[type, type, type, type]:
     """The callback classes (defined on first use: they subclass SB3's)."""
     global _CALLBACKS
     if _CALLBACKS is None:
@@ -404,11 +418,16 @@ def _callbacks() -> tuple[type, type, type]:
     return _CALLBACKS
 
 
-_CALLBACKS: tuple[type, type, type] | None = None
+_CALLBACKS: tuple[type, type, type, type] | None = None
 
 
-def _define_callbacks() -> tuple[type, type, type]:
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+def _define_callbacks() -> tuple[type, type, type, type]:
+    from stable_baselines3.common.callbacks import (
+        BaseCallback,
+        CheckpointCallback,
+        EvalCallback,
+        ProgressBarCallback,
+    )
 
     class SuiteEvalCallback(EvalCallback):
         """EvalCallback on a suite env: every case once, at every multiple of ``every``
@@ -421,7 +440,7 @@ def _define_callbacks() -> tuple[type, type, type]:
         def __init__(self, eval_env: Any, case_ids: Sequence[str], every: int,
                      run_dir: Path, reward_scale: float, clock: _Clock,
                      best: dict[str, Any] | None, done_evals: int,
-                     on_new_best: BaseCallback) -> None:
+                     on_new_best: BaseCallback, base_j: float | None = None) -> None:
             super().__init__(eval_env, callback_on_new_best=on_new_best,
                              n_eval_episodes=len(case_ids), eval_freq=1, log_path=None,
                              best_model_save_path=str(run_dir), deterministic=True,
@@ -437,6 +456,7 @@ def _define_callbacks() -> tuple[type, type, type]:
                 self.best_mean_reward = -best["val_j"] * reward_scale
             self.returns: list[float | None] = []
             self.last_eval_timesteps = -1
+            self.base_j = base_j
 
         def case_j(self) -> list[float]:
             """J per case of the evaluation that just ran (in case order)."""
@@ -469,8 +489,11 @@ def _define_callbacks() -> tuple[type, type, type]:
             self.logger.record("eval/val_j_mean", j_mean)
             append_evaluation(self.run_dir, self.num_timesteps, self.clock.wall_s(), j)
             improved = self.best_mean_reward > previous_best
-            mark = " (best)" if improved else ""
-            print(f"eval at {self.num_timesteps} steps: val J {j_mean:.4f}{mark}", flush=True)
+            vs = ("" if self.base_j is None else
+                  f" (base gains {self.base_j:.4f}, {relative_change(j_mean, self.base_j)})")
+            mark = ", the best so far" if improved else ""
+            print(f"eval at {self.num_timesteps:,} steps: val J {j_mean:.4f}{vs}{mark}",
+                  flush=True)
             return go_on
 
     class SaveBestCallback(BaseCallback):
@@ -519,7 +542,20 @@ def _define_callbacks() -> tuple[type, type, type]:
                     f.unlink(missing_ok=True)
             return True
 
-    return SuiteEvalCallback, SaveBestCallback, GridCheckpointCallback
+    class StepsProgressBar(ProgressBarCallback):
+        """SB3's progress bar with the steps this session will really run as its total
+        (:func:`planned_timesteps`), not the requested ones."""
+
+        def __init__(self, total: int) -> None:
+            super().__init__()
+            self.total = total
+
+        def _on_training_start(self) -> None:
+            from stable_baselines3.common import callbacks
+
+            self.pbar = callbacks.tqdm(total=self.total)
+
+    return SuiteEvalCallback, SaveBestCallback, GridCheckpointCallback, StepsProgressBar
 
 
 class _Clock:
@@ -664,6 +700,67 @@ def _action_noise(r: Resolved, n_actions: int) -> Any:
     return cls(mean=np.zeros(n_actions), sigma=std * np.ones(n_actions))
 
 
+def finished_result(run_dir: Path) -> TrainResult | None:
+    """The :class:`TrainResult` of a finished run (its ``result.json``); None if unfinished."""
+    path = Path(run_dir) / RESULT
+    if not path.is_file():
+        return None
+    data = json.loads(read_text(path, "run result", TrainError))
+    return TrainResult(**{**data, "run_dir": Path(data["run_dir"])})
+
+
+def _finished_where(spec: TrainSpec, result: TrainResult) -> str:
+    """Where a finished run's results are and how to train longer (one sentence each)."""
+    run = result.run_dir
+    files = [f for f in (RESULT, "best_model.zip", "model.zip", EVALUATIONS)
+             if (run / f).is_file()]
+    return (f"It trained {result.timesteps:,} steps, "
+            f"{result.summary(baseline_label(spec.env_id))}; its results are in {run} "
+            f"({', '.join(files)}; python -m agents.evaluate {run} tests it). --resume only "
+            "continues an unfinished run to its total: to train longer, start a new run "
+            "with a larger --timesteps and another --out.")
+
+
+def planned_timesteps(model: Any, total: int) -> tuple[int, int | None]:
+    """The step counter at which ``model.learn`` to ``total`` steps really ends.
+
+    SB3 collects whole rollouts before it checks the total: PPO ``n_steps`` steps of
+    every sub-env (``n_steps * n_envs`` env steps), SAC and TD3 ``train_freq`` steps of
+    every sub-env, so a training ends at the first whole rollout at or past ``total``.
+
+    Parameters
+    ----------
+    model : stable_baselines3 algorithm
+        Set up, its step counter at the start of the session (``num_timesteps``).
+    total : int
+        The requested total env steps (over all sub-envs, counted from 0).
+
+    Returns
+    -------
+    end : int
+        The step counter after training (``num_timesteps`` if nothing is left); the
+        requested ``total`` when the rollout length is not a number of steps
+        (``train_freq`` in episodes).
+    per : int or None
+        Env steps per rollout; None if it is not a fixed number.
+    """
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+    from stable_baselines3.common.type_aliases import TrainFrequencyUnit
+
+    start = int(model.num_timesteps)
+    if isinstance(model, OnPolicyAlgorithm):
+        per: int | None = int(model.n_steps) * int(model.n_envs)
+    elif model.train_freq.unit == TrainFrequencyUnit.STEP:
+        per = int(model.train_freq.frequency) * int(model.n_envs)
+    else:
+        per = None
+    if total <= start:
+        return start, per
+    if per is None:
+        return total, None
+    return start + -(-(total - start) // per) * per, per
+
+
 def _resume_seed(seed: int, timesteps: int) -> int:
     """The seed of a session resumed at ``timesteps`` (deterministic, not the first's)."""
     import numpy as np
@@ -704,13 +801,17 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         if saved is None:
             raise TrainError(f"nothing to resume: {run} has no {CONFIG}")
         diffs = _config_differences(saved, config)
+        finished = finished_result(run)
+        if finished is not None and diffs:
+            raise TrainError(f"cannot resume {run}: it is finished, and the saved config differs ("
+                             + "; ".join(diffs) + "). " + _finished_where(spec, finished))
         if diffs:
             raise TrainError(f"cannot resume {run}: the saved config differs ("
                              + "; ".join(diffs) + ")")
-        if (run / RESULT).is_file():
-            data = json.loads((run / RESULT).read_text())
-            print(f"{run} is finished ({data['timesteps']} steps); nothing to train")
-            return TrainResult(**{**data, "run_dir": Path(data["run_dir"])})
+        if finished is not None:
+            print(f"{run} is finished: nothing left to train. "
+                  + _finished_where(spec, finished), flush=True)
+            return finished
         steps = complete_checkpoints(run / "checkpoints")
         if not steps:
             raise TrainError(f"nothing to resume: {run} has no complete checkpoint yet "
@@ -718,8 +819,11 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         checkpoint = json.loads(
             (run / "checkpoints" / f"rl_model_{steps[0]}_steps.json").read_text())
     elif (run / CONFIG).is_file():
-        raise TrainError(f"{run} already holds a run; pass --resume to continue it, or "
-                         "choose another --out")
+        finished = finished_result(run)
+        if finished is not None:
+            raise TrainError(f"{run} holds a finished run. " + _finished_where(spec, finished))
+        raise TrainError(f"{run} already holds an unfinished run; pass --resume to continue "
+                         "it, or choose another --out")
     _check_optional_packages(spec)
     check_env_kwargs(spec, r)
     import agents
@@ -776,8 +880,9 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         _write_json(run / CONFIG, config)
     clock = _Clock(0.0 if checkpoint is None else float(checkpoint["wall_s"]))
     every_eval = spec.eval_freq
-    SuiteEval, SaveBest, GridCheckpoint = _callbacks()
+    SuiteEval, SaveBest, GridCheckpoint, ProgressBar = _callbacks()
     evals = None
+    base_j: float | None = None
     start_steps = int(model.num_timesteps)
     if eval_env is not None:
         from pneuma_gym.protocol import get_suite
@@ -787,18 +892,32 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         best = None
         if checkpoint is not None and (run / BEST).is_file():
             best = json.loads((run / BEST).read_text())
+        with _env_errors():
+            base_j = float(np.mean(baseline_j(spec.env_id, r.env_kwargs, spec.eval_suite)))
+        print(f"{spec.eval_suite}, {baseline_name(spec.env_id, r.env_kwargs)}: val J "
+              f"{base_j:.4f} (mean over its {len(case_ids)} cases), the reference of every "
+              "evaluation below", flush=True)
         evals = SuiteEval(eval_env, case_ids, every_eval, run,
                           float(r.env_kwargs.get("reward_scale", 1.0)), clock, best,
-                          start_steps // every_eval, SaveBest(run))
+                          start_steps // every_eval, SaveBest(run), base_j)
     ckpt = GridCheckpoint(spec.checkpoint_freq, ckpt_dir, clock,
                           start_steps // spec.checkpoint_freq)
-    callbacks = [c for c in (evals, ckpt) if c is not None]
+    end, per = planned_timesteps(model, r.n_timesteps)
+    if end != max(r.n_timesteps, start_steps):
+        print(f"training to {end:,} steps: SB3 ends on whole rollouts of {per:,} steps "
+              f"({model.n_envs} sub-envs x {per // model.n_envs}), so the requested "
+              f"{r.n_timesteps:,} rounds up by {end - r.n_timesteps:,}", flush=True)
+    elif per is None and r.n_timesteps > start_steps:
+        print(f"{spec.algo} collects whole episodes (train_freq in episodes), so it may "
+              f"train past the requested {r.n_timesteps:,} steps", flush=True)
+    bar = ProgressBar(end - start_steps) if spec.progress else None
+    callbacks = [c for c in (evals, ckpt, bar) if c is not None]
     remaining = r.n_timesteps - start_steps
     session = time.perf_counter()
     # also with nothing left (a run killed while saving its end): learn(0) sets up the
     # callbacks and the logger for the final evaluation
     model.learn(total_timesteps=max(remaining, 0), callback=callbacks,
-                reset_num_timesteps=checkpoint is None, progress_bar=spec.progress,
+                reset_num_timesteps=checkpoint is None, progress_bar=False,
                 tb_log_name=spec.algo)
     if evals is not None and evals.last_eval_timesteps != model.num_timesteps:
         evals.num_timesteps = model.num_timesteps
@@ -813,7 +932,7 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         run_dir=run, wall_s=clock.wall_s(), timesteps=int(model.num_timesteps),
         best_val_j=None if evals is None or evals.best is None else evals.best["val_j"],
         steps_per_s=(model.num_timesteps - start_steps) / max(session_s, 1e-9),
-        start_timesteps=start_steps)
+        start_timesteps=start_steps, base_val_j=base_j)
     _write_json(run / RESULT, result.to_json())
     venv.close()
     if eval_env is not None:
@@ -828,7 +947,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of ``python -m agents.train`` (every default None: "not given")."""
     from pneuma_gym.envs.registration import ENV_IDS
 
-    p = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__,
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", choices=ENV_IDS, default=None,
                    help="env id (default PneumaGym/GainScheduling-v0)")
@@ -925,12 +1044,11 @@ def main(argv: list[str] | None = None) -> int:
         spec = spec_from_args(args)
         result = train(spec, resume=args.resume)
     except TrainError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
-    best = "-" if result.best_val_j is None else f"{result.best_val_j:.4f}"
-    print(f"trained {spec.algo} on {spec.env_id}: {result.timesteps} steps in "
-          f"{result.wall_s:.1f} s ({result.steps_per_s:.0f} steps/s this session); "
-          f"best val J {best}; run folder {result.run_dir}")
+    print(f"trained {spec.algo} on {spec.env_id}: {result.timesteps:,} steps in "
+          f"{result.wall_s:.1f} s ({result.steps_per_s:.0f} steps/s in its last session); "
+          f"{result.summary(baseline_label(spec.env_id))}; run folder {result.run_dir}")
     return 0
 
 

@@ -359,7 +359,7 @@ def test_same_seed_same_parameters(tmp_path: Path) -> None:
 def test_refusals_and_user_errors(tmp_path: Path, tiny_run: tuple[TrainSpec, object],
                                   capsys: pytest.CaptureFixture) -> None:
     spec, _ = tiny_run
-    with pytest.raises(TrainError, match="already holds a run; pass --resume"):
+    with pytest.raises(TrainError, match="holds a finished run"):
         train(spec)
     with pytest.raises(TrainError, match=r"saved config differs \(seed: 0 -> 1"):
         train(TrainSpec(**{**spec.__dict__, "seed": 1}), resume=True)
@@ -385,7 +385,8 @@ def test_refusals_and_user_errors(tmp_path: Path, tiny_run: tuple[TrainSpec, obj
         assert main(["--conf-file", conf, "--no-progress", "--out", str(tmp_path / "cli"),
                      *argv]) == 2
         err = capsys.readouterr().err
-        assert err.count("\n") == 1 and err.startswith("error: ") and match in err, err
+        assert err.count("\n") == 1 and match in err, err
+        assert err.startswith("python -m agents.train: error: "), err
     with pytest.raises(SystemExit) as exc:
         main(["--algo", "a2c"])
     assert exc.value.code == 2
