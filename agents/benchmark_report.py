@@ -18,7 +18,7 @@ import numpy as np
 
 from agents.benchmark_plan import TASKS, AgentPlan
 from pneuma_gym import protocol
-from pneuma_gym.stats import iqm_ci, probability_of_improvement
+from pneuma_gym.stats import difference_ci, iqm, iqm_ci, probability_of_improvement
 
 if TYPE_CHECKING:
     from agents.benchmark_records import AgentRun, FixedBaseline
@@ -59,6 +59,7 @@ def agent_rows(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun]
                 "task": task, "algo": algo, "seeds": j.shape[0], "test_j": ci(j),
                 "over_fixed": ratio, "over_hand": ci(j / fixed.hand_test_j),
                 "improvement": (1.0 - ratio[0], 1.0 - ratio[2], 1.0 - ratio[1]),
+                "ratio_scores": j / base,
                 "p_better": probability_of_improvement(j, base[None]),
                 "timesteps": int(np.median([r.timesteps for r in its])),
                 "wall_s": float(np.median([r.wall_s for r in its])),
@@ -74,6 +75,23 @@ def target_verdict(row: dict[str, object]) -> str:
     return (f"{'met' if met else 'not met'}: improvement {100 * imp[0]:.1f} % "
             f"[{100 * imp[1]:.1f}, {100 * imp[2]:.1f}] (target >= {100 * TARGET:.0f} %, "
             "interval above 0)")
+
+
+def lowest_agent(rows: list[dict[str, object]]) -> str:
+    """The agent of the lowest IQM J / fixed gains, and whether it is clearly lowest: the
+    95 % stratified-bootstrap interval of its IQM difference to the next agent excludes
+    zero ("lower than the next"), or not ("no clear difference from the next")."""
+    ranked = sorted(rows, key=lambda r: r["over_fixed"][0])
+    best = ranked[0]
+    text = f"{best['task']}/{best['algo']}, {fmt(best['over_fixed'])} of the fixed gains' J"
+    if len(ranked) == 1:
+        return text
+    nxt = ranked[1]
+    d = difference_ci(best["ratio_scores"], nxt["ratio_scores"], iqm, reps=REPS, seed=0)
+    other = (f"the next, {nxt['task']}/{nxt['algo']} {nxt['over_fixed'][0]:.3f}: "
+             f"{d.interval(3)}")
+    return text + (f"; lower than {other}" if d.clear else
+                   f"; no clear difference from {other}")
 
 
 def tuner_rows(csv_path: Path, test_suite: str, controller: str = "cooperative",
@@ -242,10 +260,8 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
     for r in rows:
         lines.append(f"- {r['task']}/{r['algo']}: test J / fixed gains "
                      f"{fmt(r['over_fixed'])}; 10 % target {target_verdict(r)}.")
-    best = min(rows, key=lambda r: r["over_fixed"][0]) if rows else None
-    if best is not None:
-        lines.append(f"- lowest test J of all agents: {best['task']}/{best['algo']}, "
-                     f"{fmt(best['over_fixed'])} of the fixed gains' J.")
+    if rows:
+        lines.append(f"- lowest test J of all agents: {lowest_agent(rows)}.")
     lines += ["", "## Agents against the fixed gains", "",
               "| task | algorithm | seeds | env steps | wall s (median) | test J, IQM [95 % CI] "
               "| J / fixed gains | improvement | P(better than fixed) |",

@@ -19,6 +19,7 @@ from pneuma_gym.controllers.gains import layout_for
 from pneuma_gym.plant.integrator import Solver
 from pneuma_gym.protocol import get_suite
 from pneuma_gym.run_inputs import sample_demand
+from pneuma_gym.stats import Difference, stratified_bootstrap_ci
 
 GAIN_METHODS = ("oracle-fixed",)
 LABELS = {"fixed": "fixed (train-tuned)", "oracle-fixed": "oracle fixed",
@@ -201,6 +202,22 @@ def _iqm(values: Sequence[float]) -> float:
     return iqm(np.asarray(values, dtype=float)[None, :])
 
 
+def mean_over_cases(values: np.ndarray) -> Difference:
+    """The mean of per-case fractions (n_cases,) -- NaN cases left out -- against zero,
+    with its 95 % bootstrap interval over the cases (:func:`pneuma_gym.stats.
+    stratified_bootstrap_ci`, the cases as runs of one task)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return Difference(float("nan"), float("nan"), float("nan"))
+    lo, hi = stratified_bootstrap_ci(v, np.mean, reps=2000, seed=0)
+    return Difference(float(v.mean()), lo, hi)
+
+
+def _ci_text(d: Difference) -> str:
+    return f"[{_pct(d.lower)}, {_pct(d.upper)}]"
+
+
 def _still_improving(rec: dict[str, Any]) -> str:
     """How the best J of a search went over its second half (a search still improving at
     its end is a conservative figure)."""
@@ -240,18 +257,35 @@ def reading_lines(main: dict[str, dict[str, Any]], whole: dict[str, dict[str, An
         sm = np.array([r[2] for r in rows])
         const_part = np.array([r[3] for r in rows])
         sched_part = np.array([r[4] for r in rows])
-        out += [f"* **With hindsight, on the {len(rows)} cases with every oracle, the best "
-                f"oracle removes {_pct(float(raw.mean()))} of the fixed gains' J per case on "
-                f"average** (from {_pct(float(raw.min()))} to {_pct(float(raw.max()))}; "
-                f"{_pct(float(sm.mean()))} in smoothed J, i.e. without the lottery of the "
-                "gains' chaotic sensitivity). Per case: " + ", ".join(
+        m_raw, m_sm = mean_over_cases(raw), mean_over_cases(sm)
+        m_const, m_sched = mean_over_cases(const_part), mean_over_cases(sched_part)
+        smoothed = (f"{_pct(m_sm.value)} {_ci_text(m_sm)} in smoothed J, i.e. without the "
+                    "lottery of the gains' chaotic sensitivity" if m_sm.clear else
+                    f"in smoothed J, i.e. without the lottery of the gains' chaotic "
+                    f"sensitivity, no clear difference from the fixed gains "
+                    f"({_pct(m_sm.value)} {_ci_text(m_sm)})")
+        lead = (f"the best oracle removes {_pct(m_raw.value)} {_ci_text(m_raw)} of the fixed "
+                "gains' J per case on average**" if m_raw.clear else
+                "the best oracle shows no clear difference from the fixed gains' J per case on "
+                f"average** ({_pct(m_raw.value)} {_ci_text(m_raw)})")
+        time_part = (f"varying the gains over time (the best schedule against that constant) "
+                     f"removes a further {_pct(m_sched.value)} {_ci_text(m_sched)} of what is "
+                     "left" if m_sched.clear else
+                     "varying the gains over time (the best schedule against that constant) "
+                     "shows no clear difference from the best constant gains "
+                     f"({_pct(m_sched.value)} {_ci_text(m_sched)} of what is left)")
+        const_text = (f"remove {_pct(m_const.value)} {_ci_text(m_const)} of the smoothed J "
+                      "on average" if m_const.clear else
+                      "show no clear difference from the fixed gains in smoothed J "
+                      f"({_pct(m_const.value)} {_ci_text(m_const)})")
+        out += [f"* **With hindsight, on the {len(rows)} cases with every oracle, {lead} "
+                f"(from {_pct(float(raw.min()))} to {_pct(float(raw.max()))}; {smoothed}). "
+                "Per case: " + ", ".join(
                     f"{c} {_pct(r)} ({_pct(q)} smoothed)" for c, r, q, _, _ in rows) + ".",
-                f"* Most of it is per-case *constant* gains: the best constant gains (oracle "
-                f"fixed, or the best constant schedule within the env's bounds) remove "
-                f"{_pct(float(const_part.mean()))} of the smoothed J on average; varying the "
-                f"gains over time (the best schedule against that constant) removes a further "
-                f"{_pct(float(np.nanmean(sched_part)))} of what is left (per case: "
-                + ", ".join(f"{c} {_pct(q)}" for c, _, _, _, q in rows) + ")."]
+                "* The best constant gains (oracle fixed, or the best constant schedule "
+                f"within the env's bounds) {const_text}; {time_part} (per case: "
+                + ", ".join(f"{c} {_pct(q)}" for c, _, _, _, q in rows) + "). Intervals: "
+                "95 % bootstrap over the cases."]
     if main:
         spread = {c: res["fixed"]["smoothed_std"] / res["fixed"]["smoothed_J"]
                   for c, res in main.items()}

@@ -13,7 +13,11 @@ and a task is a benchmark case:
 * :func:`probability_of_improvement`, P(X < Y) per task, averaged over tasks (lower
   scores are better here: scores are costs);
 * :func:`performance_profile`, the fraction of scores at or below each threshold, with
-  bootstrap bands.
+  bootstrap bands;
+* :func:`difference_ci`, the difference of a statistic between two methods with its
+  stratified-bootstrap interval (:class:`Difference`): a report states a difference only
+  where that interval excludes zero (:attr:`Difference.clear`), else "no clear
+  difference".
 
 The reference implementation is ``rliable``. It is not used because its dependencies get
 in the way: rliable 1.2.0 requires ``arch < 8``, and arch 7.2 fails to import beside
@@ -203,5 +207,86 @@ def performance_profile(scores: np.ndarray, thresholds: np.ndarray, *, reps: int
     return Profile(thresholds=taus, fraction=frac, lower=lo, upper=hi)
 
 
-__all__ = ["Profile", "iqm", "performance_profile", "probability_of_improvement",
-           "stratified_bootstrap_ci"]
+@dataclass(frozen=True)
+class Difference:
+    """``statistic(x) - statistic(y)`` with its confidence interval, in the scores' units.
+
+    Attributes
+    ----------
+    value, lower, upper : float
+        The difference and the bounds of its interval.
+    confidence : float
+        The interval's size, e.g. 0.95.
+    """
+
+    value: float
+    lower: float
+    upper: float
+    confidence: float = 0.95
+
+    @property
+    def clear(self) -> bool:
+        """True when the interval excludes zero (x and y clearly differ)."""
+        return self.lower > 0.0 or self.upper < 0.0
+
+    def interval(self, digits: int = 2, unit: str = "") -> str:
+        """``"-0.69 [-0.98, -0.40] mm, 95 % CI"``: the difference and its interval."""
+        u = f" {unit}" if unit else ""
+        return (f"{self.value:+.{digits}f} [{self.lower:+.{digits}f}, "
+                f"{self.upper:+.{digits}f}]{u}, {100 * self.confidence:.0f} % CI")
+
+
+def difference_ci(x: np.ndarray, y: np.ndarray, statistic: Statistic = iqm, *,
+                  reps: int = 2000, confidence: float = 0.95, seed: int = 0) -> Difference:
+    """``statistic(x) - statistic(y)`` of two methods on the same tasks, with a
+    percentile interval by the stratified bootstrap.
+
+    Each replicate resamples the runs of x and, independently, the runs of y within every
+    task (as :func:`stratified_bootstrap_ci` does for one method) and takes the
+    difference of the statistic. Lower is better, so a difference whose interval lies
+    below zero means x is clearly lower than y.
+
+    Parameters
+    ----------
+    x, y
+        (runs_x, tasks) and (runs_y, tasks) scores, or (runs,) for one task.
+    statistic
+        Function of a (runs, tasks) matrix, e.g. :func:`iqm` or ``np.mean``.
+    reps, confidence, seed
+        As :func:`stratified_bootstrap_ci`.
+
+    Returns
+    -------
+    Difference
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pneuma_gym.stats import difference_ci
+    >>> d = difference_ci(np.array([1.0, 1.1, 0.9]), np.array([2.0, 2.1, 1.9]), np.mean)
+    >>> round(d.value, 3), d.clear
+    (-1.0, True)
+    """
+    a, b = _matrix(x, "x"), _matrix(y, "y")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"x and y must cover the same tasks: x has {a.shape[1]}, "
+                         f"y has {b.shape[1]}")
+    if not isinstance(reps, int) or reps < 100:
+        raise ValueError(f"reps = {reps!r} must be a whole number >= 100")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence = {confidence} must be in (0, 1)")
+    rng = np.random.default_rng(seed)
+    cols = np.arange(a.shape[1])
+    values = np.empty(reps)
+    for r in range(reps):
+        ra = rng.integers(0, a.shape[0], size=a.shape)
+        rb = rng.integers(0, b.shape[0], size=b.shape)
+        values[r] = float(statistic(a[ra, cols])) - float(statistic(b[rb, cols]))
+    tail = 100.0 * (1.0 - confidence) / 2.0
+    lo, hi = np.percentile(values, [tail, 100.0 - tail])
+    return Difference(float(statistic(a)) - float(statistic(b)), float(lo), float(hi),
+                      confidence)
+
+
+__all__ = ["Difference", "Profile", "difference_ci", "iqm", "performance_profile",
+           "probability_of_improvement", "stratified_bootstrap_ci"]

@@ -157,7 +157,12 @@ class FamilyRow:
 @dataclass(frozen=True)
 class SweepPoint:
     """One controller at one scatter level: hand-tuned and tuned (mean over tuning seeds
-    and evaluation sensor seeds) J and largest pairwise asynchrony (mm)."""
+    and evaluation sensor seeds) J and largest pairwise asynchrony (mm).
+
+    ``tuned_async_runs_mm`` holds the tuned asynchrony of every run, mm, as a (tuning
+    seeds, sensor seeds) matrix (tuple of tuples): the samples the report's confidence
+    intervals resample (tuning seeds within each sensor seed); empty when not known.
+    """
 
     controller: str
     level: float
@@ -166,6 +171,7 @@ class SweepPoint:
     tuned_cost: float
     tuned_async_mm: float
     tuned_async_std_mm: float
+    tuned_async_runs_mm: tuple[tuple[float, ...], ...] = ()
 
 
 @dataclass
@@ -335,7 +341,10 @@ def sweep(plan: BenchPlan, out: Path, dask_scheduler: str = "",
                 hand_async_mm=float(np.mean([async_mm(ro) for ro in hand])),
                 tuned_cost=float(np.mean([ro.cost.total for ro in mine])),
                 tuned_async_mm=float(np.mean([async_mm(ro) for ro in mine])),
-                tuned_async_std_mm=float(np.std([async_mm(ro) for ro in mine]))))
+                tuned_async_std_mm=float(np.std([async_mm(ro) for ro in mine])),
+                tuned_async_runs_mm=tuple(
+                    tuple(async_mm(ro) for ro in mine[i:i + len(plan.scatter_eval_seeds)])
+                    for i in range(0, len(mine), len(plan.scatter_eval_seeds)))))
     return points
 
 

@@ -7,6 +7,10 @@ confidence interval (seeds resampled within each case), and the probability that
 the method has a lower J than the hand-tuned gains on the same case. Scores are the test
 J per case, and the same J normalised by the hand-tuned J of that case (1 = as good as
 hand-tuned, lower is better), which puts short and long, easy and hard cases on one scale.
+A sentence states a difference (the headline's lowest method against the next, the
+sweep's tuned asynchrony of the two controllers) only where the 95 % bootstrap interval
+of that difference excludes zero (:func:`pneuma_gym.stats.difference_ci`), and says "no
+clear difference" otherwise.
 """
 
 from __future__ import annotations
@@ -18,11 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from pneuma_gym.stats import (
+    Difference,
+    difference_ci,
+    iqm,
     iqm_ci,
     performance_profile,
     probability_of_improvement,
 )
-from tuning.bench import BenchResult, RunKey, TestScores
+from tuning.bench import BenchResult, RunKey, SweepPoint, TestScores
 
 #: J within this factor of the best found by any method counts as "reached"
 WITHIN = 1.05
@@ -106,18 +113,6 @@ def tuner_table(res: BenchResult, controller: str) -> str:
                      f"{_fmt_ci(r['test_norm'])} | {r['p_better']:.2f} | {r['evals']} | "
                      f"{r['wall_s']:.1f} |")
     return "\n".join(lines)
-
-
-def _best_per_budget(res: BenchResult, controller: str) -> dict[int, tuple[str, float]]:
-    """Budget -> (method, normalised IQM) of the lowest normalised test IQM (shared)."""
-    out: dict[int, tuple[str, float]] = {}
-    for r in tuner_rows(res, controller):
-        if r["method"] == "hand-tuned" or r["layout"] != "shared":
-            continue
-        b, v = int(r["budget"]), float(r["test_norm"][0])
-        if b not in out or v < out[b][1]:
-            out[b] = (str(r["method"]), v)
-    return out
 
 
 def family_table(res: BenchResult) -> str:
@@ -291,32 +286,100 @@ def plot_sweep(res: BenchResult, path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
+def headline_ranking(normalised: dict[str, np.ndarray]) -> str:
+    """The lowest of several methods' normalised test J, and whether it is clearly lowest.
+
+    Parameters
+    ----------
+    normalised : dict of str to ndarray (seeds, cases)
+        Test J over the hand-tuned J, per method.
+
+    Returns
+    -------
+    str
+        ``"de (0.412 of hand-tuned J; no clear difference from the next, nsga2 0.414:
+        -0.002 [-0.010, +0.006], 95 % CI)"``, or ``"... lower than the next, ... by ..."``
+        when the stratified-bootstrap interval of the IQM difference excludes zero.
+    """
+    ranked = sorted(normalised, key=lambda m: iqm(normalised[m]))
+    best = ranked[0]
+    text = f"{best} ({iqm(normalised[best]):.3f} of hand-tuned J"
+    if len(ranked) == 1:
+        return text + ")"
+    nxt = ranked[1]
+    d = difference_ci(normalised[best], normalised[nxt], iqm, reps=REPS, seed=0)
+    other = f"the next, {nxt} {iqm(normalised[nxt]):.3f}: {d.interval(3)}"
+    return text + (f"; lower than {other})" if d.clear else
+                   f"; no clear difference from {other})")
+
+
 def _headline(res: BenchResult) -> list[str]:
     lines = []
     for controller in res.plan.controllers:
-        best = _best_per_budget(res, controller)
-        parts = [f"{b} evaluations: {m} ({v:.3f} of hand-tuned J)"
-                 for b, (m, v) in sorted(best.items())]
+        scores = res.tests[(controller, "shared")]
+        hand = scores.hand[None, :]
+        parts = []
+        for b in res.plan.budgets:
+            normalised = {opt: scores.tuned[(opt, b)] / hand for opt in res.plan.optimizers
+                          if (opt, b) in scores.tuned}
+            if normalised:
+                parts.append(f"{b} evaluations: {headline_ranking(normalised)}")
         lines.append(f"- **{controller}**: lowest test J (IQM, normalised) at " +
                      "; ".join(parts) + ".")
     return lines
 
 
-def _sweep_text(res: BenchResult) -> str:
-    by = {(p.controller, p.level): p for p in res.sweep}
-    ratios = [(lv, by[("cooperative", lv)].tuned_async_mm / by[("pid", lv)].tuned_async_mm)
-              for lv in sorted({p.level for p in res.sweep})
+def sweep_difference(pid: SweepPoint, coop: SweepPoint) -> Difference | None:
+    """Tuned asynchrony, cooperative minus PID, mm (mean over the runs), with its 95 %
+    bootstrap interval over the tuning seeds; None without the runs' samples.
+
+    A tuning seed is resampled whole, with all its sensor seeds: the sensor seeds of one
+    set of gains share that set's luck, so resampling them apart would shrink the interval
+    to the sensor noise and hide the spread between tuning seeds."""
+    if not pid.tuned_async_runs_mm or not coop.tuned_async_runs_mm:
+        return None
+    per_seed = [np.array(p.tuned_async_runs_mm).mean(axis=1) for p in (coop, pid)]
+    return difference_ci(per_seed[0], per_seed[1], np.mean, reps=REPS, seed=0)
+
+
+def sweep_text(sweep: list[SweepPoint]) -> str:
+    """The sweep's sentence: the ratio per level, and a difference between the tuned
+    controllers' asynchrony only where its 95 % interval excludes zero ("no clear
+    difference" elsewhere)."""
+    by = {(p.controller, p.level): p for p in sweep}
+    levels = [lv for lv in sorted({p.level for p in sweep})
               if ("pid", lv) in by and ("cooperative", lv) in by]
-    if not ratios:
+    if not levels:
         return ""
-    halved = [lv for lv, r in ratios if r <= 0.5]
-    text = ", ".join(f"{r:.2f} at {lv:g}x" for lv, r in ratios)
-    verdict = (f"The tuned cooperative controller halves the asynchrony of tuned PID at "
-               f"scatter {', '.join(f'{lv:g}x' for lv in halved)}." if halved else
-               "At no scatter level does the tuned cooperative controller halve the "
-               "asynchrony of tuned PID.")
-    return (f"Tuned asynchrony, cooperative / PID: {text}. {verdict} (The paper reports "
-            "about half on its rig.)")
+
+    def ratio(lv: float) -> float:
+        return by[("cooperative", lv)].tuned_async_mm / by[("pid", lv)].tuned_async_mm
+
+    ratios = ", ".join(f"{ratio(lv):.2f} at {lv:g}x" for lv in levels)
+    groups: dict[str, list[str]] = {"less": [], "more": [], "none": [], "unknown": []}
+    for lv in levels:
+        d = sweep_difference(by[("pid", lv)], by[("cooperative", lv)])
+        if d is None:
+            groups["unknown"].append(f"{lv:g}x")
+            continue
+        kind = "none" if not d.clear else ("less" if d.value < 0 else "more")
+        groups[kind].append(f"{lv:g}x ({d.interval(unit='mm')})")
+    clauses = []
+    if groups["less"]:
+        clauses.append("less asynchrony with the cooperative controller at scatter "
+                       + ", ".join(groups["less"]))
+    if groups["more"]:
+        clauses.append("more asynchrony with the cooperative controller at scatter "
+                       + ", ".join(groups["more"]))
+    if groups["none"]:
+        clauses.append("no clear difference at scatter " + ", ".join(groups["none"]))
+    if groups["unknown"]:
+        clauses.append("no difference claimed at scatter " + ", ".join(groups["unknown"])
+                       + " (the runs' samples were not kept, so there is no interval)")
+    return (f"Tuned asynchrony, cooperative / PID: {ratios}. Cooperative minus PID, tuned "
+            "(mean over runs, 95 % bootstrap interval over the tuning seeds): "
+            + "; ".join(clauses) + ". (The paper reports about half the asynchrony on its "
+            "rig.)")
 
 
 def write_report(res: BenchResult, results: Path, command: str) -> Path:
@@ -374,7 +437,7 @@ def write_report(res: BenchResult, results: Path, command: str) -> Path:
               + " on the scattered plant, then run with sensor seeds "
               f"{', '.join(map(str, plan.scatter_eval_seeds))}; max async = largest "
               "pairwise difference error (mean ± std over tuning seeds and sensor seeds).",
-              "", sweep_table(res), "", _sweep_text(res), "",
+              "", sweep_table(res), "", sweep_text(res.sweep), "",
               "![heterogeneity](benchmark/heterogeneity.png)", "",
               "## 4. Generalisation: train J beside test J", "", generalisation_table(res),
               "", "The train and test suites hold different scenarios, plants and seeds, "
