@@ -4,6 +4,13 @@ The samples are checked (time starts at 0 and strictly increases, values are fin
 linearly interpolated onto the control grid; beyond the last sample the last value is held.
 :meth:`~pneuma_gym.scenarios.core.Demand.to_csv` writes the CSV format read here.
 
+CSV formats (:data:`CSV_HEADERS`, ``docs/trajectories.md``): a pose file ``t,alpha,beta,h``
+or ``t_s,alpha_rad,beta_rad,h_m``; a legs file ``t,x1,x2,x3`` or ``t_s,x1_m,x2_m,x3_m``;
+and a log (a rig log of ``docs/fit-logs.md`` or a ``Rollout.save_csv`` file): any header
+holding ``t_s`` and the leg demands :data:`LOG_DEMAND_COLUMNS`, the demand being those
+columns (the other columns are ignored, not parsed), its time shifted to start at 0 and
+the scenario lasting one median time step beyond the last row.
+
 Unit slips are caught by range. On loading, every value must fit *some* valid plant:
 legs and ``h`` within +-:data:`~pneuma_gym.kinematics.MAX_HALF_STROKE` (2.5 m), ``alpha``
 and ``beta`` within +-pi/2 rad, time within :data:`~pneuma_gym.scenarios.core.MAX_DURATION_S`
@@ -144,7 +151,44 @@ def _from_arrays(
     )
 
 
-_CSV_HEADERS = {("t", *CHANNELS["pose"]): "pose", ("t", *CHANNELS["legs"]): "legs"}
+TRAJECTORIES_DOC = "docs/trajectories.md"
+"""The page that describes every format a scenario can come from (named by the errors)."""
+
+CSV_HEADERS: dict[tuple[str, ...], str] = {
+    ("t", *CHANNELS["pose"]): "pose", ("t", *CHANNELS["legs"]): "legs",
+    ("t_s", "alpha_rad", "beta_rad", "h_m"): "pose", ("t_s", "x1_m", "x2_m", "x3_m"): "legs",
+}
+"""The headers of a demand file (exactly these four columns) -> the space of the file."""
+
+LOG_TIME_COLUMN = "t_s"
+LOG_DEMAND_COLUMNS: tuple[str, ...] = ("demand1_m", "demand2_m", "demand3_m")
+"""The leg demands of a rig log or a ``Rollout.save_csv`` file (m, 0 = mid-stroke): with
+``t_s`` they make any header a log whose demand they are."""
+
+_CSV_HEADERS = CSV_HEADERS
+
+
+def _log_columns(header: tuple[str, ...]) -> tuple[int, ...] | None:
+    """The indices of ``t_s`` and the three leg demands in a log header (None: not a log).
+
+    Raises
+    ------
+    ScenarioError
+        A column named twice, or only some of the demand columns.
+    """
+    present = [c for c in (LOG_TIME_COLUMN, *LOG_DEMAND_COLUMNS) if c in header]
+    if not any(c in header for c in LOG_DEMAND_COLUMNS):
+        return None
+    for c in present:
+        if header.count(c) > 1:
+            raise ScenarioError(f"the header names the column {c!r} twice")
+    missing = [c for c in (LOG_TIME_COLUMN, *LOG_DEMAND_COLUMNS) if c not in header]
+    if missing:
+        raise ScenarioError(
+            f"the header has {', '.join(c for c in present if c != LOG_TIME_COLUMN)} "
+            f"but not {', '.join(missing)}: a log's demand is {LOG_TIME_COLUMN} with all "
+            f"of {', '.join(LOG_DEMAND_COLUMNS)}")
+    return tuple(header.index(c) for c in (LOG_TIME_COLUMN, *LOG_DEMAND_COLUMNS))
 
 
 def from_csv(
@@ -158,10 +202,15 @@ def from_csv(
 ) -> Scenario:
     """A scenario from a CSV file, linearly interpolated onto the control grid.
 
-    The header is ``t,alpha,beta,h`` (pose: s, rad, rad, m) or ``t,x1,x2,x3`` (legs: s, m);
-    blank lines and lines starting with ``#`` are skipped. Time starts at 0 and strictly
-    increases; the scenario lasts until the last time (``duration_s`` overrides; beyond
-    the data the last value is held). :meth:`Demand.to_csv` writes this format.
+    The header is ``t,alpha,beta,h`` or ``t_s,alpha_rad,beta_rad,h_m`` (pose: s, rad,
+    rad, m), ``t,x1,x2,x3`` or ``t_s,x1_m,x2_m,x3_m`` (legs: s, m), or that of a log (a
+    rig log, ``docs/fit-logs.md``, or a ``Rollout.save_csv`` file): any columns among
+    which ``t_s`` and ``demand1_m, demand2_m, demand3_m`` (legs, m), the other columns
+    ignored. Blank lines and lines starting with ``#`` are skipped. Time strictly
+    increases and starts at 0 (a log's time is shifted to start at 0); the scenario lasts
+    until the last time, a log's one median time step longer (``duration_s`` overrides;
+    beyond the data the last value is held). :meth:`Demand.to_csv` writes the ``t,...``
+    formats; every format is described in ``docs/trajectories.md``.
 
     Parameters
     ----------
@@ -191,22 +240,24 @@ def from_csv(
         unit slip) -- the message gives the line number and the column.
     """
     path = Path(path)
-    expected = " or ".join(f"'{','.join(h)}' ({s})" for h, s in _CSV_HEADERS.items())
+    expected = _expected_headers()
     cells = array("d")  # the numbers, row after row
     lines = array("q")  # the line of each row
     # streamed: a 60 MB file needs the arrays and little else, not copies of its text
     with open_text(path, "demand file", ScenarioError) as f:
         reader = csv.reader(f)
         try:
-            header, header_line = _read_rows(path, reader, expected, cells, lines)
+            header, header_line, log = _read_rows(path, reader, expected, cells, lines)
         except UnicodeDecodeError as exc:
             raise decode_error(path, "demand file", ScenarioError, exc) from None
         except csv.Error as exc:
             raise ScenarioError(
-                f"{path}, line {reader.line_num}: not valid CSV: {exc}") from None
+                f"{path}, line {reader.line_num}: not valid CSV: {exc} "
+                f"(formats: {TRAJECTORIES_DOC})") from None
     if header is None:
-        raise ScenarioError(f"{path}: empty file; the header must be {expected}")
-    file_space = _CSV_HEADERS[header]
+        raise ScenarioError(f"{path}: empty file; the header must be {expected} "
+                            f"(see {TRAJECTORIES_DOC})")
+    file_space = "legs" if log else _CSV_HEADERS[header]
     if space is not None and space != file_space:
         if space not in SPACES:
             raise ScenarioError(unknown_choice("scenario space", str(space), SPACES))
@@ -218,36 +269,66 @@ def from_csv(
     if data.shape[0] < 2:
         raise ScenarioError(f"{path}: needs at least 2 data rows, got {data.shape[0]}")
     row_lines = np.frombuffer(lines, dtype=np.int64)
+    t = data[:, 0]
+    where = lambda i: f"{path}, line {row_lines[i]}"  # noqa: E731
+    if log:  # a log keeps its clock: shift it to 0, and hold the last row one step
+        t = t - t[0]
+        _check_time(t, where)
+        if duration_s is None:
+            duration_s = float(t[-1] + np.median(np.diff(t)))
     return _from_arrays(
-        data[:, 0], data[:, 1:], file_space, duration_s, name or path.stem,
-        description, source or str(path), where=lambda i: f"{path}, line {row_lines[i]}",
-        lines=row_lines,
+        t, data[:, 1:], file_space, duration_s, name or path.stem,
+        description, source or str(path), where=where, lines=row_lines,
     )
 
 
+def _expected_headers() -> str:
+    """The accepted headers, for the messages."""
+    plain = " or ".join(f"'{','.join(h)}' ({s})" for h, s in _CSV_HEADERS.items())
+    return (f"{plain}, or a log's: {LOG_TIME_COLUMN} and {', '.join(LOG_DEMAND_COLUMNS)} "
+            "among its columns (legs)")
+
+
 def _read_rows(path: Path, reader: Iterator[list[str]], expected: str, cells: array,
-               lines: array) -> tuple[tuple[str, ...] | None, int]:
+               lines: array) -> tuple[tuple[str, ...] | None, int, bool]:
     """Read the header and the data rows of a demand file; append each row's 4 numbers
-    to ``cells`` and its line to ``lines``. Returns the header (None: no line other than
-    blanks and comments) and its line."""
+    (time and the three demands) to ``cells`` and its line to ``lines``. Returns the
+    header (None: no line other than blanks and comments), its line, and whether the
+    file is a log (its demand columns found by name, the others not parsed)."""
     header: tuple[str, ...] | None = None
     header_line = 0
+    used: tuple[int, ...] = (0, 1, 2, 3)
+    log = False
     for row in reader:
         if not row or not any(c.strip() for c in row) or row[0].lstrip().startswith("#"):
             continue
         n = reader.line_num  # type: ignore[attr-defined]
-        row = [cell.strip() for cell in row]
         if header is None:
-            header, header_line = tuple(row), n
-            if header not in _CSV_HEADERS:
+            header, header_line = tuple(cell.strip() for cell in row), n
+            try:
+                found = _log_columns(header)
+            except ScenarioError as exc:
+                raise ScenarioError(f"{path}, line {n}: {exc} (see {TRAJECTORIES_DOC})"
+                                    ) from None
+            if found is not None:
+                used, log = found, True
+            elif header not in _CSV_HEADERS:
+                hint = ""
+                if LOG_TIME_COLUMN in header and "x1_m" in header and len(header) > 4:
+                    hint = ("; a log without demand1_m..demand3_m holds no demand (its x "
+                            "columns are measured positions)")
                 raise ScenarioError(
                     f"{path}, line {n}: header {_cut(','.join(header))!r} is not "
-                    f"{expected} (the first line that is not blank or a # comment)"
+                    f"{expected} (the first line that is not blank or a # comment){hint}; "
+                    f"see {TRAJECTORIES_DOC}"
                 )
             continue
-        if len(row) != 4:
-            raise ScenarioError(f"{path}, line {n}: expected 4 values, got {len(row)}")
-        for col, cell in enumerate(row):
+        if len(row) != len(header):
+            raise ScenarioError(
+                f"{path}, line {n}: expected {len(header)} values, got {len(row)} (one "
+                f"per column of the header, line {header_line})")
+        for col in used:
+            cell = row[col].strip()
             try:
                 cells.append(float(cell))
             except ValueError:
@@ -256,7 +337,7 @@ def _read_rows(path: Path, reader: Iterator[list[str]], expected: str, cells: ar
                     "a number"
                 ) from None
         lines.append(n)
-    return header, header_line
+    return header, header_line, log
 
 
 def _cut(text: str, limit: int = 40) -> str:
