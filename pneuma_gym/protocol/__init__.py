@@ -7,7 +7,9 @@ overrides, a plant seed or the nominal preset, a sensor seed). Registered suites
 ``val-v0-quick``, ``test-v0-quick`` (a few shortened cases of the parent, same seeds).
 The procedural suite ``train-proc-v0`` (:class:`ProceduralSuite`, :func:`resolve_suite`)
 draws a new training case per draw index; ``"train-proc-v0@64"`` names the fixed suite of
-its first 64 draws.
+its first 64 draws. A suite file (``"my-suite.toml"``, :func:`load_suite`,
+:class:`UserSuite`) lists cases of the user's own trajectory files and plant files and is
+accepted wherever a suite name is.
 The splits draw scenario, plant and sensor seeds from the disjoint ranges of
 :data:`SEED_RANGES`, so training and evaluation seeds never meet. Every suite has a
 committed fingerprint (:mod:`pneuma_gym.protocol.fingerprints`); changing a suite means
@@ -26,6 +28,8 @@ Modules
     :mod:`~pneuma_gym.protocol.cases` (the case record and its realisation),
     :mod:`~pneuma_gym.protocol.suite` (the suite record, quick variants),
     :mod:`~pneuma_gym.protocol.procedural` (procedural suites and their v0 ranges),
+    :mod:`~pneuma_gym.protocol.user_suites` (suite files of the user's trajectories and
+    plants),
     :mod:`~pneuma_gym.protocol.registry` (the v0 definitions, :func:`resolve_suite`,
     :func:`get_suite`),
     :mod:`~pneuma_gym.protocol.fingerprints` (hashing and the committed values),
@@ -38,8 +42,10 @@ from pneuma_gym.protocol.fingerprints import (
     FROZEN_FINGERPRINTS,
     FrozenSuiteError,
     check_frozen,
+    check_unchanged,
     fingerprint,
     procedural_record,
+    suite_provenance,
     suite_record,
 )
 from pneuma_gym.protocol.procedural import MAX_SAMPLE_CASES, ProceduralSuite
@@ -62,6 +68,15 @@ from pneuma_gym.protocol.tables import (
     SEED_RANGES,
     SPLITS,
 )
+from pneuma_gym.protocol.user_suites import (
+    USER_FAMILY,
+    UserCase,
+    UserSuite,
+    changed_files,
+    is_suite_file,
+    load_suite,
+    suite_text,
+)
 
 __all__ = [
     "FAMILIES",
@@ -74,6 +89,7 @@ __all__ = [
     "SEED_RANGES",
     "SPLITS",
     "SUITES",
+    "USER_FAMILY",
     "VERSION",
     "Case",
     "FrozenSuiteError",
@@ -81,16 +97,24 @@ __all__ = [
     "RealizedCase",
     "Suite",
     "SuiteEvaluation",
+    "UserCase",
+    "UserSuite",
+    "changed_files",
     "check_frozen",
+    "check_unchanged",
     "evaluate_suite",
     "fingerprint",
     "get_suite",
+    "is_suite_file",
     "list_procedural_suites",
     "list_suites",
+    "load_suite",
     "procedural_record",
     "quick_variant",
     "realize",
     "resolve_suite",
     "suite_name",
+    "suite_provenance",
     "suite_record",
+    "suite_text",
 ]

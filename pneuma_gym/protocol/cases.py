@@ -147,6 +147,11 @@ class Case:
         """
         return scenarios.get_scenario(self.scenario, **self.override_dict)
 
+    def base_plant(self) -> PlantParams:
+        """The plant the case's plant seed draws around: the preset ``plant``, s.t.
+        ``plant_seed = None`` realises it as it is."""
+        return preset(self.plant)
+
     def with_duration(self, duration_s: float) -> Case:
         """The same case (id, seeds, plant) with its duration overridden, s."""
         return dataclasses.replace(
@@ -217,9 +222,11 @@ def realize(case: Case, randomization: DomainRandomization = RANDOMIZATION_V0) -
     RealizedCase
         The plant is ``randomized_plants(preset(case.plant), 1, case.plant_seed,
         randomization)[0]`` (one draw from ``numpy.random.default_rng(plant_seed)``), or the
-        preset itself when ``plant_seed`` is None.
+        preset itself when ``plant_seed`` is None (for a case of a suite file,
+        :class:`~pneuma_gym.protocol.user_suites.UserCase`, the plant file's parameters
+        take the preset's place: :meth:`Case.base_plant`).
     """
-    base = preset(case.plant)
+    base = case.base_plant()
     plant = (base if case.plant_seed is None
              else randomized_plants(base, 1, case.plant_seed, randomization)[0])
     return RealizedCase(case=case, scenario=case.build_scenario(), plant=plant,

@@ -41,6 +41,7 @@ from pneuma_gym.protocol.procedural import ProceduralSuite
 from pneuma_gym.protocol.registry import PROCEDURAL_SUITES, get_suite, resolve_suite
 from pneuma_gym.protocol.suite import Suite
 from pneuma_gym.protocol.tables import SEED_RANGES
+from pneuma_gym.protocol.user_suites import UserSuite, changed_files
 
 DEMAND_QUANTUM = 1e-9
 """Grid of the sampled demands before hashing, m (legs, h) or rad (alpha, beta)."""
@@ -109,6 +110,10 @@ def suite_record(suite: str | Suite) -> dict[str, Any]:
     dict
         ``name``, ``version``, ``split``, ``quick`` and ``cases``: per case its record,
         resolved scenario, demand digests (legs and pose, with the sample count) and plant.
+        For a suite file (:class:`~pneuma_gym.protocol.user_suites.UserSuite`) ``name``
+        is the file's stem and ``files`` maps each file it reads (relative to it, the
+        suite file included) to the SHA-256 of its bytes; a case's ``scenario`` and
+        ``plant_preset`` are then the names or paths the file gives.
     """
     suite = get_suite(suite)
     cases = []
@@ -131,8 +136,12 @@ def suite_record(suite: str | Suite) -> dict[str, Any]:
             "pose_sha256": _array_digest(demand.pose),
             "plant": _canonical(to_dict(realized.plant)),
         })
-    return {"name": suite.name, "version": suite.version, "split": suite.split,
-            "quick": suite.quick, "cases": cases}
+    record = {"name": suite.name, "version": suite.version, "split": suite.split,
+              "quick": suite.quick, "cases": cases}
+    if isinstance(suite, UserSuite):  # its file's stem (not the path) and its files
+        record["name"] = suite.title
+        record["files"] = suite.file_digests
+    return record
 
 
 def procedural_record(suite: str | ProceduralSuite) -> dict[str, Any]:
@@ -248,3 +257,59 @@ def check_frozen(suite: str | Suite | ProceduralSuite) -> str:
             "a suite means a new version name, not an edit of this one"
         )
     return actual
+
+
+def suite_provenance(suite: str | Suite | ProceduralSuite) -> dict[str, Any]:
+    """What a result records of the suite it ran on.
+
+    Parameters
+    ----------
+    suite
+        As :func:`fingerprint` takes it.
+
+    Returns
+    -------
+    dict
+        ``suite`` (its name), ``fingerprint`` and, for a suite file, ``files``: path
+        (relative to the suite file) -> SHA-256 of every file it reads.
+    """
+    resolved = resolve_suite(suite)
+    out: dict[str, Any] = {"suite": resolved.name, "fingerprint": fingerprint(resolved)}
+    if isinstance(resolved, UserSuite):
+        out["files"] = resolved.file_digests
+    return out
+
+
+def check_unchanged(suite: str | Suite | ProceduralSuite, recorded: Mapping[str, Any],
+                    what: str = "the run started") -> None:
+    """Refuse a suite whose files have changed since ``recorded``
+    (:func:`suite_provenance`) was taken.
+
+    Parameters
+    ----------
+    suite
+        The suite named now.
+    recorded : mapping
+        A :func:`suite_provenance` record; only its ``files`` and ``fingerprint`` are
+        compared.
+    what : str
+        When it was recorded, for the message.
+
+    Raises
+    ------
+    ParameterError
+        One line naming every file that changed, disappeared or is newly named, or (for
+        the same files) the fingerprint that differs.
+    """
+    now = suite_provenance(suite)
+    changes = changed_files(recorded.get("files", {}) or {}, now.get("files", {}))
+    if changes:
+        raise ParameterError(
+            f"suite {now['suite']!r} has changed since {what}: {'; '.join(changes)} "
+            "(a result is tied to the files it ran on: restore them, or start a new run)")
+    old = recorded.get("fingerprint")
+    if old is not None and old != now["fingerprint"]:
+        raise ParameterError(
+            f"suite {now['suite']!r} has changed since {what}: fingerprint "
+            f"{str(old)[:16]}... is now {now['fingerprint'][:16]}... (the files are the "
+            "same: a registered scenario, preset or the simulator's defaults changed)")

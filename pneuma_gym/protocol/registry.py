@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
@@ -30,6 +31,12 @@ from pneuma_gym.protocol.procedural import (
 )
 from pneuma_gym.protocol.suite import Suite, quick_variant, suite_name
 from pneuma_gym.protocol.tables import SEED_RANGES
+from pneuma_gym.protocol.user_suites import (
+    UserSuite,
+    current_digests,
+    is_suite_file,
+    load_suite,
+)
 
 VERSION = "v0"
 """The version of the suites defined here."""
@@ -204,6 +211,21 @@ def _sample_of(name: str) -> Suite:
     return _sample(base, int(count))
 
 
+#: suite files read in this process: (name, absolute path) -> the suite
+_USER_SUITES: dict[tuple[str, str], UserSuite] = {}
+
+
+def _user_suite(name: str) -> UserSuite:
+    """The suite file ``name``, read again when any of its files has changed."""
+    key = (name, os.path.abspath(name))
+    cached = _USER_SUITES.get(key)
+    if cached is not None and current_digests(cached) == cached.file_digests:
+        return cached
+    suite = load_suite(name, name=name)
+    _USER_SUITES[key] = suite
+    return suite
+
+
 def resolve_suite(name: str | Suite | ProceduralSuite) -> Suite | ProceduralSuite:
     """What a suite name names: the one place where suite names are resolved.
 
@@ -211,20 +233,23 @@ def resolve_suite(name: str | Suite | ProceduralSuite) -> Suite | ProceduralSuit
     ----------
     name
         A registered suite (:func:`list_suites`), a registered procedural suite
-        (:func:`list_procedural_suites`), or ``"<procedural suite>@<N>"``: the fixed
+        (:func:`list_procedural_suites`), ``"<procedural suite>@<N>"``: the fixed
         sample of its first N draws, ``1 <= N <= MAX_SAMPLE_CASES`` (e.g.
-        ``"train-proc-v0@64"``). A :class:`Suite` or :class:`ProceduralSuite` is returned
-        as it is.
+        ``"train-proc-v0@64"``), or a suite file: a path ending in ``.toml``
+        (:func:`~pneuma_gym.protocol.user_suites.load_suite`, relative to the working
+        directory). A :class:`Suite` or :class:`ProceduralSuite` is returned as it is.
 
     Returns
     -------
     Suite or ProceduralSuite
-        The suite, the generator, or the sample (built once per name and process).
+        The suite, the generator, or the sample (built once per name and process); a
+        suite file is read again when it or a file it names has changed.
 
     Raises
     ------
     ParameterError
-        Unknown name (with a suggestion and the valid choices), or a bad ``@N``.
+        Unknown name (with a suggestion and the valid choices), a bad ``@N``, or a suite
+        file that cannot be read (one line naming the file, the case and the field).
     """
     if isinstance(name, (Suite, ProceduralSuite)):
         return name
@@ -233,10 +258,12 @@ def resolve_suite(name: str | Suite | ProceduralSuite) -> Suite | ProceduralSuit
             return SUITES[name]
         if name in PROCEDURAL_SUITES:
             return PROCEDURAL_SUITES[name]
+        if is_suite_file(name):
+            return _user_suite(name)
         if SAMPLE_SEPARATOR in name:
             return _sample_of(name)
     choices = [*SUITES, *PROCEDURAL_SUITES,
-               *(f"{g}{SAMPLE_SEPARATOR}N" for g in PROCEDURAL_SUITES)]
+               *(f"{g}{SAMPLE_SEPARATOR}N" for g in PROCEDURAL_SUITES), "<file>.toml"]
     raise ParameterError(unknown_choice("benchmark suite", str(name), choices))
 
 
@@ -246,9 +273,9 @@ def get_suite(name: str | Suite) -> Suite:
     Parameters
     ----------
     name
-        One of :func:`list_suites`, e.g. ``"train-v0"`` or ``"test-v0-quick"``, or a
-        fixed sample of a procedural suite, ``"train-proc-v0@64"``
-        (:func:`resolve_suite`).
+        One of :func:`list_suites`, e.g. ``"train-v0"`` or ``"test-v0-quick"``, a
+        fixed sample of a procedural suite, ``"train-proc-v0@64"``, or a suite file,
+        ``"my-suite.toml"`` (:func:`resolve_suite`).
 
     Returns
     -------

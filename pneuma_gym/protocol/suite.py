@@ -70,14 +70,7 @@ class Suite:
         if self.split not in SPLITS:
             raise ParameterError(unknown_choice("split", str(self.split), SPLITS))
         cases = tuple(self.cases)
-        if self.generator is not None:
-            expected = f"{self.generator}@{len(cases)}"
-            form = "generator@number-of-cases"
-        else:
-            expected = suite_name(self.split, self.version, self.quick)
-            form = "split-version[-quick]"
-        if self.name != expected:
-            raise ParameterError(f"suite name {self.name!r} must be {expected!r} ({form})")
+        self._check_name(cases)
         if not cases or not all(isinstance(c, Case) for c in cases):
             raise ParameterError(f"suite {self.name!r} needs a non-empty sequence of Case")
         ids = [c.case_id for c in cases]
@@ -94,6 +87,17 @@ class Suite:
                     )
         object.__setattr__(self, "cases", cases)
 
+    def _check_name(self, cases: tuple[Case, ...]) -> None:
+        """The name must be ``split-version[-quick]`` (or ``generator@N`` for a sample)."""
+        if self.generator is not None:
+            expected = f"{self.generator}@{len(cases)}"
+            form = "generator@number-of-cases"
+        else:
+            expected = suite_name(self.split, self.version, self.quick)
+            form = "split-version[-quick]"
+        if self.name != expected:
+            raise ParameterError(f"suite name {self.name!r} must be {expected!r} ({form})")
+
     def __len__(self) -> int:
         return len(self.cases)
 
@@ -107,9 +111,11 @@ class Suite:
 
     @property
     def families(self) -> tuple[str, ...]:
-        """The families present, in :data:`FAMILIES` order."""
+        """The families present, in :data:`FAMILIES` order (others, such as the ``user``
+        family of a suite file's trajectories, after them)."""
         present = {c.family for c in self.cases}
-        return tuple(f for f in FAMILIES if f in present)
+        others = sorted(present - set(FAMILIES))  # a suite file's "user" cases
+        return (*(f for f in FAMILIES if f in present), *others)
 
     @property
     def duration_s(self) -> float:
