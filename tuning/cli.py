@@ -5,6 +5,8 @@
     pneuma-tune show runs/coop                         # best gains, cost parts, state
     pneuma-tune export runs/coop --format toml --out runs/coop-gains.toml
     pneuma-tune list scenarios                         # also plants, optimizers, suites
+    pneuma-tune suite new --scenarios a.csv b.csv --plant runs/fit/fitted_plant.toml \\
+        --out my-suite.toml                            # then: run --suite my-suite.toml
     pneuma-tune compare --budget 300 --eval-plants 5 --out runs/demo   # make demo
     pneuma-tune compare --budget 1500 --n-plants 3 --eval-plants 10 \\
         --out runs/compare-full --results results      # results/compare.md
@@ -198,6 +200,33 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
                                          "--suite take, one line each")
     p_list.add_argument("what", metavar="{scenarios,plants,optimizers,suites}",
                         help="what to list")
+    p_list.add_argument("files", nargs="*", metavar="SUITE_FILE",
+                        help="with 'suites': suite files to show beside the registered "
+                             "suites (cases, split, fingerprint)")
+    p_suite = sub.add_parser("suite", help="suite files of your own trajectories and "
+                                           "plants (docs/benchmark-protocol.md)")
+    suite_sub = p_suite.add_subparsers(dest="suite_command", required=True)
+    p_new = suite_sub.add_parser(
+        "new", help="write a suite file with one case per scenario file",
+        description="Write a suite file: one case per scenario file (its id the file's "
+                    "stem), the plant given, split test by default, paths relative to "
+                    "the suite file. Every file is read and checked before anything is "
+                    "written. Formats: docs/trajectories.md.")
+    p_new.add_argument("--scenarios", nargs="+", required=True, metavar="FILE",
+                       help="CSV or TOML scenario files (docs/trajectories.md)")
+    p_new.add_argument("--plant", default="paper-rig",
+                       help="a preset or a plant TOML file, e.g. runs/fit/fitted_plant.toml "
+                            "(default: paper-rig)")
+    p_new.add_argument("--out", type=Path, required=True,
+                       help="the suite file to write (.toml)")
+    p_new.add_argument("--split", default="test", metavar="{train,val,test}",
+                       help="the suite's split; its seeds come from the split's ranges "
+                            "(default: test)")
+    p_new.add_argument("--randomize", action="store_true",
+                       help="give each case a plant seed: a v0 randomised draw around "
+                            "--plant (default: the plant as it is)")
+    p_new.add_argument("--description", default="", help="one line on the suite")
+    p_new.add_argument("--force", action="store_true", help="replace an existing --out")
     from tuning.fit_config import FitConfig
 
     p_fit = sub.add_parser("fit", help="fit plant parameters to measured logs "
@@ -210,7 +239,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
                                        "and figures/ into --out; the same command resumes.")
     add_arguments(p_fit, cls=FitConfig)
     return parser, {"run": p_run, "compare": p_cmp, "bench": p_bench, "show": p_show,
-                    "export": p_exp, "list": p_list, "fit": p_fit}
+                    "export": p_exp, "list": p_list, "fit": p_fit, "suite": p_new}
 
 
 def _export(args: argparse.Namespace) -> str | None:
@@ -237,7 +266,7 @@ def _export(args: argparse.Namespace) -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     """The ``pneuma-tune`` command: ``run``, ``compare``, ``bench``, ``show``, ``export``,
-    ``list``, ``fit``.
+    ``list``, ``fit``, ``suite new``.
 
     Parameters
     ----------
@@ -278,7 +307,15 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "list":
             from tuning.show import list_text
 
-            print(list_text(args.what))
+            print(list_text(args.what, args.files))
+        elif args.command == "suite":
+            from tuning.suites import new_suite
+
+            path, suite = new_suite(args.scenarios, args.plant, args.out, split=args.split,
+                                    randomize=args.randomize, description=args.description,
+                                    force=args.force)
+            print(f"wrote {path}: {len(suite)} {suite.split} cases "
+                  f"({', '.join(suite.case_ids)}); use it as --suite {path}")
         elif args.command == "run":
             from tuning.run import tune
 

@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import optuna
@@ -345,6 +347,9 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     # cannot be opened (ConfigError from open_study): config.toml is written after them
     run_dir = check_output_dir(cfg.out, "--out", ConfigError)
     folder = check_run_folder(cfg, force)
+    suite = suite_record(cfg)
+    if suite is not None and folder.action == "resume":
+        check_suite_unchanged(cfg, run_dir)
     if folder.action == "replace":
         check_storage_free(cfg)
     moved = make_room(folder)
@@ -354,15 +359,22 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     objective = make_objective(cfg)
     study = open_study(cfg, run_dir)
     (run_dir / "config.toml").write_text(cfg.to_toml())
+    if suite is not None and (folder.action != "resume" or not (run_dir / SUITE_FILE).exists()):
+        (run_dir / SUITE_FILE).write_text(json.dumps(suite, indent=2) + "\n")
+    extra = {} if suite is None else {"suite_fingerprint": suite["fingerprint"]}
+
+    def status_file(state: str, **info: Any) -> None:
+        write_status(run_dir, state, **info, **extra)
+
     # the resolved settings, for optuna's own tools (optuna-dashboard shows them)
     study.set_user_attr("config", dataclasses.asdict(cfg))
-    write_status(run_dir, "running", budget=cfg.budget)
+    status_file("running", budget=cfg.budget)
     bar = None
     try:
         compile_s = warm_up(cfg, notify)
     except BaseException as exc:
         objective.close()
-        write_status(run_dir, "interrupted" if isinstance(exc, KeyboardInterrupt)
+        status_file("interrupted" if isinstance(exc, KeyboardInterrupt)
                      else "stopped", budget=cfg.budget, evaluations=done_before(study, cfg),
                      error=f"while compiling: {type(exc).__name__}: {exc}")
         raise
@@ -391,7 +403,7 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     except BaseException as exc:
         # e.g. ClusterError: what finished is in the study; write its outputs too
         found = write_results(cfg, study, run_dir)
-        write_status(run_dir, "stopped", budget=cfg.budget,
+        status_file("stopped", budget=cfg.budget,
                      evaluations=len(found[0]) if found else 0,
                      error=f"{type(exc).__name__}: {exc}")
         raise
@@ -403,7 +415,7 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         found = write_results(cfg, study, run_dir)
         if found is None:
             if interrupted:
-                write_status(run_dir, "interrupted", budget=cfg.budget, evaluations=0)
+                status_file("interrupted", budget=cfg.budget, evaluations=0)
                 raise RunInterrupted(run_dir, 0, cfg.budget, ())
             raise ConfigError("the study holds no finished evaluation")
         hist, best, best_gains = found
@@ -421,10 +433,49 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
               "best_trial": best.number, "session_tuning_s": round(wall, 3),
               "session_compile_s": round(compile_s, 3)}
     if interrupted:
-        write_status(run_dir, "interrupted", **status)
+        status_file("interrupted", **status)
         raise RunInterrupted(run_dir, len(hist), cfg.budget, tuple(written))
-    write_status(run_dir, "finished", **status)
+    status_file("finished", **status)
     return res
+
+
+SUITE_FILE = "suite.json"
+"""What a run on a suite file records of it: its fingerprint and the SHA-256 of each of
+its files (:func:`pneuma_gym.protocol.suite_provenance`), written when the study starts."""
+
+
+def suite_record(cfg: TuneConfig) -> dict[str, Any] | None:
+    """:func:`pneuma_gym.protocol.suite_provenance` of the run's suite file (None unless
+    ``cfg.suite`` names a suite file)."""
+    from pneuma_gym import protocol
+
+    if not protocol.is_suite_file(cfg.suite):
+        return None
+    return protocol.suite_provenance(cfg.suite)
+
+
+def check_suite_unchanged(cfg: TuneConfig, run_dir: Path) -> None:
+    """Refuse to resume a run whose suite file, or a file it names, has changed.
+
+    Raises
+    ------
+    ConfigError
+        Naming each changed file (nothing is written).
+    """
+    from pneuma_gym import protocol
+    from pneuma_gym.errors import ParameterError
+
+    path = run_dir / SUITE_FILE
+    try:
+        recorded = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return  # a run made before suites were recorded: nothing to compare
+    if not isinstance(recorded, dict):
+        return
+    try:
+        protocol.check_unchanged(cfg.suite, recorded, f"the run in {run_dir} started")
+    except ParameterError as exc:
+        raise ConfigError(f"cannot resume {run_dir}: {exc}") from None
 
 
 def done_before(study: optuna.Study, cfg: TuneConfig) -> int:

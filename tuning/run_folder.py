@@ -27,7 +27,8 @@ from tuning.config import RUN_KEYS, ConfigError, TuneConfig, load_toml
 
 #: what ``pneuma-tune run`` writes into its folder (moved aside together by ``--force``)
 RUN_FILES: tuple[str, ...] = (
-    "config.toml", "run_status.json", "best_gains.json", "history.csv", "study.journal",
+    "config.toml", "run_status.json", "suite.json", "best_gains.json", "history.csv",
+    "study.journal",
     "study.journal.lock", "convergence.png", "best_rollout", "pareto.csv", "pareto.png",
     "tuned_vs_hand_tuned.png")
 #: files whose presence without a ``config.toml`` means the folder holds a run's outputs

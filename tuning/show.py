@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -282,13 +283,16 @@ def write_export(text: str, out: Path, force: bool = False) -> Path:
     return out
 
 
-def list_text(what: str) -> str:
-    """Names and one-line descriptions for ``pneuma-tune list WHAT``.
+def list_text(what: str, files: Sequence[str] = ()) -> str:
+    """Names and one-line descriptions for ``pneuma-tune list WHAT [SUITE_FILE ...]``.
 
     Parameters
     ----------
     what : str
         One of :data:`LISTS`.
+    files : sequence of str
+        With ``"suites"``: suite files, listed after the registered suites with their
+        cases, split and fingerprint.
 
     Returns
     -------
@@ -298,15 +302,21 @@ def list_text(what: str) -> str:
     Raises
     ------
     ConfigError
-        An unknown list.
+        An unknown list, or files given with a list other than ``suites``.
+    ParameterError
+        A suite file that cannot be read (naming the file, case and field).
     """
     if what not in LISTS:
         raise ConfigError(unknown_choice("list", what, LISTS))
+    if files and what != "suites":
+        raise ConfigError(f"only 'list suites' takes files (suite files), got "
+                          f"{', '.join(map(repr, files))} after {what!r}")
     if what == "scenarios":
         from pneuma_gym.scenarios import SCENARIOS
 
         items = {name: s.description for name, s in SCENARIOS.items()}
-        note = "(or a .toml / .csv scenario file: pneuma_gym/scenarios/files.py)"
+        note = ("(or a scenario file: pose or legs CSV, TOML, a rig log or a "
+                "Rollout.save_csv file; formats in docs/trajectories.md)")
     elif what == "plants":
         from pneuma_gym.params import PRESET_DESCRIPTIONS, PRESETS
 
@@ -316,14 +326,27 @@ def list_text(what: str) -> str:
         items = dict(OPTIMIZER_DESCRIPTIONS)
         note = ""
     else:
-        from pneuma_gym.protocol import MAX_SAMPLE_CASES, PROCEDURAL_SUITES, SUITES
+        from pneuma_gym.protocol import (
+            MAX_SAMPLE_CASES,
+            PROCEDURAL_SUITES,
+            SUITES,
+            fingerprint,
+            get_suite,
+        )
 
         items = {name: f"{len(s.cases)} cases: {s.description}" for name, s in SUITES.items()}
         items.update({name: f"procedural, a new case per draw: {g.description}; "
                             f"--suite {g.sample_name(64)} tunes on its first 64 draws "
                             f"(any N in 1..{MAX_SAMPLE_CASES})"
                       for name, g in PROCEDURAL_SUITES.items()})
-        note = "(docs/benchmark-protocol.md)"
+        for name in files:
+            suite = get_suite(name)
+            items[name] = (f"{len(suite.cases)} {suite.split} cases from your files "
+                           f"({', '.join(suite.case_ids)}); fingerprint "
+                           f"{fingerprint(suite)[:16]}")
+        note = ("(or a suite file of your own trajectories and plants, e.g. "
+                "--suite my-suite.toml: pneuma-tune suite new writes one; "
+                "docs/benchmark-protocol.md)")
     width = max(map(len, items))
     lines = [f"{name:<{width}}  {text}" for name, text in items.items()]
     return "\n".join(lines + ([note] if note else []))
