@@ -610,6 +610,43 @@ def config_record(spec: TrainSpec, raw: Mapping[str, Any]) -> dict[str, Any]:
     }, default=_json_default))
 
 
+def suite_records(spec: TrainSpec, r: Resolved) -> dict[str, dict[str, Any]]:
+    """What ``config.json`` records of the suite files the run uses (the env's ``suite``
+    and ``spec.eval_suite``): name -> :func:`pneuma_gym.protocol.suite_provenance`
+    (fingerprint and the SHA-256 of each file). Registered suites are frozen by their
+    names and are not recorded.
+
+    Raises
+    ------
+    TrainError
+        A suite file that cannot be read (one line naming the file, case and field).
+    """
+    from pneuma_gym import protocol
+    from pneuma_gym.errors import ParameterError
+
+    names = [r.env_kwargs.get("suite"), spec.eval_suite]
+    out: dict[str, dict[str, Any]] = {}
+    for name in names:
+        if protocol.is_suite_file(name) and name not in out:
+            try:
+                out[name] = protocol.suite_provenance(name)
+            except ParameterError as exc:
+                raise TrainError(str(exc)) from None
+    return out
+
+
+def _check_suites_unchanged(run: Path, saved: Mapping[str, Any]) -> None:
+    """Refuse to resume a run whose suite files have changed since it started."""
+    from pneuma_gym import protocol
+    from pneuma_gym.errors import ParameterError
+
+    for name, record in (saved.get("suites") or {}).items():
+        try:
+            protocol.check_unchanged(name, record, f"the run in {run} started")
+        except ParameterError as exc:
+            raise TrainError(f"cannot resume {run}: {exc}") from None
+
+
 def load_config(run_dir: str | Path) -> dict[str, Any]:
     """A run's ``config.json``.
 
@@ -698,6 +735,9 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
     run = check_output_dir(spec.run_dir, "--out", TrainError)
     raw, r = resolve_spec(spec)
     config = config_record(spec, raw)
+    suites = suite_records(spec, r)
+    if suites:
+        config["suites"] = suites
     checkpoint: dict[str, Any] | None = None
     if resume:
         saved = load_config(run) if (run / CONFIG).is_file() else None
@@ -707,6 +747,7 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         if diffs:
             raise TrainError(f"cannot resume {run}: the saved config differs ("
                              + "; ".join(diffs) + ")")
+        _check_suites_unchanged(run, saved)
         if (run / RESULT).is_file():
             data = json.loads((run / RESULT).read_text())
             print(f"{run} is finished ({data['timesteps']} steps); nothing to train")
