@@ -187,6 +187,13 @@ class UserSuite(Suite):
         return dict(self.files)
 
 
+def _join(folder: Path, value: str | Path) -> Path:
+    """``value`` relative to ``folder`` (as it stands if absolute), ``..`` folded away so
+    that a folder still to be created may be passed through."""
+    value = Path(value)
+    return value if value.is_absolute() else Path(os.path.normpath(folder / value))
+
+
 def _relative(path: Path, folder: Path) -> str:
     """``path`` relative to ``folder`` (POSIX separators), absolute if on another drive."""
     try:
@@ -198,7 +205,7 @@ def _relative(path: Path, folder: Path) -> str:
 def _scenario_file(value: str, folder: Path, where: str
                    ) -> tuple[scenarios.Scenario, list[tuple[str, str]]]:
     """Read a scenario file named in a suite file; returns it and the files it read."""
-    path = Path(value) if Path(value).is_absolute() else folder / value
+    path = _join(folder, value)
     try:
         scenario = scenarios.resolve(path)
     except (ScenarioError, ParameterError) as exc:
@@ -210,8 +217,7 @@ def _scenario_file(value: str, folder: Path, where: str
         except (OSError, ValueError):
             table = {}
         if table.get("type") == "csv" and isinstance(table.get("path"), str):
-            csv_path = Path(table["path"])
-            csv_path = csv_path if csv_path.is_absolute() else path.parent / csv_path
+            csv_path = _join(path.parent, table["path"])
             read.append((_relative(csv_path, folder), _digest(csv_path, "demand file")))
     return scenario, read
 
@@ -261,7 +267,7 @@ def _case(table: Any, i: int, folder: Path, source: str) -> UserCase:
         raise ParameterError(f"{where}, field 'plant': a preset name or a .toml path is "
                              f"required, got {plant!r}")
     if plant.endswith(".toml"):
-        plant_path = Path(plant) if Path(plant).is_absolute() else folder / plant
+        plant_path = _join(folder, plant)
         try:
             plant_data = params.resolve(plant_path)
         except ParameterError as exc:
@@ -367,7 +373,7 @@ def current_digests(suite: UserSuite) -> dict[str, str | None]:
     folder = Path(suite.path).parent
     now: dict[str, str | None] = {}
     for rel, _ in suite.files:
-        target = Path(rel) if Path(rel).is_absolute() else folder / rel
+        target = _join(folder, rel)
         try:
             now[rel] = hashlib.sha256(target.read_bytes()).hexdigest()
         except OSError:
