@@ -32,7 +32,7 @@ from agents.train import TrainError, TrainSpec, eval_env_kwargs, load_config
 
 WHICH = ("best", "final")
 #: model and statistics file of each choice of ``which``
-_FILES = {"best": ("best_model.zip", "best_vecnormalize.pkl"),
+MODEL_FILES = {"best": ("best_model.zip", "best_vecnormalize.pkl"),
           "final": ("model.zip", "vecnormalize.pkl")}
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -119,8 +119,8 @@ def baseline_j(env_id: str, env_kwargs: Mapping[str, Any], suite: str) -> np.nda
                       lambda obs: np.broadcast_to(action, (obs.shape[0], *action.shape)))
 
 
-def load_agent(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Policy]:
-    """A run's config and its deterministic policy on raw observations.
+def load_model(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Any, Any]:
+    """A run's config, SB3 model and VecNormalize statistics (None without them).
 
     Parameters
     ----------
@@ -128,19 +128,23 @@ def load_agent(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any]
         A run folder of :mod:`agents.train`.
     which : {"best", "final"}
         ``best_model.zip`` (lowest validation J) or ``model.zip``, each with the
-        VecNormalize statistics saved beside it (used without updating them).
+        VecNormalize statistics saved beside it (``training`` switched off: used without
+        updating them).
 
     Returns
     -------
     config : dict
         The run's ``config.json``.
-    policy : callable
-        Raw observations (n, O) -> actions (n, A).
+    model : BaseAlgorithm
+        The PPO, SAC or TD3 model, on the CPU.
+    stats : VecNormalize or None
+        Its statistics (without an env), or None if the run saved none.
 
     Raises
     ------
     TrainError
-        Not a run folder, an unknown ``which``, or a missing model.
+        Not a run folder, an unknown ``which``, a missing or unloadable model or
+        statistics file.
     """
     import stable_baselines3 as sb3
 
@@ -148,7 +152,7 @@ def load_agent(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any]
         raise TrainError(f"which must be one of {', '.join(WHICH)}, got {which!r}")
     run = Path(run_dir)
     config = load_config(run)
-    model_file, stats_file = (run / f for f in _FILES[which])
+    model_file, stats_file = (run / f for f in MODEL_FILES[which])
     if not model_file.is_file():
         hint = " (trained without evaluations? try --which final)" if which == "best" else ""
         raise TrainError(f"{run} has no {model_file.name}{hint}")
@@ -160,13 +164,45 @@ def load_agent(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any]
         raise TrainError(f"{model_file} cannot be loaded: {type(exc).__name__}: "
                          f"{first}") from None
     if not stats_file.is_file():
-        return config, lambda obs: model.predict(obs, deterministic=True)[0]
+        return config, model, None
     import pickle
 
-    with stats_file.open("rb") as f:
-        # what VecNormalize.load does before set_venv; only normalize_obs is used
-        stats = pickle.load(f)
+    try:
+        with stats_file.open("rb") as f:
+            # what VecNormalize.load does before set_venv; only normalize_obs is used
+            stats = pickle.load(f)
+    except Exception as exc:  # a truncated or foreign pickle
+        raise TrainError(f"{stats_file} cannot be loaded: {type(exc).__name__}") from None
     stats.training = False
+    return config, model, stats
+
+
+def load_agent(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Policy]:
+    """A run's config and its deterministic policy on raw observations.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A run folder of :mod:`agents.train`.
+    which : {"best", "final"}
+        As :func:`load_model`.
+
+    Returns
+    -------
+    config : dict
+        The run's ``config.json``.
+    policy : callable
+        Raw observations (n, O) -> actions (n, A): ``model.predict`` of the observations
+        normalised with the statistics, ``deterministic=True``.
+
+    Raises
+    ------
+    TrainError
+        See :func:`load_model`.
+    """
+    config, model, stats = load_model(run_dir, which)
+    if stats is None:
+        return config, lambda obs: model.predict(obs, deterministic=True)[0]
     return config, lambda obs: model.predict(stats.normalize_obs(obs), deterministic=True)[0]
 
 
