@@ -18,9 +18,9 @@ $(CORE): pyproject.toml | $(VENV)/bin/python
 	touch $(CORE)
 
 # everything the tests need: test tools, the RL extra (CPU torch, stable-baselines3),
-# rl-zoo3 on the same hyperparameter files, tensorboard logs, Dask
+# rl-zoo3 on the same hyperparameter files, tensorboard logs, Dask, ONNX export
 $(FULL): pyproject.toml | $(VENV)/bin/python
-	$(PY) -m pip install --quiet -e ".[test,rl,zoo,tb,dask]"
+	$(PY) -m pip install --quiet -e ".[test,rl,zoo,tb,dask,export]"
 	touch $(FULL) $(CORE)
 
 # the main job: the quick paper comparison (tune PID and cooperative alike with CMA-ES,
@@ -42,6 +42,7 @@ bench: $(FULL)
 	$(PY) benchmarks/bench_quick.py
 	$(PY) benchmarks/bench_fit.py
 	$(PY) benchmarks/bench_agents.py
+	$(PY) benchmarks/bench_policy.py
 
 lint: $(FULL)
 	$(VENV)/bin/ruff check .
