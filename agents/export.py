@@ -344,9 +344,9 @@ def env_contract(env_id: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
     return {
         "observation": {
             "shape": [len(channels)], "dtype": "float32",
-            "rule": "each channel is its quantity in its unit divided by its scale, then "
+            "rule": "Each channel is its quantity in its unit divided by its scale, then "
                     "clipped to [-10, 10] (NaN reads 0)",
-            "state_source": "the simulator computes positions, velocities and pressures "
+            "state_source": "The simulator computes positions, velocities and pressures "
                             "from its true state (noise-free); the base controller alone "
                             "reads the noisy position sensors. A rig supplies its best "
                             "estimates (filtered positions, a velocity estimate, pressure "

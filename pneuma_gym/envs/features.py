@@ -140,7 +140,7 @@ _LEG_PAIRS = {"A": (1, 2), "B": (2, 3), "C": (3, 1)}
 _CHANNELS: tuple[tuple[str, str, str, str], ...] = (
     (r"err_leg(?P<c>[1-3])_mm/30", "tracking error of leg {c}", "mm",
      "demand of leg {c} at the current control tick minus its piston position "
-     "(x, m, from the retracted-to-extended mid-stroke origin)"),
+     "(m, from mid-stroke, extending > 0)"),
     (r"pair_mean_err_(?P<p>[ABC])_mm/10", "average error of pair {p} (legs {i}, {j})", "mm",
      "(e{i} + e{j}) / 2, e the leg tracking errors above"),
     (r"pair_diff_err_(?P<p>[ABC])_mm/10", "difference error of pair {p} (legs {i}, {j})",
