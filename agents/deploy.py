@@ -56,18 +56,23 @@ class NumpyPolicy:
     ----------
     arrays : mapping of str to ndarray
         The arrays of the ``.npz`` (:func:`agents.export.numpy_arrays` writes them):
-        ``obs_mean``, ``obs_std`` (O,) float64, ``clip_obs`` (), ``n_layers`` (), per
-        layer i ``w{i}`` (out, in) and ``b{i}`` (out,) float32, ``act{i}`` (name) and
-        ``slope{i}`` (), ``output`` (name), ``action_low``, ``action_high`` (A,) float32.
+        ``version`` (:data:`NPZ_VERSION`), ``obs_mean``, ``obs_std`` (O,) float64,
+        ``clip_obs`` (), ``n_layers`` (), per layer i ``w{i}`` (out, in) and ``b{i}``
+        (out,) float32, ``act{i}`` (name) and ``slope{i}`` (), ``output`` (name),
+        ``action_low``, ``action_high`` (A,) float32.
 
     Raises
     ------
     PolicyFileError
-        A missing array, an unknown activation or output transform, shapes that do not
-        chain.
+        Another layout version, a missing array, an unknown activation or output
+        transform, shapes that do not chain.
     """
 
     def __init__(self, arrays: Mapping[str, np.ndarray]) -> None:
+        version = int(arrays["version"]) if "version" in arrays else None
+        if version != NPZ_VERSION:
+            raise PolicyFileError(f"the policy arrays are of layout version {version}, this "
+                                  f"runtime reads {NPZ_VERSION} (not written by agents.export?)")
         try:
             self.mean = np.asarray(arrays["obs_mean"], dtype=np.float64)
             self.std = np.asarray(arrays["obs_std"], dtype=np.float64)

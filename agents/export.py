@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.deploy import NPZ_VERSION
 from agents.evaluate import MODEL_FILES as FILES
 from agents.evaluate import load_model
 from agents.train import TrainError
@@ -155,7 +156,7 @@ def numpy_arrays(model: Any, stats: Any) -> dict[str, np.ndarray]:
     n_obs = int(np.prod(model.policy.observation_space.shape))
     norm = Normalization.of(stats, n_obs)
     arrays: dict[str, np.ndarray] = {
-        "version": np.array(1), "obs_mean": norm.mean, "obs_std": norm.std,
+        "version": np.array(NPZ_VERSION), "obs_mean": norm.mean, "obs_std": norm.std,
         "clip_obs": np.array(norm.clip_obs), "output": np.array(output),
         "action_low": np.asarray(space.low, dtype=np.float32).ravel(),
         "action_high": np.asarray(space.high, dtype=np.float32).ravel()}
@@ -442,7 +443,7 @@ def sheet_markdown(sheet: Mapping[str, Any]) -> str:
                      "observation is taken at the start of the interval, the action held "
                      "over it (the last interval of a trajectory may be shorter).")
     lines += ["", "## Observation", "", obs["rule"] + ".", "", obs["state_source"], "",
-              f"Pressures of the training plant: atmospheric "
+              f"Pressures of the nominal plant: atmospheric "
               f"{obs['pressures_pa']['atmospheric']:g} Pa, supply "
               f"{obs['pressures_pa']['supply']:g} Pa (absolute).", "",
               "| index | name | quantity | unit | scale | how to compute |",

@@ -220,5 +220,8 @@ def test_a_policy_file_that_is_not_one_is_refused(tmp_path: Path) -> None:
     with pytest.raises(PolicyFileError, match="no policy file"):
         load_policy(tmp_path / "missing.onnx")
     np.savez(tmp_path / "y.npz", obs_mean=np.zeros(3))
-    with pytest.raises(PolicyFileError, match="lack"):
+    with pytest.raises(PolicyFileError, match="layout version None"):
         load_policy(tmp_path / "y.npz")
+    np.savez(tmp_path / "z.npz", version=1, obs_mean=np.zeros(3))
+    with pytest.raises(PolicyFileError, match="lack"):
+        load_policy(tmp_path / "z.npz")
