@@ -43,15 +43,16 @@ def diverging_plant(monkeypatch: pytest.MonkeyPatch) -> Any:
     """A plant that blows up within milliseconds, for the tests of what a failed run
     returns (a flagged finite cost, the failure penalty, an early stop).
 
-    No valid plant does (docs/reliability.md), so this one is a plant
-    :func:`~pneuma_gym.plant.integrator.check_stiffness` refuses (a 1 mm^3 supply line fed
-    through a 10 cm^2 orifice: a sub-nanosecond time scale), with the check switched off
-    where runs start. It fails in the first control tick.
+    No valid plant does at the step the solver chooses (docs/reliability.md), so this one
+    is a plant with a sub-nanosecond time scale (a 1 mm^3 supply line fed through a
+    10 cm^2 orifice) run at the default 1 ms step: the stiffness analysis
+    (:func:`~pneuma_gym.plant.integrator.stiffness_factor`) is switched off, so the solver
+    neither refines its step nor refuses the plant. It fails in the first control tick.
     """
-    import pneuma_gym.plant.integrator
+    import pneuma_gym.plant.integrator as integrator
     from pneuma_gym.params import preset
 
-    # pack_for and simulate_open_loop look it up here
-    monkeypatch.setattr(pneuma_gym.plant.integrator, "check_stiffness",
-                        lambda packed, solver: None)
+    # solver_for and check_stiffness look it up here
+    monkeypatch.setattr(integrator, "stiffness_factor", lambda packed, solver: integrator.
+                        Stiffness(1, 0.0, float("inf"), "", 0, solver.physics_dt))
     return preset("ideal").replace(supply={"line_volume": 1e-9, "feed_area": 1e-3})

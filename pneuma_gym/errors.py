@@ -26,6 +26,13 @@ class ScenarioError(ValueError):
     """A demand trajectory is unknown, malformed or leaves the workspace."""
 
 
+class StepRefinedWarning(UserWarning):
+    """The solver took a finer physics step than asked, because the plant has a time
+    scale its step could not follow stably (:func:`pneuma_gym.plant.integrator.solver_for`).
+    The run is as accurate as usual and takes longer; ``Solver(adaptive=False)`` refuses
+    such a plant instead."""
+
+
 class LogError(ValueError):
     """A measured log (a rig log CSV file or arrays, :mod:`pneuma_gym.fitting.logs`) is
     unreadable or malformed: a missing or partial column group, a non-number, a NaN or

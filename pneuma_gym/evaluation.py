@@ -22,7 +22,7 @@ from pneuma_gym.errors import ParameterError
 from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant import layout as plant_layout
-from pneuma_gym.plant.integrator import Solver, pack_for
+from pneuma_gym.plant.integrator import Solver, pack_for, solver_for
 from pneuma_gym.plant.pack import PlantBatch, stack_packed
 from pneuma_gym.plant.sensors import platform_seeds
 from pneuma_gym.plant.state import InitialState, initial_state
@@ -44,6 +44,9 @@ class Evaluation:
     parts: dict[str, np.ndarray]  #: each (M, K): tracking_mm, sync_mm, ...
     failed: np.ndarray       #: (M, K) True where a rollout diverged in any scenario
     plants: list[PlantParams]
+    #: the solver the runs took: the one asked for, or (a stiff plant among the K) its
+    #: refinement, the finest step any plant needs, for all of them
+    solver: Solver | None = None
 
     @property
     def best(self) -> int:
@@ -73,7 +76,9 @@ def evaluate(
     ``normalized`` True reads the gains as the [-1, 1] vectors of
     :meth:`GainLayout.to_normalized`. ``n_plants`` = 0 evaluates the nominal plant only;
     K > 0 draws K plants around it from ``seed`` (:mod:`pneuma_gym.randomization`).
-    ``threads`` numba worker threads for the call (default: all cores).
+    ``threads`` numba worker threads for the call (default: all cores). The K plants share
+    one physics step: ``solver``'s, or the finest one of them needs
+    (:func:`~pneuma_gym.plant.integrator.solver_for`; ``Evaluation.solver``).
     """
     gain_layout = layout_for(controller, layout)
     if isinstance(gains, GainSet):
@@ -92,6 +97,7 @@ def evaluate(
         raise ParameterError("evaluate needs at least one scenario")
     m, k = gain_values.shape[0], len(plants)
     packed = [pack_for(p, solver) for p in plants]
+    solver = solver_for(packed, solver)
     plant_batch = PlantBatch(*(np.ascontiguousarray(np.tile(a, (m,) + (1,) * (a.ndim - 1)))
                                for a in stack_packed(packed)))
     seeds = np.tile(platform_seeds(seed, k), m)
@@ -121,7 +127,7 @@ def evaluate(
                     parts[p][a, b] += getattr(c, p) / len(scenario_list)
                 failed[a, b] |= c.failed
     return Evaluation(gains=gain_values, cost=total.mean(axis=1), per_plant=total,
-                      parts=parts, failed=failed, plants=plants)
+                      parts=parts, failed=failed, plants=plants, solver=solver)
 
 
 __all__ = ["Evaluation", "evaluate"]

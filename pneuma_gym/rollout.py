@@ -91,6 +91,9 @@ class Rollout:
     seed: int
     impact_speed: np.ndarray      #: (3,) largest end-stop impact speed, m/s
     plant_name: str = "custom"    #: preset or file name of the plant, "custom" otherwise
+    #: ``failed_at_s`` (s, or None), ``solver`` (the :class:`Solver` the run took: the one
+    #: asked for, or its refinement for a stiff plant) and ``step_refinement`` (the whole
+    #: factor its physics step was divided by, 1 if none)
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -274,9 +277,10 @@ def simulate(
         A rollout whose state leaves its bounds stops there and is flagged in ``cost``;
         with True it raises :class:`~pneuma_gym.errors.SimulationError` instead.
     """
-    solver = solver or Solver()
+    asked = solver
     weights = weights or CostWeights()
     run = prepare_run(plant, scenario, solver, options)
+    solver = run.solver  # the asked one, or its refinement for a stiff plant
     demand = run.demand.legs
     n = demand.shape[0]
     if not isinstance(record_every, int) or record_every < 1:
@@ -311,6 +315,7 @@ def simulate(
             f"controller must be 'pid', 'cooperative', a GainSet or a plug-in object with "
             f"reset() and __call__(); got {controller!r}")
     failed = fail_code >= 0
+    step_refinement = round((asked or Solver()).physics_dt / solver.physics_dt)
     if failed and raise_on_failure:
         raise_failure(fail_code, 0, y, solver.control_period)
     t = np.arange(records.shape[0]) * record_every * solver.control_period
@@ -329,5 +334,6 @@ def simulate(
         controller=name, gains=gain_set, scenario=run.scenario.name, plant=run.params,
         seed=seed, impact_speed=impact, plant_name=plant_label(plant),
         info={"failed_at_s": failure_time(fail_code, solver.control_period)
-              if failed else None},
+              if failed else None,
+              "solver": solver, "step_refinement": step_refinement},
     )

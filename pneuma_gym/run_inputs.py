@@ -18,7 +18,7 @@ import numpy as np
 from pneuma_gym import scenarios
 from pneuma_gym.controllers.config import Options, check_demand
 from pneuma_gym.params import PlantParams, resolve
-from pneuma_gym.plant.integrator import Solver, pack_for
+from pneuma_gym.plant.integrator import Solver, pack_with_solver
 from pneuma_gym.plant.pack import PackedPlant
 
 ScenarioLike = str | Path | scenarios.Scenario
@@ -47,12 +47,15 @@ class SampledDemand:
 
 @dataclass(frozen=True, eq=False)
 class RunInputs:
-    """A resolved plant, packed, and a resolved scenario, sampled for it."""
+    """A resolved plant, packed, and a resolved scenario, sampled for it; ``solver`` the
+    solver the run takes (the one asked for, or its refinement for a stiff plant:
+    :func:`~pneuma_gym.plant.integrator.solver_for`)."""
 
     params: PlantParams
     packed: PackedPlant
     scenario: scenarios.Scenario
     demand: SampledDemand
+    solver: Solver
 
 
 def sample_demand(scenario: scenarios.Scenario, params: PlantParams, solver: Solver,
@@ -93,7 +96,8 @@ def sample_demand(scenario: scenarios.Scenario, params: PlantParams, solver: Sol
 
 def prepare_run(plant: PlantLike, scenario: ScenarioLike, solver: Solver | None = None,
                 options: Options | None = None) -> RunInputs:
-    """Resolve ``plant`` and ``scenario``, pack the plant and sample the demand.
+    """Resolve ``plant`` and ``scenario``, pack the plant, choose its step and sample the
+    demand.
 
     Parameters
     ----------
@@ -102,7 +106,9 @@ def prepare_run(plant: PlantLike, scenario: ScenarioLike, solver: Solver | None 
     scenario
         Registry name, ``.toml``/``.csv`` path or :class:`~pneuma_gym.scenarios.Scenario`.
     solver
-        Control period and stepping (default :class:`Solver`()).
+        Control period and stepping (default :class:`Solver`()); a stiff plant may take a
+        finer physics step (``RunInputs.solver``, with a
+        :class:`~pneuma_gym.errors.StepRefinedWarning`).
     options
         Controller options the demand is checked against (None: the defaults).
 
@@ -113,14 +119,15 @@ def prepare_run(plant: PlantLike, scenario: ScenarioLike, solver: Solver | None 
     Raises
     ------
     ParameterError, ScenarioError
-        An unknown or invalid plant or scenario, or a demand that cannot be run.
+        An unknown or invalid plant or scenario, a demand that cannot be run, or a plant
+        too stiff for a ``Solver(adaptive=False)``.
     """
     solver = solver or Solver()
     params = resolve(plant)
-    packed = pack_for(params, solver)
+    packed, run_solver = pack_with_solver(params, solver)
     scen = scenarios.resolve(scenario)
     return RunInputs(params=params, packed=packed, scenario=scen,
-                     demand=sample_demand(scen, params, solver, options))
+                     demand=sample_demand(scen, params, solver, options), solver=run_solver)
 
 
 __all__ = ["RunInputs", "SampledDemand", "prepare_run", "sample_demand"]

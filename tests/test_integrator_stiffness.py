@@ -2,8 +2,10 @@
 
 Every fast rate of the state bounds the Runge-Kutta segments: chamber pressures, spool,
 air spring, damping and Stribeck friction, for held legs as for moving ones
-(:func:`split_count`); a plant too stiff for even MAX_SPLIT parts is refused before a run
-with an error naming the parameters (:func:`check_stiffness`); and the convergence claim
+(:func:`split_count`); a plant too stiff for even MAX_SPLIT parts of the step runs at a
+finer step the solver chooses, said once and recorded (:func:`solver_for`), or with
+``Solver(adaptive=False)`` is refused with an error naming the parameters
+(:func:`check_stiffness`); and the convergence claim
 (halving changes a 2 s trajectory by at most 0.3 um) is checked at every end of every
 declared parameter range, one field at a time.
 """
@@ -11,26 +13,34 @@ declared parameter range, one field at a time.
 from __future__ import annotations
 
 import dataclasses
+import re
+import warnings
 from collections.abc import Iterator
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import pytest
 
-from pneuma_gym.errors import ParameterError, SimulationError
+from pneuma_gym.errors import ParameterError, SimulationError, StepRefinedWarning
 from pneuma_gym.params import PlantParams, from_dict, preset, to_dict
 from pneuma_gym.plant import Solver, initial_state, pack, simulate_open_loop
 from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import (
     DECAY_LIMIT,
+    MAX_REFINEMENT,
     MAX_SPLIT,
     advance_tick,
     check_stiffness,
     fastest_rates,
     make_workspace,
+    solver_for,
     split_count,
+    stiffness_factor,
 )
 from pneuma_gym.plant.status import encode_failure, raise_failure
+from pneuma_gym.rollout import simulate
+from pneuma_gym.scenarios import get_scenario
 
 P_ATM = 101_325.0
 
@@ -92,22 +102,118 @@ def test_a_2khz_spool_converges_like_the_default_one() -> None:
     assert np.abs(a - quarter).max() < 0.3e-6
 
 
-# ----------------------------------------------------------------- refusal
+# ----------------------------------------------------------------- refined step
 
 
-def test_a_plant_too_stiff_for_the_integrator_is_refused_with_the_parameters_named() -> None:
-    """A 0.1 cm^3 chamber behind a 10 cm^2 valve edge relaxes in ~10 ns: refused before
-    anything runs, naming the rate, the parameters and the physics step that would do."""
+def _stiff_valve() -> PlantParams:
+    """``paper-rig`` with its widest declared valve edge: 1e-3 m^2 on 7.5 cm^3 dead volumes,
+    a chamber time scale of ~0.35 us, shorter than the 1 ms step follows split MAX_SPLIT
+    ways (~0.39 us)."""
+    return preset("paper-rig").replace(valve={"effective_area": 1e-3})
+
+
+def test_a_plant_too_stiff_for_the_step_runs_at_a_finer_one_said_once() -> None:
+    """The widest valve of the declared ranges was refused; now the solver divides its
+    step by the smallest whole factor that follows the chamber, warns once (Python shows a
+    message once) and records the step in the rollout."""
+    p = _stiff_valve()
+    stiff = stiffness_factor(pack(p), Solver())
+    assert stiff.factor == 2 and stiff.name == "chamber"
+    scenario = get_scenario("paper-heave").with_overrides(duration_s=0.3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")  # show each message once, as Python does
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        ro = simulate("pid", scenario=scenario, plant=p, raise_on_failure=True)
+        again = simulate("pid", scenario=scenario, plant=p, raise_on_failure=True)
+    refined = [w for w in caught if issubclass(w.category, StepRefinedWarning)]
+    assert len(refined) == 1, [str(w.message) for w in caught]
+    msg = str(refined[0].message)
+    assert re.match(r"the chamber of branch \d has a time scale of 3\.5\de-07 s", msg)
+    assert "refined 2-fold to 0.0005 s" in msg
+    assert "Solver(adaptive=False)" in msg
+    for run in (ro, again):
+        assert run.info["solver"] == Solver(physics_dt=5e-4)
+        assert run.info["step_refinement"] == 2
+        assert not run.cost.failed and np.isfinite(run.x).all()
+    np.testing.assert_array_equal(ro.x, again.x)  # deterministic
+    plain = simulate("pid", scenario=scenario, plant="paper-rig")
+    assert plain.info["solver"] == Solver() and plain.info["step_refinement"] == 1
+
+
+def test_the_refined_step_converges_under_halving() -> None:
+    """At the chosen step (0.5 ms) the 2 s open-loop trajectory of the widest valve moves
+    by at most 0.3 um when that solver is halved, the criterion of every plant the
+    default step takes."""
+    p, u = _stiff_valve(), _varied_commands()
+    with pytest.warns(StepRefinedWarning):
+        auto = simulate_open_loop(u, p)
+    assert auto.solver == Solver(physics_dt=5e-4)
+    half = simulate_open_loop(u, p, solver=auto.solver.halved())
+    assert half.solver == Solver(physics_dt=2.5e-4, max_rate_dt=0.25)
+    assert np.abs(auto.x - half.x).max() <= 0.3e-6
+
+
+def test_an_explicit_solver_is_kept_as_given_unless_the_plant_needs_finer() -> None:
+    """A given solver's control period, method and max_rate_dt are kept, and its step is
+    the coarsest taken: a plant it can follow runs at exactly that step, a stiffer one at
+    that step divided by a whole factor."""
+    given = Solver(control_period=2e-3, physics_dt=1e-3, max_rate_dt=0.4)
+    u = np.zeros((20, 3))
+    assert simulate_open_loop(u, "paper-rig", solver=given).solver is given
+    with pytest.warns(StepRefinedWarning, match="refined 2-fold"):
+        tr = simulate_open_loop(u, _stiff_valve(), solver=given)
+    assert tr.solver == Solver(control_period=2e-3, physics_dt=5e-4, max_rate_dt=0.4)
+    assert tr.solver.substeps == 4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a solver fine enough warns nothing
+        simulate_open_loop(u, _stiff_valve(), solver=Solver(physics_dt=5e-4))
+
+
+def test_a_plant_too_stiff_is_refused_by_a_strict_solver_with_the_parameters_named() -> None:
+    """``Solver(adaptive=False)`` takes its step exactly as given: a 0.1 cm^3 chamber
+    behind a 10 cm^2 valve edge (~10 ns) is refused before anything runs, naming the rate,
+    the parameters and the physics step that would do -- the step the adaptive solver
+    takes."""
     p = preset("ideal").replace(cylinder={"dead_volume_cap": 1e-7, "dead_volume_rod": 1e-7},
                                 valve={"effective_area": 1e-3})
     with pytest.raises(ParameterError, match=r"the chamber of branch 0 has a time scale") as e:
-        simulate_open_loop(np.zeros((10, 3)), p)
+        simulate_open_loop(np.zeros((10, 3)), p, solver=Solver(adaptive=False))
     msg = str(e.value)
     assert "valve.effective_area" in msg and "dead_volume_cap" in msg
+    assert "Solver.adaptive is False" in msg
     advice = float(msg.split("Solver(physics_dt=...) <= ")[1].split()[0])
     rate = fastest_rates(pack(p))["chamber"][0]
     assert advice == pytest.approx(DECAY_LIMIT[0] * MAX_SPLIT / rate, rel=1e-2)
-    check_stiffness(pack(p), Solver(physics_dt=1e-3 / np.ceil(1e-3 / advice)))  # accepted
+    chosen = Solver(physics_dt=1e-3 / np.ceil(1e-3 / advice), adaptive=False)
+    check_stiffness(pack(p), chosen)  # accepted
+    with pytest.warns(StepRefinedWarning):
+        assert solver_for(pack(p), Solver()) == replace(chosen, adaptive=True)
+    with pytest.raises(ParameterError, match=r"Solver\.adaptive = 1"):
+        Solver(adaptive=1)
+
+
+def test_a_batch_takes_the_finest_step_any_plant_needs_and_warns_once() -> None:
+    """One physics step for a batch: the finest its plants need, said in one warning that
+    names the plant needing it most."""
+    stiffer = _stiff_valve().replace(branches=[{"dead_volume_scale": 0.5}] * 3)
+    assert stiffness_factor(pack(stiffer), Solver()).factor == 3
+    plants = ["paper-rig", _stiff_valve(), "paper-rig", stiffer]
+    with pytest.warns(StepRefinedWarning) as caught:
+        tr = simulate_open_loop(np.zeros((4, 20, 3)), plants)
+    assert len(caught) == 1
+    assert str(caught[0].message).startswith(
+        "plant 3 of a batch of 4 (plants needing a finer step: 2): the chamber")
+    assert tr.solver == Solver(physics_dt=1e-3 / 3)
+
+
+def test_no_step_is_refined_beyond_max_refinement() -> None:
+    """A supply line of 1e-15 m^3 behind a wide feed is far beyond a million-fold finer
+    step: refused, with the step that would do."""
+    p = preset("ideal").replace(supply={"line_volume": 1e-15, "feed_area": 1e-3})
+    assert stiffness_factor(pack(p), Solver()).factor > MAX_REFINEMENT
+    with pytest.raises(ParameterError, match=r"the supply line has a time scale .* even at "
+                                             r"a step 1000000 times finer"):
+        solver_for(pack(p), Solver())
 
 
 def test_the_refusal_depends_on_the_method() -> None:
@@ -123,7 +229,8 @@ def test_the_refusal_depends_on_the_method() -> None:
 
 
 def test_the_kernel_still_reports_a_blow_up_it_is_not_protected_from() -> None:
-    """Past the refusal (the compiled tick called directly on a refused plant), the state
+    """Past the step choice (the compiled tick called directly at 1 ms on a plant that
+    needs a ~100 000-fold finer step), the state
     check after every tick still stops an unstable run: a status code, and a message
     naming the time and the state."""
     p = preset("ideal").replace(cylinder={"dead_volume_cap": 1e-7, "dead_volume_rod": 1e-7},
@@ -226,27 +333,34 @@ def _with_partners(name: str, tree: dict[str, Any]) -> tuple[str, dict[str, Any]
     return name, tree
 
 
-def _accepted(tree: dict[str, Any]) -> PlantParams | None:
+def _plant(tree: dict[str, Any]) -> PlantParams | None:
     try:
-        params = from_dict(tree)
-        check_stiffness(pack(params), Solver())
+        return from_dict(tree)
     except ParameterError:
         return None
-    return params
 
 
 CORNERS = list(_corners())
-ACCEPTED = [(name, params) for name, tree in CORNERS
-            if (params := _accepted(tree)) is not None]
+PLANTS = [(name, params) for name, tree in CORNERS if (params := _plant(tree)) is not None]
+#: the corners the default step follows as it is (the others run at a refined step)
+ACCEPTED = [(name, params) for name, params in PLANTS
+            if stiffness_factor(pack(params), Solver()).factor == 1]
 
 
-def test_every_corner_of_the_declared_ranges_is_a_plant_but_the_widest_valve() -> None:
+def test_every_corner_of_the_declared_ranges_is_a_plant_and_runs() -> None:
     """With its PARTNERS, every corner passes the cross-field checks but a 0.5 m rod,
-    which no bore of the declared range is wider than; the stiffness check refuses one:
-    a 1e-3 m^2 valve edge on paper-rig's 7.5 cm^3 dead volumes (0.35 us)."""
-    refused = sorted({name for name, _ in CORNERS} - {name for name, _ in ACCEPTED})
+    which no bore of the declared range is wider than; every one runs, one of them at a
+    refined step: a 1e-3 m^2 valve edge on paper-rig's 7.5 cm^3 dead volumes (0.35 us;
+    its convergence: test_the_refined_step_converges_under_halving)."""
     assert len(CORNERS) == 74
-    assert refused == ["cylinder.rod_diameter=0.5", "valve.effective_area=0.001"]
+    assert sorted({name for name, _ in CORNERS} - {name for name, _ in PLANTS}) == [
+        "cylinder.rod_diameter=0.5"]
+    refined = sorted({name for name, _ in PLANTS} - {name for name, _ in ACCEPTED})
+    assert refined == ["valve.effective_area=0.001"]
+    for _, params in PLANTS:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", StepRefinedWarning)
+            solver_for(pack(params), Solver())  # no refusal
 
 
 @pytest.mark.slow
@@ -262,3 +376,26 @@ def test_halving_the_step_at_a_corner_of_the_ranges_changes_2s_by_at_most_0_3um(
     if name in CONVERGENCE_EXCEPTIONS:
         c = simulate_open_loop(u, params, solver=Solver().halved(4)).x
         assert np.abs(b - c).max() <= change / 2.0
+
+
+def test_evaluate_and_the_envs_take_and_record_the_refined_step() -> None:
+    """evaluate() and the envs go through the same step choice: the refined solver in
+    Evaluation.solver and the env's info at reset, the same cost as simulate() at it."""
+    import gymnasium as gym
+
+    from pneuma_gym.evaluation import evaluate
+
+    p = _stiff_valve()
+    scenario = get_scenario("paper-heave").with_overrides(duration_s=0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StepRefinedWarning)
+        ev = evaluate("pid", [40.0, 20.0, 0.3], scenario=scenario, plant=p)
+        ro = simulate("pid", (40.0, 20.0, 0.3), scenario=scenario, plant=p)
+        nominal = evaluate("pid", [40.0, 20.0, 0.3], scenario=scenario)
+        env = gym.make("PneumaGym/GainTuning-v0", scenario=scenario, plant=p)
+        _, info = env.reset(seed=0)
+    assert ev.solver == ro.info["solver"] == Solver(physics_dt=5e-4)
+    assert ev.cost[0] == pytest.approx(ro.cost.total, rel=1e-12)
+    assert nominal.solver == Solver()
+    assert info["physics_dt"] == 5e-4 and env.unwrapped.solver == Solver(physics_dt=5e-4)
+    env.close()

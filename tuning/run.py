@@ -189,8 +189,8 @@ class RunInterrupted(KeyboardInterrupt):
 def check_inputs(cfg: TuneConfig) -> np.ndarray | None:
     """Resolve and check every input of ``cfg`` without writing anything.
 
-    The warm start; the suite's cases, or the plant (packed for the run's solver, the
-    stiffness check included), the randomised plants drawn from it, and every scenario,
+    The warm start; the suite's cases, or the plant (packed for the run's solver, a
+    refined step said here), the randomised plants drawn from it, and every scenario,
     sampled for the plant's stroke on the control grid (what the first evaluation would
     otherwise find after the run folder, ``config.toml`` and the study are written).
 
@@ -210,9 +210,9 @@ def check_inputs(cfg: TuneConfig) -> np.ndarray | None:
         A bad warm start.
     ScenarioError, ParameterError
         An unknown or invalid scenario or plant, a demand beyond the stroke, a plant too
-        stiff for the solver.
+        stiff for a ``Solver(adaptive=False)``.
     """
-    from pneuma_gym.plant.integrator import pack_for
+    from pneuma_gym.plant.integrator import pack_for, solver_for
     from pneuma_gym.randomization import randomized_plants
     from pneuma_gym.run_inputs import sample_demand
 
@@ -222,9 +222,10 @@ def check_inputs(cfg: TuneConfig) -> np.ndarray | None:
         reference_case(cfg)
         return z0
     plant = resolve_plant(cfg.plant)
-    for p in randomized_plants(plant, cfg.n_plants, cfg.seed,
-                               DomainRandomization() if cfg.n_plants else None):
-        pack_for(p, solver)
+    solver_for([pack_for(p, solver)  # a refined step is said here, before the trials
+                for p in randomized_plants(plant, cfg.n_plants, cfg.seed,
+                                           DomainRandomization() if cfg.n_plants else None)],
+               solver)
     for scenario in cfg.scenarios:
         sample_demand(scenarios.resolve(scenario), plant, solver)
     return z0

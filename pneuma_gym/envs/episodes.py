@@ -18,7 +18,7 @@ from pneuma_gym import scenarios
 from pneuma_gym.controllers.config import Options
 from pneuma_gym.envs.config import ScenarioLike
 from pneuma_gym.params import PlantParams, resolve
-from pneuma_gym.plant.integrator import Solver, pack_for
+from pneuma_gym.plant.integrator import Solver, pack_for, solver_for
 from pneuma_gym.plant.pack import PackedPlant
 from pneuma_gym.plant.sensors import platform_seeds
 from pneuma_gym.protocol import RealizedCase, get_suite
@@ -47,6 +47,9 @@ class Episode:
         Scenario name.
     noise_seed : numpy.uint64
         Seed of the sensor noise.
+    solver : Solver or None
+        The solver its plant takes: the env's, or for a stiff plant its refinement
+        (:func:`~pneuma_gym.plant.integrator.solver_for`); None: the env's.
     """
 
     params: PlantParams
@@ -55,6 +58,7 @@ class Episode:
     pose_demand: np.ndarray
     scenario: str
     noise_seed: np.uint64
+    solver: Solver | None = None
 
 
 @dataclass(frozen=True)
@@ -129,6 +133,7 @@ class EpisodeSource:
         if suite is not None:
             self.suite_cases = tuple(get_suite(suite).realize_all())
         self._suite_episodes: dict[int, Episode] = {}
+        self._warned = False  # a refined step is said once per env, not per episode
         if suite is None:  # sample the fixed scenarios now: one that cannot run raises here
             for i, scen in enumerate(self.scenarios):
                 if scen.name != "random-smooth":
@@ -204,6 +209,9 @@ class EpisodeSource:
 
     def _episode(self, name: str, demand: SampledDemand, params: PlantParams,
                  noise_seed: np.uint64) -> Episode:
-        return Episode(params=params, packed=pack_for(params, self.solver),
+        packed = pack_for(params, self.solver)
+        solver = solver_for(packed, self.solver, warn=not self._warned)
+        self._warned |= solver is not self.solver
+        return Episode(params=params, packed=packed,
                        demand=demand.legs, pose_demand=demand.pose,
-                       scenario=name, noise_seed=noise_seed)
+                       scenario=name, noise_seed=noise_seed, solver=solver)

@@ -114,7 +114,9 @@ class Task(ABC):
         -------
         obs : ndarray, shape (m, O), float32
         info : dict of str to ndarray, shape (m,)
-            ``"scenario"``: the scenario names (object).
+            ``"scenario"``: the scenario names (object); ``"physics_dt"``: the physics
+            step (s) each episode's plant takes, the solver's or finer for a stiff plant
+            (the rows of a vector env step together at the finest of their episodes').
 
         Raises
         ------
@@ -134,8 +136,15 @@ class Task(ABC):
             raise
         for i, episode in zip(idx.tolist(), episodes, strict=True):
             rows.load(i, episode)
+        # the rows step together: at the finest physics step any loaded episode needs
+        self.solver = min((ep.solver or self.config.solver for ep in rows.episodes
+                           if ep is not None), key=lambda s: s.physics_dt,
+                          default=self.config.solver)
         self.start(rows, idx)
-        return self.observe(rows, idx), {"scenario": rows.scenario_names(idx)}
+        return self.observe(rows, idx), {
+            "scenario": rows.scenario_names(idx),
+            "physics_dt": np.array([(ep.solver or self.config.solver).physics_dt
+                                    for ep in episodes])}
 
     @abstractmethod
     def start(self, rows: KernelRows, idx: np.ndarray) -> None:

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,13 +44,19 @@ import numpy as np
 from pneuma_gym import scenarios
 from pneuma_gym.controllers.config import Options, pack_controllers
 from pneuma_gym.controllers.gains import GainSet
-from pneuma_gym.errors import ParameterError, did_you_mean
+from pneuma_gym.errors import ParameterError, StepRefinedWarning, did_you_mean
 from pneuma_gym.fitting.kernels import closed_loop_batch_recorded
 from pneuma_gym.fitting.logs import RigLog
 from pneuma_gym.fitting.parameters import ParameterSpace
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant import layout as plant_layout
-from pneuma_gym.plant.integrator import Solver, pack_for
+from pneuma_gym.plant.integrator import (
+    MAX_REFINEMENT,
+    Solver,
+    pack_for,
+    solver_for,
+    stiffness_factor,
+)
 from pneuma_gym.plant.openloop import _run_batch
 from pneuma_gym.plant.pack import PackedPlant, PlantBatch, stack_packed
 from pneuma_gym.plant.sensors import platform_seeds
@@ -430,7 +437,11 @@ class FitProblem:
             return [self._replay(log, plants, infeasible) for log in self.logs]
 
     def _packed(self, log: PreparedLog, plants: Sequence[PlantParams | None],
-                infeasible: np.ndarray) -> tuple[list[PackedPlant], np.ndarray]:
+                infeasible: np.ndarray) -> tuple[list[PackedPlant], np.ndarray, Solver]:
+        """The candidates packed (the base plant in place of an infeasible one, flagged
+        failed), and the solver the batch takes: the log's, or the finest step a stiff
+        candidate needs (:func:`~pneuma_gym.plant.integrator.solver_for`), said once per
+        log. A candidate no refinement can follow is flagged failed instead."""
         packed, failed = [], infeasible.copy()
         fallback = None
         for b, p in enumerate(plants):
@@ -439,15 +450,24 @@ class FitProblem:
                 try:
                     pk = pack_for(replay_plant(p, self.settings.mode,
                                                log.solver.control_period), log.solver)
-                except ParameterError:  # a plant the integrator cannot follow
+                except ParameterError:  # a plant the kernels cannot take
                     failed[b] = True
+                if pk is not None and stiffness_factor(pk, log.solver).factor > MAX_REFINEMENT:
+                    pk, failed[b] = None, True  # a plant no step can follow
             if pk is None:
                 if fallback is None:
                     fallback = pack_for(replay_plant(self.space.base, self.settings.mode,
                                                      log.solver.control_period), log.solver)
                 pk = fallback
             packed.append(pk)
-        return packed, failed
+        solver = solver_for(packed, log.solver, warn=False)
+        if solver is not log.solver:
+            warnings.warn(
+                f"log {log.name!r}: candidate plants with a time scale shorter than "
+                f"Solver.physics_dt = {log.solver.physics_dt:g} s can follow are replayed "
+                "at a finer physics step (the whole batch of candidates, slower)",
+                StepRefinedWarning, stacklevel=1)
+        return packed, failed, solver
 
     def _start(self, log: PreparedLog, packed: list[PackedPlant]
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -466,12 +486,12 @@ class FitProblem:
 
     def _replay(self, log: PreparedLog, plants: Sequence[PlantParams | None],
                 infeasible: np.ndarray) -> Traces:
-        packed, failed = self._packed(log, plants, infeasible)
+        packed, failed, solver = self._packed(log, plants, infeasible)
         b_n = len(packed)
         batch = stack_packed(packed)
         y, mode = self._start(log, packed)
         seeds = platform_seeds(0, b_n)
-        stepping = log.solver.stepping
+        stepping = solver.stepping
         n = log.n_samples
         out = np.zeros((b_n, n, 9))
         if self.settings.mode == "open-loop":

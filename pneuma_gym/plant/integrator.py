@@ -12,6 +12,8 @@ controllers and plant run in the same compiled loop.
 from __future__ import annotations
 
 import math
+import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import NamedTuple
@@ -20,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
-from pneuma_gym.errors import ParameterError, unknown_choice
+from pneuma_gym.errors import ParameterError, StepRefinedWarning, unknown_choice
 from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant import spool
 from pneuma_gym.plant.dynamics import (
@@ -68,12 +70,26 @@ class Solver:
     and so does a 16-times finer solver, against the 1 um criterion
     (``tests/test_plant_convergence.py``; across the declared ranges,
     ``tests/test_integrator_stiffness.py``).
+
+    ``physics_dt`` is the coarsest step a run takes. With ``adaptive`` True (the default,
+    for every solver, given or not) a plant with a time scale this step cannot follow
+    even split MAX_SPLIT ways (a small dead volume behind a large valve, a light piston
+    under heavy damping) is run at ``physics_dt / f`` instead, f the smallest whole
+    factor that can (:func:`solver_for`): said once with a
+    :class:`~pneuma_gym.errors.StepRefinedWarning` and recorded with the results (the
+    solver used: ``Rollout.info["solver"]``, ``Evaluation.solver``, the envs'
+    ``info["physics_dt"]`` at reset). ``control_period``, ``method`` and
+    ``max_rate_dt`` are always kept as given, and a plant the given step can follow runs
+    at exactly that step. With ``adaptive`` False the step is used exactly as given, and
+    such a plant is refused with a :class:`ParameterError` naming the step that would do
+    (:func:`check_stiffness`).
     """
 
     control_period: float = 1e-3
     physics_dt: float = 1e-3
     method: str = "rk4"
     max_rate_dt: float = 0.5
+    adaptive: bool = True
 
     def __post_init__(self) -> None:
         for name in ("control_period", "physics_dt", "max_rate_dt"):
@@ -96,6 +112,8 @@ class Solver:
             )
         if self.method not in METHODS:
             raise ParameterError(unknown_choice("Solver.method", self.method, METHODS))
+        if not isinstance(self.adaptive, bool):
+            raise ParameterError(f"Solver.adaptive = {self.adaptive!r} must be True or False")
 
     @property
     def substeps(self) -> int:
@@ -112,6 +130,14 @@ class Solver:
         """This solver as the compiled loops take it (built once per solver)."""
         return Stepping(float(self.physics_dt), int(self.substeps), int(self.method_id),
                         float(self.max_rate_dt))
+
+    def refined(self, factor: int) -> Solver:
+        """The same solver with the physics step divided by the whole number ``factor``
+        (``max_rate_dt`` kept: the segments' accuracy bound is unchanged, only the
+        stability bound of MAX_SPLIT parts moves). :func:`solver_for` picks the factor."""
+        if isinstance(factor, bool) or not isinstance(factor, int) or factor < 1:
+            raise ParameterError(f"refinement factor {factor!r} must be a whole number >= 1")
+        return self if factor == 1 else replace(self, physics_dt=self.physics_dt / factor)
 
     def halved(self, factor: int = 2) -> Solver:
         """The same solver with every step length divided by ``factor``: the physics step
@@ -236,8 +262,8 @@ INV_DECAY_LIMIT = 1.0 / DECAY_LIMIT
 INV_OSCILLATION_LIMIT = 1.0 / OSCILLATION_LIMIT
 #: Most equal parts a physics step is split into. Reached only far from the defaults (a
 #: chamber of a few mm^3 behind a wide valve, a gram-light piston on a stiff air spring);
-#: a plant whose rates would make even these parts unstable is refused before a run
-#: starts (:func:`check_stiffness`).
+#: for a plant whose rates would make even these parts unstable the physics step itself
+#: is refined before a run starts (:func:`solver_for`).
 MAX_SPLIT = 1024
 #: max over v of -d/dv [(F_s - F_c) exp(-(v/v_s)^2)] times v_s / (F_s - F_c).
 _STRIBECK_MAX_SLOPE = math.sqrt(2.0) * math.exp(-0.5)
@@ -406,16 +432,73 @@ _RATE_CAUSES = {
 }
 
 
-def check_stiffness(packed, solver: Solver) -> None:
-    """Refuse a plant whose fastest rate the integrator cannot follow stably.
+#: Largest factor :func:`solver_for` divides a physics step by: a million physics steps per
+#: step asked (1 ns at the default 1 ms). A plant needing more (a supply line of a few
+#: um^3, a dead volume far below the declared ranges) is refused as by
+#: :func:`check_stiffness`: a second of it would take hours.
+MAX_REFINEMENT = 10**6
 
-    Even split MAX_SPLIT ways, the ``solver``'s physics step must keep every rate of
-    :func:`fastest_rates` times a segment below STABLE_RATE_DT (or its method's
-    DECAY_LIMIT / OSCILLATION_LIMIT where smaller). For RK4 at the default 1 ms
-    that is a time scale of about 0.5 us, some 400 times shorter than ``paper-rig``'s
-    fastest bound (a chamber at its dead volume behind a fully open edge, 0.21 ms): a
-    plant beyond it has, say, a chamber of a few cm^3 behind a valve port of a cm^2, or a
-    gram-light piston on a wide bore, outside what this lumped model describes.
+
+class Stiffness(NamedTuple):
+    """What a plant asks of a solver's step (:func:`stiffness_factor`): ``factor``, the
+    smallest whole number the physics step must be divided by (1: the step will do),
+    ``rate`` (1/s) and ``limit`` (1/s, the fastest rate the step follows) of the rate that
+    sets it, ``name`` ("chamber", "air spring", ...), ``branch`` (0..2) and ``advice``, the
+    largest ``physics_dt`` (s) that would do."""
+
+    factor: int
+    rate: float
+    limit: float
+    name: str
+    branch: int
+    advice: float
+
+    def describe(self) -> str:
+        """``"the chamber of branch 0 has a time scale of 2.1e-07 s"``."""
+        where = "" if self.name == "supply line" else f" of branch {self.branch}"
+        return f"the {self.name}{where} has a time scale of {1.0 / self.rate:.3g} s"
+
+
+def stiffness_factor(packed, solver: Solver) -> Stiffness:
+    """The smallest whole factor by which ``solver``'s physics step must be divided so that,
+    split MAX_SPLIT ways, it keeps every rate of :func:`fastest_rates` times a segment
+    below STABLE_RATE_DT (or its method's DECAY_LIMIT / OSCILLATION_LIMIT where smaller),
+    with the rate that needs the most.
+
+    For RK4 at the default 1 ms the step follows time scales down to about 0.5 us, some
+    400 times shorter than ``paper-rig``'s fastest bound (a chamber at its dead volume
+    behind a fully open edge, 0.21 ms); about 3 % of the plants drawn anywhere in the
+    declared ranges (``reliability/fuzz_plants.py``) have a shorter one. A non-finite
+    rate gives a factor above MAX_REFINEMENT.
+    """
+    m, physics_dt = solver.method_id, solver.physics_dt
+    worst = Stiffness(1, 0.0, math.inf, "", 0, physics_dt)
+    need_max = 1.0
+    for name, (rate, c) in fastest_rates(packed).items():
+        bound = OSCILLATION_LIMIT[m] if name == "air spring" else DECAY_LIMIT[m]
+        stable = min(STABLE_RATE_DT, float(bound)) * MAX_SPLIT
+        need = rate * physics_dt / stable if math.isfinite(rate) else math.inf
+        if not need <= need_max:  # also NaN
+            need_max = need
+            factor = (math.ceil(need) if need <= MAX_REFINEMENT else MAX_REFINEMENT + 1)
+            advice = stable / rate if rate > 0 else 0.0
+            worst = Stiffness(factor, float(rate), stable / physics_dt, name, c, advice)
+    return worst
+
+
+def _refusal(stiff: Stiffness, solver: Solver, why: str) -> ParameterError:
+    return ParameterError(
+        f"{stiff.describe()}, too fast for this model: the integrator follows rates up "
+        f"to {stiff.limit:.3g} 1/s with Solver.physics_dt = {solver.physics_dt:g} s "
+        f"(time scales down to {1.0 / stiff.limit:.2g} s){why}. Check "
+        f"{_RATE_CAUSES[stiff.name]}; if the plant is meant so, use "
+        f"Solver(physics_dt=...) <= {stiff.advice:.3g} s"
+    )
+
+
+def check_stiffness(packed, solver: Solver) -> None:
+    """Refuse a plant whose fastest rate ``solver``'s physics step, as given, cannot follow
+    stably (:func:`stiffness_factor` above 1): what ``Solver(adaptive=False)`` does.
 
     Raises
     ------
@@ -423,36 +506,97 @@ def check_stiffness(packed, solver: Solver) -> None:
         Naming the rate, the branch, the parameters that set it and the largest
         ``physics_dt`` that would do.
     """
-    m, physics_dt = solver.method_id, solver.physics_dt
-    for name, (rate, c) in fastest_rates(packed).items():
-        bound = OSCILLATION_LIMIT[m] if name == "air spring" else DECAY_LIMIT[m]
-        stable = min(STABLE_RATE_DT, bound)
-        limit = stable * MAX_SPLIT / physics_dt
-        if rate > limit:
-            where = "" if name == "supply line" else f" of branch {c}"
-            raise ParameterError(
-                f"the {name}{where} has a time scale of {1.0 / rate:.3g} s, too fast for "
-                f"this model: the integrator follows rates up to {limit:.3g} 1/s with "
-                f"Solver.physics_dt = {physics_dt:g} s (time scales down to "
-                f"{1.0 / limit:.2g} s). Check {_RATE_CAUSES[name]}; if the plant is "
-                f"meant so, use Solver(physics_dt=...) <= "
-                f"{stable * MAX_SPLIT / rate:.3g} s"
-            )
+    stiff = stiffness_factor(packed, solver)
+    if stiff.factor > 1:
+        raise _refusal(stiff, solver, " and Solver.adaptive is False")
 
 
-def pack_for(params, solver: Solver) -> PackedPlant:
-    """``params`` packed for the kernels at ``solver``'s control period, after
-    :func:`check_stiffness`: the one way a run, an evaluation or an env episode gets its
-    packed plant, so none starts on a plant the integrator cannot follow.
+def solver_for(packed: PackedPlant | Sequence[PackedPlant], solver: Solver, *,
+               warn: bool = True) -> Solver:
+    """The solver a run of the packed plant(s) takes: ``solver`` if its physics step can
+    follow every plant, else (``solver.adaptive``) ``solver.refined(f)`` with f the
+    smallest whole factor that can follow them all.
+
+    A batch takes one step, the finest any of its plants needs: the kernels step every
+    row alike, and a refined row costs what it costs on its own, so a batch with one stiff
+    plant in K runs at up to f times its cost (``docs/reliability.md``).
+
+    Parameters
+    ----------
+    packed
+        One packed plant, or the packed plants of a batch (at ``solver``'s control period).
+    solver
+        The solver asked for; its ``physics_dt`` (s) is the coarsest step taken.
+    warn
+        Say a refinement with a :class:`~pneuma_gym.errors.StepRefinedWarning` (one per
+        call, naming the plant that needs it most; Python shows a message once). Callers
+        that refine the same source repeatedly (the episodes of an env) warn once.
+
+    Returns
+    -------
+    Solver
+        ``solver`` itself, or a copy with a finer ``physics_dt`` (everything else kept).
 
     Raises
     ------
     ParameterError
-        From the packing's checks (sensor rates) or :func:`check_stiffness`.
+        ``solver.adaptive`` is False and a plant needs a finer step, or a plant needs a
+        refinement beyond MAX_REFINEMENT (:func:`check_stiffness`'s message).
     """
-    packed = pack(params, solver.control_period)
-    check_stiffness(packed, solver)
-    return packed
+    plants = [packed] if isinstance(packed, PackedPlant) else list(packed)
+    worst, row = Stiffness(1, 0.0, math.inf, "", 0, solver.physics_dt), 0
+    needing = 0
+    for j, pk in enumerate(plants):
+        stiff = stiffness_factor(pk, solver)
+        needing += stiff.factor > 1
+        if stiff.factor > worst.factor:
+            worst, row = stiff, j
+    if worst.factor == 1:
+        return solver
+    if not solver.adaptive:
+        raise _refusal(worst, solver, " and Solver.adaptive is False")
+    if worst.factor > MAX_REFINEMENT:
+        raise _refusal(worst, solver, f", even at a step {MAX_REFINEMENT} times finer")
+    refined = solver.refined(worst.factor)
+    if warn:
+        which = (f"plant {row} of a batch of {len(plants)} (plants needing a finer step: "
+                 f"{needing}): "
+                 if len(plants) > 1 else "")
+        warnings.warn(
+            f"{which}{worst.describe()}, shorter than Solver.physics_dt = "
+            f"{solver.physics_dt:g} s can follow: physics_dt refined {worst.factor}-fold "
+            f"to {refined.physics_dt:.4g} s ({refined.substeps} physics steps per control "
+            f"period; the run takes up to {worst.factor} times as long). "
+            f"Solver(adaptive=False) refuses such a plant instead",
+            StepRefinedWarning, stacklevel=1)  # one place: each text is shown once
+    return refined
+
+
+def pack_for(params, solver: Solver) -> PackedPlant:
+    """``params`` packed for the kernels at ``solver``'s control period; the step a run
+    of it takes is :func:`solver_for`'s.
+
+    Raises
+    ------
+    ParameterError
+        From the packing's checks (sensor rates).
+    """
+    return pack(params, solver.control_period)
+
+
+def pack_with_solver(params, solver: Solver, *, warn: bool = True
+                     ) -> tuple[PackedPlant, Solver]:
+    """``params`` packed (:func:`pack_for`) and the solver its run takes
+    (:func:`solver_for`): the one way a run or an env episode gets its packed plant and
+    step, so none starts on a plant its step cannot follow.
+
+    Raises
+    ------
+    ParameterError
+        From the packing's checks, or :func:`solver_for`'s refusal.
+    """
+    packed = pack_for(params, solver)
+    return packed, solver_for(packed, solver, warn=warn)
 
 
 #: Most mode events resolved exactly within one physics step; after them, the modes are

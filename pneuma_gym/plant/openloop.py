@@ -30,6 +30,7 @@ from pneuma_gym.plant.integrator import (
     advance_tick,
     make_workspace,
     pack_for,
+    solver_for,
 )
 from pneuma_gym.plant.pack import PackedPlant, plant_row, stack_packed
 from pneuma_gym.plant.sensors import measure, platform_seeds, record
@@ -103,6 +104,9 @@ class PlantTrajectory:
     final_mode: np.ndarray  #: (B, 3) layout.MODE_*
     impact_speed: np.ndarray  #: (B, 3) largest end-stop impact speed per cylinder, m/s
     batched: bool
+    #: the solver the run took: the one asked for, or for a stiff plant its refinement
+    #: (the finest step any plant of a batch needs, for all of them)
+    solver: Solver | None = None
 
     def _channel(self, start: int, width: int = 3) -> np.ndarray:
         out = self.records[..., start : start + width]
@@ -176,14 +180,17 @@ def validate_commands(commands: np.ndarray) -> np.ndarray:
 
 
 def pack_batch(plant: str | PlantParams | Sequence[str | PlantParams], n: int,
-               solver: Solver) -> tuple[list[PlantParams], list[PackedPlant]]:
-    """Resolve one plant (used n times) or a sequence of n plants and pack them for
-    ``solver`` (:func:`~pneuma_gym.plant.integrator.pack_for`)."""
+               solver: Solver) -> tuple[list[PlantParams], list[PackedPlant], Solver]:
+    """Resolve one plant (used n times) or a sequence of n plants, pack them for
+    ``solver`` and choose the batch's step
+    (:func:`~pneuma_gym.plant.integrator.solver_for`)."""
     plants = [plant] * n if isinstance(plant, (str, PlantParams)) else list(plant)
     if len(plants) != n:
         raise ParameterError(f"got {len(plants)} plants for {n} platforms; give one or {n}")
     params = [resolve(p) for p in plants]
-    return params, [pack_for(p, solver) for p in params]
+    packed = [pack_for(p, solver) for p in params]
+    return params, packed, solver_for(packed[:1] if len(set(map(id, params))) == 1
+                                      else packed, solver)
 
 
 def simulate_open_loop(
@@ -207,7 +214,9 @@ def simulate_open_loop(
     plant
         Preset name, TOML path or :class:`PlantParams`; for a batch also a sequence of B.
     solver
-        Control period, physics step and method (default :class:`Solver`()).
+        Control period, physics step and method (default :class:`Solver`()); a stiff
+        plant takes a finer physics step (``PlantTrajectory.solver``, with a
+        :class:`~pneuma_gym.errors.StepRefinedWarning`).
     seed
         Sensor-noise seed; platform b of a batch uses an independent stream derived from it.
     initial
@@ -227,7 +236,7 @@ def simulate_open_loop(
     n_plat, n_ticks = u.shape[0], u.shape[1]
     if not isinstance(record_every, int) or record_every < 1:
         raise ParameterError(f"record_every = {record_every!r} must be a whole number >= 1")
-    _, packed = pack_batch(plant, n_plat, solver)
+    _, packed, solver = pack_batch(plant, n_plat, solver)
     plants = stack_packed(packed)
     y = np.empty((n_plat, plant_layout.N_STATE))
     mode = np.empty((n_plat, 3), dtype=np.int64)
@@ -246,4 +255,5 @@ def simulate_open_loop(
             raise_failure(fail_codes[b], b, y[b], solver.control_period)
     t = np.arange(n_rec) * record_every * solver.control_period
     return PlantTrajectory(t=t, records=records, final_state=y, final_mode=mode,
-                           impact_speed=impact, batched=u.shape[0] > 1 or np.ndim(commands) == 3)
+                           impact_speed=impact, batched=u.shape[0] > 1 or np.ndim(commands) == 3,
+                           solver=solver)
