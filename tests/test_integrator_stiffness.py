@@ -380,7 +380,7 @@ def test_halving_the_step_at_a_corner_of_the_ranges_changes_2s_by_at_most_0_3um(
 
 def test_evaluate_and_the_envs_take_and_record_the_refined_step() -> None:
     """evaluate() and the envs go through the same step choice: the refined solver in
-    Evaluation.solver and the env's info at reset, the same cost as simulate() at it."""
+    Evaluation.solver, the env's episode and solver, the same cost as simulate() at it."""
     import gymnasium as gym
 
     from pneuma_gym.evaluation import evaluate
@@ -397,5 +397,6 @@ def test_evaluate_and_the_envs_take_and_record_the_refined_step() -> None:
     assert ev.solver == ro.info["solver"] == Solver(physics_dt=5e-4)
     assert ev.cost[0] == pytest.approx(ro.cost.total, rel=1e-12)
     assert nominal.solver == Solver()
-    assert info["physics_dt"] == 5e-4 and env.unwrapped.solver == Solver(physics_dt=5e-4)
+    assert set(info) == {"scenario"}  # the reset's info is unchanged
+    assert env.unwrapped.episode.solver == env.unwrapped.solver == Solver(physics_dt=5e-4)
     env.close()

@@ -3,8 +3,9 @@
 Hypothesis draws cases of :mod:`pneuma_gym.robustness`: a plant anywhere in the declared
 ranges (about 30 % of its fields perturbed, log-uniformly where a range is wide), a
 controller with random gains and a library scenario; the closed loop must never leave its
-physical bounds. The CI runs ``PNEUMA_FUZZ_PLANTS`` cases (default 120, ~15 s); the full
-count is ``reliability/fuzz_plants.py --n 10000`` (docs/reliability.md).
+physical bounds, and the simulator must never refuse the plant (a stiff one runs at a
+finer step the solver picks). The CI runs ``PNEUMA_FUZZ_PLANTS`` cases (default 120,
+~15 s); the full count is ``reliability/fuzz_plants.py --n 10000`` (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pneuma_gym.errors import ParameterError
+from pneuma_gym.errors import ParameterError, StepRefinedWarning
 from pneuma_gym.params import from_dict, to_dict
-from pneuma_gym.plant import Solver, pack
-from pneuma_gym.plant.integrator import check_stiffness
+from pneuma_gym.plant import Solver, pack, simulate_open_loop
+from pneuma_gym.plant.integrator import check_stiffness, stiffness_factor
 from pneuma_gym.random_params import (
     draw_value,
     from_fields,
@@ -37,9 +38,11 @@ N_CASES = int(os.environ.get("PNEUMA_FUZZ_PLANTS", "120"))
 @settings(max_examples=N_CASES, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(index=st.integers(0, 2**31 - 1), seed=st.integers(0, 2**16))
-def test_no_valid_plant_fails_numerically(index: int, seed: int) -> None:
+def test_no_valid_plant_fails_numerically_or_is_refused(index: int, seed: int) -> None:
     case = run_case(index, seed, duration=0.3)
     assert not case.error, (case.fields, case.controller, case.gains, case.scenario)
+    assert not case.refused, (case.refused, case.fields)
+    assert case.refinement >= 1
 
 
 def test_the_drawn_plants_pass_every_check_and_spread_over_the_ranges() -> None:
@@ -79,24 +82,26 @@ def test_draw_value_respects_the_range_and_its_scale() -> None:
         random_valid_params(rng, fraction=1.5)
 
 
-def test_the_report_counts_refusals_and_failures() -> None:
-    """fuzz() runs every case; a draw the stiffness check refuses is redrawn, and counted
-    with its message (a few percent of draws)."""
+def test_the_report_counts_the_refined_cases_and_refuses_none() -> None:
+    """fuzz() runs every case and refuses none; the few percent of draws too stiff for the
+    default step run at a finer one, each counted with its factor."""
     report = fuzz(40, seed=11, duration=0.1)
     assert report.n == 40 and not report.failures and not report.rejected
+    assert report.refused == 0 and not report.refusals
     cases = [run_case(i, 11, 0.1) for i in range(40)]
-    assert report.refused == sum(len(c.refused) for c in cases)
-    assert report.refusals == [c.refused[0] for c in cases if c.refused]
-    for message in report.refusals:
-        assert "too fast for this model" in message and "Solver(physics_dt=...)" in message
-    refused = 0
-    for i in range(200):
-        params = random_valid_params(np.random.default_rng([11, i]))
-        try:
-            check_stiffness(pack(params), Solver())
-        except ParameterError:
-            refused += 1
-    assert 0 < refused < 30
+    assert [(i, f) for i, f, _ in report.refined] == [
+        (c.index, c.refinement) for c in cases if c.refinement > 1]
+    assert len(report.case_wall_s) == 40
+    needing = [stiffness_factor(pack(random_valid_params(np.random.default_rng([11, i]))),
+                                Solver()).factor for i in range(200)]
+    assert 0 < sum(f > 1 for f in needing) < 30
+    index = next(i for i, f in enumerate(needing) if f > 1)
+    params = random_valid_params(np.random.default_rng([11, index]))
+    with pytest.warns(StepRefinedWarning):
+        tr = simulate_open_loop(np.zeros((20, 3)), params)
+    assert tr.solver == Solver().refined(needing[index])
+    with pytest.raises(ParameterError, match="too fast for this model"):
+        check_stiffness(pack(params), Solver(adaptive=False))
 
 
 #: Closed loops that once failed, as reliability/fuzz_plants.py reported them (the plant's

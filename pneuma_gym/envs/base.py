@@ -60,7 +60,9 @@ class PneumaEnv(gym.Env[np.ndarray, np.ndarray]):
     # --- what the task holds --------------------------------------------------------
     @property
     def solver(self) -> Solver:
-        """The integrator settings."""
+        """The integrator settings the episode runs at: the env's solver, or for a plant
+        too stiff for its step a finer one (``episode.solver``,
+        :func:`~pneuma_gym.plant.integrator.solver_for`)."""
         return self.task.solver
 
     @property

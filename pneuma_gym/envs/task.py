@@ -114,9 +114,10 @@ class Task(ABC):
         -------
         obs : ndarray, shape (m, O), float32
         info : dict of str to ndarray, shape (m,)
-            ``"scenario"``: the scenario names (object); ``"physics_dt"``: the physics
-            step (s) each episode's plant takes, the solver's or finer for a stiff plant
-            (the rows of a vector env step together at the finest of their episodes').
+            ``"scenario"``: the scenario names (object). The step each episode's plant
+            takes is its ``Episode.solver`` (the env's, or finer for a stiff plant), the
+            step the rows take :attr:`solver`: the rows of a vector env step together at
+            the finest of their episodes'.
 
         Raises
         ------
@@ -136,15 +137,12 @@ class Task(ABC):
             raise
         for i, episode in zip(idx.tolist(), episodes, strict=True):
             rows.load(i, episode)
-        # the rows step together: at the finest physics step any loaded episode needs
+        # the rows step together, at the finest physics step any loaded episode needs
         self.solver = min((ep.solver or self.config.solver for ep in rows.episodes
                            if ep is not None), key=lambda s: s.physics_dt,
                           default=self.config.solver)
         self.start(rows, idx)
-        return self.observe(rows, idx), {
-            "scenario": rows.scenario_names(idx),
-            "physics_dt": np.array([(ep.solver or self.config.solver).physics_dt
-                                    for ep in episodes])}
+        return self.observe(rows, idx), {"scenario": rows.scenario_names(idx)}
 
     @abstractmethod
     def start(self, rows: KernelRows, idx: np.ndarray) -> None:

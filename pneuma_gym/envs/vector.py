@@ -98,7 +98,8 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     @property
     def solver(self) -> Solver:
-        """The integrator settings."""
+        """The integrator settings the rows run at: the env's solver, or the finest step
+        any of the current episodes' plants needs (each ``Episode.solver``)."""
         return self.task.solver
 
     # --- gymnasium API --------------------------------------------------------------

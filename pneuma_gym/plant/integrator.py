@@ -77,12 +77,12 @@ class Solver:
     under heavy damping) is run at ``physics_dt / f`` instead, f the smallest whole
     factor that can (:func:`solver_for`): said once with a
     :class:`~pneuma_gym.errors.StepRefinedWarning` and recorded with the results (the
-    solver used: ``Rollout.info["solver"]``, ``Evaluation.solver``, the envs'
-    ``info["physics_dt"]`` at reset). ``control_period``, ``method`` and
-    ``max_rate_dt`` are always kept as given, and a plant the given step can follow runs
-    at exactly that step. With ``adaptive`` False the step is used exactly as given, and
-    such a plant is refused with a :class:`ParameterError` naming the step that would do
-    (:func:`check_stiffness`).
+    solver used: ``Rollout.info["solver"]``, ``Evaluation.solver``,
+    ``PlantTrajectory.solver``, an env's ``solver`` and ``episode.solver``).
+    ``control_period``, ``method`` and ``max_rate_dt`` are always kept as given, and a
+    plant the given step can follow runs at exactly that step. With ``adaptive`` False the
+    step is used exactly as given, and such a plant is refused with a
+    :class:`ParameterError` naming the step that would do (:func:`check_stiffness`).
     """
 
     control_period: float = 1e-3
