@@ -435,7 +435,7 @@ _RATE_CAUSES = {
 #: Largest factor :func:`solver_for` divides a physics step by: a million physics steps per
 #: step asked (1 ns at the default 1 ms). Within the declared ranges only a supply line
 #: gets there (below ~0.01 mm^3 behind the widest feed: its range starts at 0); the
-#: stiffest chambers and viscous decays of the ranges need under 10^4. Such a plant is
+#: stiffest chamber of the ranges needs ~4.4e4, the stiffest viscous decay ~5e3. Such a plant is
 #: refused as by :func:`check_stiffness`: a second of it would take hours.
 MAX_REFINEMENT = 10**6
 
