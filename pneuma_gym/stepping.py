@@ -43,7 +43,7 @@ from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import layout_for
 from pneuma_gym.cost import N_ACC, CostBreakdown, CostWeights, accumulate, cost_from_sums
 from pneuma_gym.plant import layout as plant_layout
-from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace
+from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace, solver_for
 from pneuma_gym.plant.pack import PackedPlant
 from pneuma_gym.plant.sensors import measure
 from pneuma_gym.plant.state import initial_state
@@ -89,7 +89,9 @@ class PlantStepper:
     noise_seed : int
         uint64 seed of the sensor noise (an env's ``episode.noise_seed``).
     solver : Solver
-        Control period and integrator settings.
+        Control period and integrator settings. A plant too stiff for its physics step
+        gets a finer one, as every run does (:func:`~pneuma_gym.plant.integrator.solver_for`;
+        an env's ``episode.solver`` already is); ``self.solver`` is the one taken.
 
     The platform starts as the envs' episodes do: at rest, pressurised, at mid-stroke.
 
@@ -107,9 +109,9 @@ class PlantStepper:
     def __init__(self, packed: PackedPlant, noise_seed: int, solver: Solver) -> None:
         self.packed = PackedPlant(*packed)
         self.noise_seed = np.uint64(noise_seed)
-        self.solver = solver
-        self._stepping = tuple(solver.stepping)
-        self._dt = float(solver.control_period)
+        self.solver = solver_for(self.packed, solver)
+        self._stepping = tuple(self.solver.stepping)
+        self._dt = float(self.solver.control_period)
         self.y, self.mode = initial_state(self.packed)
         self.cost_sums = np.zeros(N_ACC)
         self.impact = np.zeros(3)
