@@ -122,7 +122,7 @@ def test_nsga2_writes_a_non_dominated_pareto_front(runs: dict) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("optimizer", [o for o in OPTIMIZERS if o != "cmaes"])
+@pytest.mark.parametrize("optimizer", OPTIMIZERS)
 def test_warm_start_is_the_first_trial(runs: dict, optimizer: str, scenario: str) -> None:
     res = runs[optimizer]
     cfg = _cfg(scenario, res.run_dir, optimizer=optimizer)
@@ -135,16 +135,32 @@ def test_warm_start_is_the_first_trial(runs: dict, optimizer: str, scenario: str
 
 @pytest.mark.slow
 def test_cmaes_beats_the_hand_tuned_gains(runs: dict, scenario: str) -> None:
-    """cmaes starts its mean at the warm start but does not evaluate it (asks around it), so
-    'best <= hand-tuned' is not guaranteed by construction; checked for this seed."""
+    """cmaes evaluates the warm start first (trial 0), then centres its first generation
+    on it; at this budget it also finds better gains (checked for this seed)."""
     res = runs["cmaes"]
     cfg = _cfg(scenario, res.run_dir)
-    assert res.best_cost <= res.history[0].cost
     assert res.best_cost < _hand_tuned_cost(cfg)
     # the first generation is sampled around the warm start (sigma 0.3 in [-1, 1])
     z0 = np.clip(warm_start(cfg), -1, 1)
-    first_gen = np.array([r.z for r in res.history[:8]])
+    first_gen = np.array([r.z for r in res.history[1:9]])
     assert np.linalg.norm(first_gen.mean(axis=0) - z0) < 0.5
+
+
+@pytest.mark.parametrize("optimizer", OPTIMIZERS)
+@pytest.mark.parametrize("budget", [3])
+def test_no_search_ends_worse_than_its_start(tmp_path: Path, scenario: str, optimizer: str,
+                                             budget: int) -> None:
+    """The start (here the hand-tuned gains) is evaluated and kept as a candidate by every
+    optimiser, so even a budget of three ends at J <= J(start); CMA-ES would
+    otherwise return the best of a few samples around it."""
+    cfg = _cfg(scenario, tmp_path / "run", optimizer=optimizer, budget=budget, batch=4,
+               seed=1)
+    res = tune(cfg, figures=False)
+    start = _hand_tuned_cost(cfg)
+    assert res.n_evaluations == budget
+    assert any(np.allclose(r.z, np.clip(warm_start(cfg), -1, 1), rtol=0, atol=1e-12)
+               for r in res.history)
+    assert res.best_cost <= start * (1 + 1e-12)
 
 
 # ------------------------------------------------------------------ determinism, resumption

@@ -410,6 +410,7 @@ class Search:
         """Run ``cfg.optimizer`` until the study holds ``cfg.budget`` finished evaluations."""
         opt = self.cfg.optimizer
         try:
+            self._evaluate_start()
             if opt in ("tpe", "random", "nsga2"):
                 self._optuna()
             elif opt == "cmaes":
@@ -423,6 +424,23 @@ class Search:
 
     def _start(self) -> np.ndarray:
         return np.zeros(self.size) if self.z0 is None else self.z0
+
+    def _evaluate_start(self) -> None:
+        """Evaluate the start point first, so that no search ends worse than its start.
+
+        The start is the warm start ``z0``, or, for ``cmaes`` and ``nelder-mead`` without
+        one, the centre of the box they start from. CMA-ES only centres its first
+        population on it and never evaluates it; the other optimisers evaluate it anyway
+        (optuna's samplers take it as their first trial, Nelder-Mead as its first vertex,
+        differential evolution in its first population: the study then serves it).
+        Optuna's samplers get it through their own first trial (:meth:`_optuna`), so that
+        workers sharing a study evaluate it once.
+        """
+        if self.cfg.optimizer in ("tpe", "random", "nsga2"):
+            return
+        if self.z0 is None and self.cfg.optimizer == "de":
+            return
+        self.evaluate_cached(self._start()[None])
 
     def _optuna(self) -> None:
         """Ask, evaluate and tell batches until the study holds ``budget`` finished trials.
