@@ -14,7 +14,8 @@ from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.fitting.logs import RigLog, log_from_arrays
 from pneuma_gym.fitting.parameters import parameter_space
 from pneuma_gym.fitting.replay import FitProblem, ReplaySettings, prepare_log
-from pneuma_gym.params import PlantParams, load, preset
+from pneuma_gym.params import PlantParams, load, preset, save
+from pneuma_gym.scenarios import Scenario, get_scenario
 from tuning.cli import main
 from tuning.fit import fit
 
@@ -30,7 +31,7 @@ TRUTH = {"branches[0].friction_scale": 1.1, "branches[1].friction_scale": 1.4,
          "valve.effective_area": 1.9e-6, "friction.viscous": 200.0}
 
 
-def _rig_log(scenario: str, seed: int, name: str, plant: PlantParams = MYSTERY
+def _rig_log(scenario: str | Scenario, seed: int, name: str, plant: PlantParams = MYSTERY
              ) -> tuple[RigLog, float]:
     """A log of the cooperative controller on the plant, as a rig records it (measured
     positions, sensor noise on), and its noise floor RMS(measured - true) in m."""
@@ -250,3 +251,17 @@ def test_a_fit_on_a_dask_cluster_gives_the_local_result(rig_csv: Path, tmp_path:
                      **settings)
     assert [r.cost for r in remote.history] == [r.cost for r in local.history]
     assert remote.values == local.values
+
+
+def test_a_fit_started_at_the_true_plant_stays_there(tmp_path: Path) -> None:
+    """The start plant is a candidate of the search and of the polish: a fit that starts at
+    the plant that made the log, with a budget far too small to search, returns it. (A
+    CMA-ES that never evaluated its start returned the polished best of its first
+    samples around it: here twice the start's cost, every parameter moved.)"""
+    log, _ = _rig_log(get_scenario("random-smooth", duration_s=3.0), 1, "rig")
+    save(MYSTERY, tmp_path / "truth.toml")
+    res = fit([log], plant=str(tmp_path / "truth.toml"), budget=8, batch=4, seed=0)
+    assert res.cost <= res.start_cost
+    assert res.cost == pytest.approx(res.start_cost, rel=0.05)
+    for name, value in res.values.items():
+        assert value == pytest.approx(TRUTH[name], rel=0.01), name

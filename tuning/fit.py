@@ -385,14 +385,20 @@ def run_fit(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
     if not history:
         raise ConfigError("the search finished no replay (budget 0?)")
     best = min(history, key=lambda r: r.cost)
-    # the search replays with the fast solver; from here on every cost is the default one's
+    # the search replays with the fast solver; from here on every cost is the default
+    # one's. The start plant is a candidate too (the search evaluated it first, but its
+    # fast cost may rank it otherwise): the polish starts from the better of the two and
+    # keeps its start unless it improves on it, so no fit ends worse than its start.
     z, polished = best.z, False
-    cost = float(problem.evaluate(z[None]).cost[0])
-    seen = [(z, cost)]
-    if cfg.polish and not best.failed:
+    both = problem.evaluate(np.stack([z, z_start]))
+    cost, start_cost = (float(c) for c in both.cost)
+    failed = bool(both.failed[0])
+    if start_cost <= cost:
+        z, cost, failed = z_start, start_cost, bool(both.failed[1])
+    seen = [(best.z, float(both.cost[0])), (z_start, start_cost)]
+    if cfg.polish and not failed:
         z, cost, polished = _polish(problem, z, cost, seen)
     conf = _confidence(problem, z, seen)
-    start_cost = float(problem.evaluate(z_start[None]).cost[0])
     fits = _log_fits(problem, z_start, z)
     validations = (_log_fits(inputs.validation, z_start, z)
                    if inputs.validation is not None else ())
