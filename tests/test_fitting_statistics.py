@@ -7,11 +7,14 @@ import pytest
 
 from pneuma_gym.fitting.parameters import parameter_space
 from pneuma_gym.fitting.statistics import (
+    RESOLUTION_REL,
     Z95,
     cluster_covariance,
     confidence,
     regression_jacobian,
     regression_points,
+    valley_paths,
+    valley_probes,
 )
 from pneuma_gym.params import preset
 
@@ -110,3 +113,56 @@ def test_a_fit_away_from_its_minimum_is_not_converged() -> None:
                       np.array([r_off @ r_off / 600]), 0.0)
     assert at_min.converged and at_min.identifiable.all()
     assert not away.converged and not away.identifiable.any()
+
+
+def test_a_parameter_in_a_valley_gets_the_valley_as_its_interval() -> None:
+    """Two parameters that act only through their sum: the logs fix the sum, not either.
+    A regression Jacobian (noisy, as stick-slip jumps make it) sees some curvature along
+    the valley, so the linearised interval is narrower than the +-1 % floor; the walk
+    along the valley path finds the cost flat and the interval spans the valley."""
+    rng = np.random.default_rng(6)
+    m, k = 300, 2e4
+    col, noise = rng.normal(size=m), rng.normal(size=m)
+
+    def resid(z: np.ndarray) -> np.ndarray:
+        return k * np.outer(np.atleast_2d(z).sum(axis=1) - 0.1, col) + noise
+
+    def cost(z: np.ndarray) -> np.ndarray:
+        return np.mean(resid(z) ** 2, axis=1)
+
+    z_hat = np.array([0.2, -0.1 - float(col @ noise) / (k * float(col @ col))])
+    r0 = resid(z_hat)[0]
+    g = rng.normal(size=m)
+    g -= (g @ col) / (col @ col) * col  # spurious slope along the valley, none across it
+    jac = k * np.stack([col + 0.02 * g, col - 0.02 * g], axis=1)
+    conf = confidence(SPACE, z_hat, r0, jac, np.arange(m), z_hat[None], cost(z_hat[None]),
+                      jitter=0.0)
+    assert conf.valley.all() and conf.partners(0) == [SPACE.names[1]]
+    floor = RESOLUTION_REL * np.abs(conf.values)
+    assert np.all(conf.linear_high - conf.linear_low < floor)  # the narrow Jacobian
+    dirs, steps = valley_paths(SPACE, z_hat, jac, [0, 1])
+    limit = float(cost(z_hat[None])[0]) + conf.band_rise
+    pts, costs = valley_probes(cost, z_hat, dirs, steps, limit)
+    walked = confidence(SPACE, z_hat, r0, jac, np.arange(m), np.vstack([z_hat, pts]),
+                        np.append(cost(z_hat[None]), costs), jitter=0.0)
+    # a point far along the valley fits as well, and lies inside both intervals
+    far = SPACE.values(z_hat + np.array([0.5, -0.5]))
+    assert cost((z_hat + np.array([0.5, -0.5]))[None])[0] <= limit
+    assert np.all((walked.low <= far) & (far <= walked.high))
+    assert np.all(walked.high - walked.low > 20 * floor)
+    assert not walked.identifiable.any()
+    assert walked.verdict(0).startswith("no: correlated with")
+
+
+def test_the_valley_walk_stops_where_the_cost_rises() -> None:
+    """On a quadratic cost the walk's edge lands within a bisection of where the cost
+    crosses the limit, both ways."""
+    def cost(z: np.ndarray) -> np.ndarray:
+        return 1.0 + 4.0 * np.atleast_2d(z)[:, 0] ** 2
+
+    pts, costs = valley_probes(cost, np.zeros(2), np.array([[1.0, 0.0]]), np.array([0.01]),
+                               limit=2.0)
+    inside = pts[costs <= 2.0, 0]
+    assert inside.max() == pytest.approx(0.5, abs=0.1)
+    assert inside.min() == pytest.approx(-0.5, abs=0.1)
+    assert np.all(costs[np.abs(pts[:, 0]) > 0.5] > 2.0)

@@ -32,10 +32,26 @@ to physical units through each parameter's scale), the band's range and the repl
 resolution, +-:data:`RESOLUTION_REL` of the value, within the fit's bounds. A parameter is
 *identifiable* when that interval lies within :data:`IDENTIFIABLE_REL` of its value and no
 other parameter correlates with it beyond :data:`CORRELATION_LIMIT` in absolute value.
+
+A parameter correlated beyond that limit lies in a *valley*: the logs fix a combination
+of it and its partners, not the parameter. Its interval gets no resolution floor (which
+would make it look determined to +-1 %); instead :func:`valley_paths` gives the path
+along which it moves while the others compensate it (the near-null eigenvector of the
+Hessian J^T J it has a share in), and :func:`valley_probes` walks that path, doubling the
+step, until the cost rises above the band, then bisects the edge: the probes inside the
+band widen the interval to how far the parameter moves along the valley. A straight
+path from a local Hessian can leave a curved valley early, so the walk gives a lower
+bound of the valley's extent, not the whole of it.
+
+Model mismatch: when the residuals exceed the noise level by more than
+:data:`MISMATCH_RATIO` (RMS, so a cost above its square), the residuals hold a
+systematic part the intervals do not describe -- they hold only *if the model is right*
+(:attr:`Confidence.mismatch`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +75,23 @@ JITTER_SIGMAS = 2.0
 #: the truth where the intervals above were 0.01-0.1 % wide: the search stops in a narrow
 #: valley short of its floor, which no local statistic sees.
 RESOLUTION_REL = 0.01
+#: RMS residual, in units of the noise level, above which the model misses something the
+#: logs show. The true plant leaves up to 1.10 times the noise on the synthetic logs of
+#: docs/fitting.md (cost 1.2095 on the random-smooth log); a plant with another
+#: static/Coulomb friction ratio, fitted without ``friction.static``, left 1.46 times the
+#: noise and intervals that excluded the truth.
+MISMATCH_RATIO = 1.2
+#: Distance in z of the points of the Jacobian whose Hessian gives the valley paths: ten
+#: times JACOBIAN_STEP, as the jitter tilts the near-null eigenvector of a Jacobian over
+#: +-1e-3. Coulomb friction fitted with the three branch friction scales (a valley along
+#: (1, -1, -1, -1) in z, flat to the truth): over +-1e-3 one component came out 32 % off
+#: and the walk left the valley within 0.5 % of the value; over +-1e-2 at most 1.7 %
+#: off, and the walk went about 10 times as far.
+VALLEY_JACOBIAN_STEP = 1e-2
+#: Most doublings of the step of a valley probe (from the resolution floor's size in z).
+VALLEY_DOUBLINGS = 9
+#: Bisections of the edge of the valley after the doublings.
+VALLEY_BISECTIONS = 2
 
 
 def regression_points(z: np.ndarray, step: float, n: int, seed: int = 0) -> np.ndarray:
@@ -107,6 +140,122 @@ def principal_probes(z: np.ndarray, cov: np.ndarray,
     return np.clip(z + np.array(steps), -1.0, 1.0)
 
 
+def valley_paths(space: ParameterSpace, z: np.ndarray, jac: np.ndarray,
+                 indices: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The valley paths of parameters ``indices``: for each, a direction d (P,) in z with
+    d[i] = 1, and the first step of the walk along it.
+
+    The direction is the eigenvector v of the Hessian H = J^T J along which moving the
+    parameter raises the linearised cost least (the smallest eigenvalue / v_i^2, among
+    the eigenvectors in which the parameter has a share |v_i| >= 0.1), scaled to
+    d = v / v_i: the valley's floor, where the other parameters compensate it. An
+    eigenvector, not the linearised profile H^-1 e_i: a regression Jacobian's spurious
+    curvature along the valley would tilt the profile across it, into the cliffs. The
+    first step is the resolution floor's size in z (+-RESOLUTION_REL of the value; at
+    least 1e-3).
+
+    Parameters
+    ----------
+    space
+        The parameter space (for the floor in z).
+    z
+        (P,) the optimum.
+    jac
+        (M, P) the Jacobian of the scaled residuals in z.
+    indices
+        The K parameters to walk.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (K, P) directions and (K,) first steps in z.
+    """
+    p = len(z)
+    vals, vecs = np.linalg.eigh(jac.T @ jac)
+    vals = np.maximum(vals, 0.0)
+    values = space.values(z)
+    dirs, steps = [], []
+    for i in indices:
+        share = np.abs(vecs[i])
+        score = np.where(share >= 0.1, vals / np.maximum(share, 1e-12) ** 2, np.inf)
+        k = int(np.argmin(score))
+        dirs.append(vecs[:, k] / vecs[i, k])
+        dv = space.parameters[i].dvalue_dz(float(values[i]))
+        steps.append(max(1e-3, RESOLUTION_REL * abs(float(values[i])) / max(abs(dv), 1e-300)))
+    return np.array(dirs).reshape(-1, p), np.array(steps)
+
+
+def valley_probes(cost: Callable[[np.ndarray], np.ndarray], z: np.ndarray,
+                  directions: np.ndarray, first_steps: np.ndarray, limit: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Walk each valley path both ways from z until the cost exceeds ``limit``.
+
+    The step along a path (in z of its parameter) starts at its first step and doubles
+    (at most VALLEY_DOUBLINGS times, or until the path leaves [-1, 1]) while the cost stays
+    within ``limit``; the edge between the last point inside and the first outside is
+    then bisected VALLEY_BISECTIONS times. Every round is one batch of ``cost``.
+
+    Parameters
+    ----------
+    cost
+        Candidates (B, P) -> costs (B,).
+    z
+        (P,) the optimum.
+    directions, first_steps
+        (K, P) and (K,), from :func:`valley_paths`.
+    limit
+        The highest cost inside the valley (the best cost plus the band's height).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (N, P) every probe and (N,) its cost.
+    """
+    walks = [(d, s, sgn) for d, s in zip(directions, first_steps, strict=True)
+             for sgn in (-1.0, 1.0)]
+    inside = [0.0] * len(walks)  # farthest step found within the limit
+    outside: list[float | None] = [None] * len(walks)  # nearest step found beyond it
+    active = [True] * len(walks)
+    points: list[np.ndarray] = []
+    costs: list[np.ndarray] = []
+
+    def point(k: int, t: float) -> np.ndarray:
+        d, _, sgn = walks[k]
+        return np.clip(z + sgn * t * d, -1.0, 1.0)
+
+    def run(todo: list[tuple[int, float]]) -> None:
+        if not todo:
+            return
+        batch = np.array([point(k, t) for k, t in todo])
+        c = np.asarray(cost(batch), dtype=float)
+        points.append(batch)
+        costs.append(c)
+        for (k, t), ck in zip(todo, c, strict=True):
+            if ck <= limit:
+                inside[k] = max(inside[k], t)
+            else:
+                active[k] = False
+                outside[k] = t if outside[k] is None else min(outside[k], t)
+
+    for n in range(VALLEY_DOUBLINGS + 1):
+        todo = []
+        for k, (_, first, _) in enumerate(walks):
+            t = first * 2.0**n
+            if active[k] and n > 0 and np.array_equal(point(k, t), point(k, t / 2.0)):
+                active[k] = False  # the path reached the box
+            if active[k]:
+                todo.append((k, t))
+        if not todo:
+            break
+        run(todo)
+    for _ in range(VALLEY_BISECTIONS):
+        run([(k, 0.5 * (inside[k] + out)) for k, out in enumerate(outside)
+             if out is not None])
+    if not points:
+        return np.empty((0, len(z))), np.empty(0)
+    return np.concatenate(points), np.concatenate(costs)
+
+
 def band_height(jitter: float, s2: float, jac: np.ndarray, cov: np.ndarray, m: int
                 ) -> float:
     """How far above the best cost the band reaches: JITTER_SIGMAS jitters, or the rise of
@@ -149,6 +298,14 @@ class Confidence:
         How much a Gauss-Newton step on the linearised residuals would lower the cost.
     singular : bool
         J^T J was singular: some combination of parameters does not change the replay.
+    band_rise : float
+        How far above the best cost the band reaches (:func:`band_height`).
+    valley : numpy.ndarray
+        (P,) bool: the parameter lies in a valley (correlated beyond CORRELATION_LIMIT,
+        or J^T J singular): its interval has no resolution floor.
+    noise_ratio : float
+        RMS of the scaled residuals at the optimum: the residuals in units of the noise
+        level (about 1 for a model that leaves only the noise).
     """
 
     names: tuple[str, ...]
@@ -164,6 +321,15 @@ class Confidence:
     covariance_z: np.ndarray
     predicted_drop: float
     singular: bool
+    band_rise: float = 0.0
+    valley: np.ndarray | None = None
+    noise_ratio: float = 1.0
+
+    @property
+    def mismatch(self) -> bool:
+        """Whether the residuals exceed the noise level by more than MISMATCH_RATIO: the
+        model misses something the logs show, and the intervals hold only if it is right."""
+        return self.noise_ratio > MISMATCH_RATIO
 
     @property
     def converged(self) -> bool:
@@ -186,12 +352,38 @@ class Confidence:
                 if j != i and abs(c[j]) > CORRELATION_LIMIT]
 
     @property
-    def identifiable(self) -> np.ndarray:
-        """(P,) bool: interval within IDENTIFIABLE_REL and no correlation beyond the limit."""
+    def determined(self) -> np.ndarray:
+        """(P,) bool: the fit converged, J^T J is regular, the interval lies within
+        IDENTIFIABLE_REL and no correlation exceeds the limit (the model taken as right)."""
         rel = self.half_width_rel
         ok = self.converged and not self.singular
         return np.array([ok and bool(rel[i] <= IDENTIFIABLE_REL) and not self.partners(i)
                          for i in range(len(self.names))])
+
+    @property
+    def identifiable(self) -> np.ndarray:
+        """(P,) bool: :attr:`determined`, and the residuals are at the noise level (no
+        :attr:`mismatch`)."""
+        return self.determined & (not self.mismatch)
+
+    @property
+    def conditional(self) -> np.ndarray:
+        """(P,) bool: :attr:`determined`, but under a :attr:`mismatch`: identifiable only
+        if the model is right."""
+        return self.determined & self.mismatch
+
+    def verdict(self, i: int) -> str:
+        """Whether parameter i is identifiable, in words: ``yes``, ``yes, if the model is
+        right`` (a mismatch), or ``no: <why>``."""
+        if self.determined[i]:
+            return "yes, if the model is right" if self.mismatch else "yes"
+        if not self.converged:
+            return "no: not converged"
+        if self.partners(i):
+            return "no: correlated with " + ", ".join(self.partners(i))
+        if self.singular:
+            return "no: some combination of the parameters does not change the replay"
+        return "no: interval too wide"
 
 
 def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
@@ -234,10 +426,11 @@ def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
     lin_lo = space.values(np.clip(z - Z95 * sd, -1.0, 1.0))
     lin_hi = space.values(np.clip(z + Z95 * sd, -1.0, 1.0))
     best = float(np.min(costs)) if len(costs) else float(residuals @ residuals) / m
-    band = np.asarray(evaluated)[np.asarray(costs) <= best + band_height(
-        jitter, s2, jac, cov, m)]
+    rise = band_height(jitter, s2, jac, cov, m)
+    band = np.asarray(evaluated)[np.asarray(costs) <= best + rise]
     band_values = space.values(band) if len(band) else values[None]
-    floor = RESOLUTION_REL * np.abs(values)
+    valley = (np.abs(corr) - np.eye(p) > CORRELATION_LIMIT).any(axis=1) | singular
+    floor = np.where(valley, 0.0, RESOLUTION_REL * np.abs(values))
     lows = np.array([p.low for p in space.parameters])
     highs = np.array([p.high for p in space.parameters])
     low = np.maximum(lows, np.minimum.reduce([lin_lo, band_values.min(axis=0), values - floor]))
@@ -246,5 +439,5 @@ def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
     return Confidence(names=space.names, values=values, low=low, high=high,
                       linear_low=lin_lo, linear_high=lin_hi, correlation=corr, s2=s2,
                       jitter=float(jitter), band_size=len(band), covariance_z=cov,
-                      predicted_drop=drop,
-                      singular=singular)
+                      predicted_drop=drop, singular=singular, band_rise=rise,
+                      valley=valley, noise_ratio=float(np.sqrt(residuals @ residuals / m)))
