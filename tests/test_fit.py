@@ -42,11 +42,14 @@ def _rig_log(scenario: str | Scenario, seed: int, name: str, plant: PlantParams 
 
 
 def _check_recovery(res, truth: dict[str, float], least: int) -> None:
+    """At least ``least`` parameters determined (identifiable, or identifiable if the model
+    is right: a closed loop's residuals exceed the sensor's noise by design), and each
+    determined one within its interval and 5 % of the truth."""
     conf = res.confidence
-    identifiable = [n for n, ok in zip(conf.names, conf.identifiable, strict=True) if ok]
+    identifiable = [n for n, ok in zip(conf.names, conf.determined, strict=True) if ok]
     assert len(identifiable) >= least, (identifiable, res.summary()["parameters"])
     for i, name in enumerate(conf.names):
-        if not conf.identifiable[i]:
+        if not conf.determined[i]:
             continue
         true = truth[name]
         assert conf.low[i] <= true <= conf.high[i], (name, true, conf.low[i], conf.high[i])
@@ -230,7 +233,8 @@ def test_confounded_parameters_are_reported(rig_csv: Path, tmp_path: Path,
     report = (out / "fit_report.md").read_text()
     assert ("**Warning:** the logs cannot tell apart `friction.coulomb` and "
             "`branches.friction_scale`") in report
-    assert "(not identifiable)" in text
+    assert "(not identifiable; in a valley: the interval is a lower bound)" in text
+    assert "] (valley) |" in report  # no +-1 % floor: how far it moves along the valley
     summary = json.loads((out / "fit_summary.json").read_text())
     assert summary["parameters"]["friction.coulomb"]["correlated_with"] == [
         "branches.friction_scale"]
@@ -265,3 +269,52 @@ def test_a_fit_started_at_the_true_plant_stays_there(tmp_path: Path) -> None:
     assert res.cost == pytest.approx(res.start_cost, rel=0.05)
     for name, value in res.values.items():
         assert value == pytest.approx(TRUTH[name], rel=0.01), name
+
+
+def test_a_fit_that_has_not_converged_says_so_in_the_terminal(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """One replay (the start plant) is no fit: the terminal says so, not only the report."""
+    ro = pneuma_gym.simulate("cooperative", scenario=get_scenario("random-smooth",
+                                                                  duration_s=2.0),
+                             plant=MYSTERY, seed=1)
+    ro.save_csv(tmp_path / "rig.csv", measured=True)
+    out = tmp_path / "fit"
+    code, text, err = _run(capsys, "--log", str(tmp_path / "rig.csv"), "--out", str(out),
+                           "--budget", "1", "--params", "branches[*].null_offset",
+                           "--no-progress", "--no-polish")
+    assert code == 0, err
+    assert "warning: the fit has not converged" in text
+    assert "raise --budget" in text
+    assert text.count("(not identifiable)") == 3
+    assert "**Warning:** the fit has not converged" in (out / "fit_report.md").read_text()
+    summary = json.loads((out / "fit_summary.json").read_text())
+    assert summary["converged"] is False
+    assert summary["parameters"]["branches[0].null_offset"]["verdict"] == "no: not converged"
+
+
+@pytest.mark.slow  # ~170 replays of a 2 s log: about 10 s
+def test_a_model_mismatch_is_reported_with_what_the_fit_left_out(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """The log's plant has another static/Coulomb friction ratio (static 39 N where
+    paper-rig has 42 N); the fit leaves friction.static out. The viscous friction it fits
+    passes every test of an identifiable parameter, but the residuals are far above the
+    noise: the verdict is conditional, the terminal warns, and the probes of the
+    parameters left out name friction.static among the first two."""
+    plant = preset("paper-rig").replace(friction={"static": 39.0, "viscous": 110.0})
+    ro = pneuma_gym.simulate("cooperative", scenario=get_scenario("random-smooth",
+                                                                  duration_s=2.0),
+                             plant=plant, seed=1)
+    ro.save_csv(tmp_path / "rig.csv", measured=True)
+    out = tmp_path / "fit"
+    code, text, err = _run(capsys, "--log", str(tmp_path / "rig.csv"), "--out", str(out),
+                           "--budget", "12", "--batch", "12", "--params", "friction.viscous",
+                           "--no-progress")
+    assert code == 0, err
+    summary = json.loads((out / "fit_summary.json").read_text())
+    viscous = summary["parameters"]["friction.viscous"]
+    assert summary["model_mismatch"] and summary["residual_noise_ratio"] > 1.2
+    assert viscous["verdict"] != "yes" and not viscous["identifiable"]
+    assert "warning: model mismatch" in text and "hold only if the model is right" in text
+    assert "friction.static" in [g["name"] for g in summary["not_fitted"][:2]]
+    report = (out / "fit_report.md").read_text()
+    assert "**Warning:** model mismatch" in report and "## Parameters not fitted" in report

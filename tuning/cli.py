@@ -124,6 +124,7 @@ def _fit(args: argparse.Namespace, command: str) -> str:
     """Run ``pneuma-tune fit``; returns what it prints."""
     from tuning.fit import run_fit
     from tuning.fit_config import FitConfig
+    from tuning.fit_report import lowering, warnings
 
     cfg = resolve_config(args, cls=FitConfig)
     res = run_fit(cfg, command=command)
@@ -131,7 +132,10 @@ def _fit(args: argparse.Namespace, command: str) -> str:
     lines = [f"{'parameter':30} {'start':>11} {'fitted':>11}  95 % interval"]
     start = res.space.base_values()
     for i, name in enumerate(conf.names):
-        mark = "" if conf.identifiable[i] else "  (not identifiable)"
+        mark = ("" if conf.identifiable[i] else
+                "  (identifiable if the model is right)" if conf.conditional[i] else
+                "  (not identifiable; in a valley: the interval is a lower bound)"
+                if conf.valley is not None and conf.valley[i] else "  (not identifiable)")
         lines.append(f"{name:30} {start[i]:11.5g} {conf.values[i]:11.5g}  "
                      f"[{conf.low[i]:.5g}, {conf.high[i]:.5g}]{mark}")
     sigma = res.position_sigma * 1e6
@@ -141,9 +145,14 @@ def _fit(args: argparse.Namespace, command: str) -> str:
             lines.append(f"{kind} {f.name}: RMS position residual {rms:.2f} um "
                          f"({rms / sigma:.2f} x the {sigma:.3g} um noise level; start plant "
                          f"{f.rms_start.get('x_um', float('nan')):.2f} um)")
+    if lowering(res):
+        lines.append("not fitted, lowering the cost most when moved alone: " + ", ".join(
+            f"{g.name} {g.start:.4g} -> {g.value:.4g} (cost {g.cost:.4g})"
+            for g in lowering(res)[:3]))
     lines.append(f"cost {res.start_cost:.4g} -> {res.cost:.4g} in {res.n_evaluations} "
                  f"replays, {res.wall_s:.1f} s; outputs in {res.run_dir} (fitted_plant.toml, "
                  "fit_report.md)")
+    lines += [f"warning: {w}" for w in warnings(res)]
     return "\n".join(lines)
 
 

@@ -7,12 +7,16 @@ The method (``docs/fitting.md``):
 2. a global search (CMA-ES by default) over the scaled parameters z in [-1, 1]^P replays
    the logs on batches of candidate plants (with ``Solver.fast()``), in parallel on all
    cores or on a Dask cluster, and keeps every replay in an optuna study (journal,
-   resume, as ``run``);
-3. scipy's ``least_squares`` polishes the best candidate on the residual vector (its
-   Jacobian a linear fit of the residuals around the point, see
-   :mod:`pneuma_gym.fitting.statistics`);
-4. confidence intervals, correlations, RMS residuals per log and channel, and the same
-   for the validation logs; then ``fitted_plant.toml``, ``fit_report.md``,
+   resume, as ``run``); its first replay is the start plant;
+3. scipy's ``least_squares`` polishes the better of the search's best and the start plant
+   on the residual vector (its Jacobian a linear fit of the residuals around the point,
+   see :mod:`pneuma_gym.fitting.statistics`), keeping its start unless it improves: no
+   fit ends worse than its start;
+4. confidence intervals (walking the valley of a parameter correlated beyond the limit),
+   correlations, RMS residuals per log and channel, and the same for the validation
+   logs;
+5. the parameters left out of the fit, probed one at a time at the fitted plant
+   (:func:`unfitted_sensitivity`); then ``fitted_plant.toml``, ``fit_report.md``,
    ``fit_summary.json`` and figures in the output folder.
 
 From Python (a log file, or a :class:`~pneuma_gym.fitting.logs.RigLog`)::
@@ -41,22 +45,25 @@ import optuna
 from pneuma_gym.controllers.gains import GainSet
 from pneuma_gym.errors import LogError, ParameterError, ScenarioError
 from pneuma_gym.fitting.logs import RigLog, read_log
-from pneuma_gym.fitting.parameters import ParameterSpace, parameter_space
+from pneuma_gym.fitting.parameters import ParameterSpace, declared_names, parameter_space
 from pneuma_gym.fitting.replay import FitProblem, ReplaySettings, prepare_log
 from pneuma_gym.fitting.statistics import (
+    VALLEY_JACOBIAN_STEP,
     Confidence,
     confidence,
     jitter_points,
     principal_probes,
     regression_jacobian,
     regression_points,
+    valley_paths,
+    valley_probes,
 )
 from pneuma_gym.params import PlantParams
 from pneuma_gym.params import resolve as resolve_plant
 from pneuma_gym.toml_files import check_output_dir, read_toml
 from tuning.config import ConfigError
 from tuning.fit_config import FitConfig, differing_settings
-from tuning.fit_result import FitResult, LogFit
+from tuning.fit_result import FitResult, LogFit, Suggestion
 from tuning.objective import DASK_TIMEOUT_S, BatchResult, DaskBatches
 from tuning.search import Search, open_study, records
 
@@ -289,7 +296,24 @@ def _confidence(problem: FitProblem, z: np.ndarray,
     # probe along the valley of the linearised interval, then count what is in the band
     probes = principal_probes(z, conf_of_seen().covariance_z)
     seen.extend(zip(probes, problem.evaluate(probes).cost, strict=True))
-    return conf_of_seen()
+    conf = conf_of_seen()
+    # a parameter in a valley (correlated beyond the limit) moves along it as far as the
+    # cost stays within the band: walk its valley path, and the band takes the probes in
+    assert conf.valley is not None
+    walk = np.flatnonzero(conf.valley)
+    if walk.size:
+        wide = regression_points(z, VALLEY_JACOBIAN_STEP, 4 * p, seed=11)
+        r_wide, failed_wide = problem.residuals(wide)
+        seen.extend((pt, float(np.mean(ri ** 2))) for pt, ri, f
+                    in zip(wide, r_wide, failed_wide, strict=True) if not f)
+        dirs, steps = valley_paths(problem.space, z,
+                                   regression_jacobian(z, wide, r0[0], r_wide), walk)
+        limit = float(min(s[1] for s in seen)) + conf.band_rise
+        pts, costs = valley_probes(lambda zz: problem.evaluate(zz).cost, z, dirs, steps,
+                                   limit)
+        seen.extend(zip(pts, costs, strict=True))
+        conf = conf_of_seen()
+    return conf
 
 
 def _log_fits(problem: FitProblem, z_start: np.ndarray, z_fit: np.ndarray
@@ -306,6 +330,82 @@ def _log_fits(problem: FitProblem, z_start: np.ndarray, z_fit: np.ndarray
                           rms_start=rms(0), rms_fitted=rms(1),
                           failed_start=bool(tr.failed[0])))
     return tuple(out)
+
+
+#: Steps in z (of each parameter's default bounds: a factor 3 either side, so 0.1 is a
+#: factor 1.12, 0.25 1.32 and 0.5 1.73; a null offset +-0.005, 0.0125 and 0.025) of the
+#: probes of the parameters left out of a fit: every parameter at +-the first, the
+#: REFINED best of them at +-the others too.
+SENSITIVITY_STEPS = (0.1, 0.25, 0.5)
+#: How many of the parameters left out get the wider probes.
+REFINED = 8
+#: How many of them the report lists.
+SUGGESTIONS = 5
+
+
+def unfitted_sensitivity(problem: FitProblem, plant: PlantParams
+                         ) -> tuple[Suggestion, ...]:
+    """The parameters left out of the fit that would lower its cost most, best first.
+
+    Every declared parameter not fitted (:func:`~pneuma_gym.fitting.parameters.
+    declared_names`; not those 0 in the plant, which have no default bounds, nor a shared
+    ``branches.field`` whose branches differ, which are probed per branch) is moved
+    alone, the fitted ones held at their values, to z +- SENSITIVITY_STEPS[0] of its
+    default bounds around its value in ``plant``; the REFINED best also to +- the wider
+    steps. Each keeps its best probe: a coarse 1-D line search, whose cost is an upper
+    bound of what fitting it (with the others free again) would reach.
+
+    Parameters
+    ----------
+    problem
+        The fit's replay (default solver).
+    plant
+        The fitted plant.
+
+    Returns
+    -------
+    tuple of Suggestion
+        SUGGESTIONS of them, lowest cost first.
+    """
+    spaces = {}
+    for name in declared_names(problem.space.names):
+        field = name.removeprefix("branches.")
+        if field != name and len({getattr(b, field) for b in plant.branches}) > 1:
+            continue  # one value for all three would undo their scatter: probed per branch
+        try:
+            spaces[name] = parameter_space(plant, name)
+        except ParameterError:
+            continue  # 0 in the plant: no default bounds to probe within
+
+    def probe(names: list[str], step: float) -> dict[str, list[tuple[float, float]]]:
+        plants, keys = [], []
+        for name in names:
+            sp = spaces[name]
+            z0 = float(sp.z(sp.base_values())[0])
+            for zz in sorted({float(np.clip(z0 - step, -1, 1)), float(np.clip(z0 + step, -1, 1))}
+                             - {z0}):
+                value = float(sp.values(np.array([zz]))[0])
+                try:
+                    plants.append(sp.apply([value]))
+                except ParameterError:
+                    plants.append(None)
+                keys.append((name, value))
+        costs = problem.plant_costs(plants)
+        out: dict[str, list[tuple[float, float]]] = {}
+        for (name, value), c in zip(keys, costs, strict=True):
+            out.setdefault(name, []).append((value, float(c)))
+        return out
+
+    tried = probe(list(spaces), SENSITIVITY_STEPS[0])
+    ranked = sorted(tried, key=lambda n: min(c for _, c in tried[n]))
+    for step in SENSITIVITY_STEPS[1:]:
+        for name, found in probe(ranked[:REFINED], step).items():
+            tried[name].extend(found)
+    best = {n: min(v, key=lambda vc: vc[1]) for n, v in tried.items()}
+    order = sorted(best, key=lambda n: best[n][1])[:SUGGESTIONS]
+    return tuple(Suggestion(name=n, unit=spaces[n].parameters[0].unit,
+                            start=float(spaces[n].base_values()[0]), value=best[n][0],
+                            cost=best[n][1]) for n in order)
 
 
 def fitted_plant(space: ParameterSpace, values: np.ndarray) -> PlantParams:
@@ -402,9 +502,11 @@ def run_fit(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
     fits = _log_fits(problem, z_start, z)
     validations = (_log_fits(inputs.validation, z_start, z)
                    if inputs.validation is not None else ())
+    plant = fitted_plant(space, conf.values)
+    suggestions = unfitted_sensitivity(problem, plant)
     result = FitResult(
         run_dir=Path(cfg.out) if write else None, config=cfg, space=space, z=z,
-        plant=fitted_plant(space, conf.values), confidence=conf, cost=cost,
+        plant=plant, confidence=conf, cost=cost, suggestions=suggestions,
         start_cost=start_cost, fits=fits, validations=validations,
         position_sigma=inputs.settings.position_sigma, n_evaluations=len(history),
         wall_s=time.perf_counter() - t0, history=history, polished=polished)

@@ -12,10 +12,11 @@ from pneuma_gym.fitting import figures
 from pneuma_gym.fitting.statistics import (
     CORRELATION_LIMIT,
     IDENTIFIABLE_REL,
+    MISMATCH_RATIO,
     RESOLUTION_REL,
 )
 from pneuma_gym.params import save
-from tuning.fit_result import FitResult, LogFit
+from tuning.fit_result import FitResult, LogFit, Suggestion
 
 
 def _num(v: float) -> str:
@@ -36,11 +37,39 @@ def _rms_rows(fits: tuple[LogFit, ...], sigma_um: float) -> list[str]:
     return rows
 
 
+def lowering(res: FitResult) -> list[Suggestion]:
+    """The probed parameters left out of the fit whose best probe lowers the cost by more
+    than the band's height and 1 % of the cost (the margin of the convergence test: less
+    is as good as the fitted plant, as far as the replay can tell), best first."""
+    drop = max(res.confidence.band_rise, 0.01 * res.cost)
+    return [g for g in res.suggestions if g.cost < res.cost - drop]
+
+
+def warnings(res: FitResult) -> list[str]:
+    """What a fit's reader must know before trusting its intervals, one sentence each
+    (the report and the terminal print them): a fit that has not converged, residuals
+    above MISMATCH_RATIO times the noise level (model mismatch)."""
+    conf = res.confidence
+    out = []
+    if not conf.converged:
+        out.append(f"the fit has not converged: a Gauss-Newton step would still lower the "
+                   f"cost by {conf.predicted_drop:.3g} (jitter band {2 * conf.jitter:.3g}); "
+                   "raise --budget (and resume with the same command). No parameter is "
+                   "called identifiable until then.")
+    if conf.mismatch:
+        top = ", ".join(f"{g.name} (cost {g.cost:.4g})" for g in lowering(res)[:2])
+        out.append(f"model mismatch: the fitted plant leaves residuals {conf.noise_ratio:.2f} "
+                   f"times the noise level (more than {MISMATCH_RATIO:g}): the model misses "
+                   "something the logs show (or --position-sigma is set too low). The "
+                   "intervals hold only if the model is right." +
+                   (f" Left out of the fit and lowering the cost most: {top}." if top else ""))
+    return out
+
+
 def report(res: FitResult, command: str = "") -> str:
     """The markdown of ``fit_report.md``."""
     conf, space, cfg = res.confidence, res.space, res.config
     start = space.base_values()
-    ident = conf.identifiable
     sigma_um = res.position_sigma * 1e6
     lines = [f"# Fit of `{cfg.plant}` to {', '.join(f'`{f.name}`' for f in res.fits)}", ""]
     if command:
@@ -56,33 +85,48 @@ def report(res: FitResult, command: str = "") -> str:
         f"({res.wall_s:.1f} s). Cost (mean squared scaled residual; about 1 when only "
         f"sensor noise is left): start {res.start_cost:.4g}, fitted {res.cost:.4g}.", "",
         "## Fitted parameters", ""]
-    if not conf.converged:
-        lines += [f"**Warning: the fit has not converged.** A Gauss-Newton step would still "
-                  f"lower the cost by {conf.predicted_drop:.3g} (jitter band "
-                  f"{2 * conf.jitter:.3g}): raise --budget (and resume with the same "
-                  "command). No parameter is called identifiable until then.", ""]
-    elif res.cost > 2.0:
-        lines += [f"**Note:** the fitted plant leaves residuals {np.sqrt(res.cost):.2f} times "
-                  "the noise level: the model misses something the logs show (or the noise "
-                  "level, --position-sigma, is set too low).", ""]
+    lines += [f"**Warning:** {w}" for w in warnings(res)]
+    if warnings(res):
+        lines.append("")
     lines += [
         "95 % intervals: the linearised interval (cluster-robust, from a regression "
         "Jacobian) joined with the range of every candidate whose cost lies within the "
         f"cost's jitter band ({conf.band_size} candidates; jitter {conf.jitter:.3g}), and "
         f"never narrower than +-{RESOLUTION_REL:.0%} of the value (the resolution of a log "
-        "replay, measured on synthetic logs of known plants). "
-        f"Identifiable: interval within {IDENTIFIABLE_REL:.0%} of the value and no "
-        f"|correlation| above {CORRELATION_LIMIT:g} (docs/fitting.md).", "",
+        "replay, measured on synthetic logs of known plants), except for a parameter in a "
+        f"valley (|correlation| above {CORRELATION_LIMIT:g}, marked \"(valley)\"): its "
+        "interval is how far a straight walk along the valley, its partners following, got "
+        "before the cost left the band -- a lower bound of how far it can move, not a "
+        "confidence interval. "
+        f"Identifiable: interval within {IDENTIFIABLE_REL:.0%} of the value, no "
+        f"|correlation| above {CORRELATION_LIMIT:g}, a converged fit, and residuals within "
+        f"{MISMATCH_RATIO:g} times the noise level (else \"yes, if the model is right\"; "
+        "docs/fitting.md).", "",
         "| parameter | unit | start | fitted | 95 % interval | +- % | identifiable |",
         "|---|---|---:|---:|---|---:|---|"]
     for i, name in enumerate(conf.names):
         rel = conf.half_width_rel[i]
-        why = ("yes" if ident[i] else "no: not converged" if not conf.converged else
-               "no: correlated with " + ", ".join(conf.partners(i)) if conf.partners(i)
-               else "no: interval too wide")
+        valley = " (valley)" if conf.valley is not None and conf.valley[i] else ""
         lines.append(f"| `{name}` | {space.parameters[i].unit} | {_num(start[i])} | "
                      f"{_num(conf.values[i])} | [{_num(conf.low[i])}, "
-                     f"{_num(conf.high[i])}] | {100 * rel:.2f} | {why} |")
+                     f"{_num(conf.high[i])}]{valley} | {100 * rel:.2f} | "
+                     f"{conf.verdict(i)} |")
+    lines += ["", "## Parameters not fitted", "",
+              "Each declared parameter left out of the fit, moved alone at the fitted "
+              "plant (probes at +-0.1 in z of its default bounds, the best few also at "
+              "+-0.25 and +-0.5: a factor 1.12, 1.32, 1.73): those whose best probe "
+              f"lowers the cost (fitted plant: {res.cost:.4g}) by more than the band "
+              f"({conf.band_rise:.3g}) and 1 % of the cost, most first. A large drop "
+              "names what the model "
+              "misses; fit it too (with the others free, the cost falls further).", ""]
+    if lowering(res):
+        lines += ["| parameter | unit | in the fitted plant | best probe | replay cost |",
+                  "|---|---|---:|---:|---:|"]
+        lines += [f"| `{g.name}` | {g.unit} | {_num(g.start)} | {_num(g.value)} | "
+                  f"{g.cost:.4g} |" for g in lowering(res)]
+    else:
+        lines.append("None: no parameter left out lowers the cost by that much when "
+                     "moved alone.")
     pairs = [(conf.names[i], conf.names[j], conf.correlation[i, j])
              for i in range(len(conf.names)) for j in range(i + 1, len(conf.names))
              if abs(conf.correlation[i, j]) > CORRELATION_LIMIT]

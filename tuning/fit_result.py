@@ -35,6 +35,20 @@ class LogFit:
 
 
 @dataclass(frozen=True)
+class Suggestion:
+    """A parameter left out of the fit, probed at the fitted plant (``docs/fitting.md``):
+    ``value`` (its unit, ``unit``) is the best of its probes around ``start`` (its value
+    in the fitted plant), whose replay costs ``cost`` (the fitted plant's cost is
+    :attr:`FitResult.cost`)."""
+
+    name: str
+    unit: str
+    start: float
+    value: float
+    cost: float
+
+
+@dataclass(frozen=True)
 class FitResult:
     """What a fit found (see :func:`fit`).
 
@@ -58,6 +72,8 @@ class FitResult:
     wall_s: float
     history: tuple[Record, ...]
     polished: bool
+    #: the parameters not fitted whose probes lowered the cost most, best first
+    suggestions: tuple[Suggestion, ...] = ()
 
     @property
     def values(self) -> dict[str, float]:
@@ -73,12 +89,17 @@ class FitResult:
                 "low": float(conf.low[i]), "high": float(conf.high[i]),
                 "unit": self.space.parameters[i].unit,
                 "identifiable": bool(conf.identifiable[i]),
+                "verdict": conf.verdict(i),
                 "correlated_with": conf.partners(i)}
             for i, n in enumerate(conf.names)}
         return {
             "parameters": params,
             "correlation": conf.correlation.round(6).tolist(),
             "cost": self.cost, "start_cost": self.start_cost, "s2": conf.s2,
+            "converged": conf.converged, "residual_noise_ratio": conf.noise_ratio,
+            "model_mismatch": conf.mismatch,
+            "not_fitted": [{"name": g.name, "unit": g.unit, "start": g.start,
+                            "value": g.value, "cost": g.cost} for g in self.suggestions],
             "jitter": conf.jitter, "band_size": conf.band_size,
             "position_sigma_m": self.position_sigma,
             "logs": {f.name: {"rms_start": f.rms_start, "rms_fitted": f.rms_fitted}

@@ -256,6 +256,52 @@ class ParameterSpace:
         return {n: float(v) for n, v in zip(self.names, values, strict=True)}
 
 
+#: Sections whose fields are not probed as parameters left out of a fit: the sensor model
+#: sets the noise level, not the replayed positions.
+UNPROBED_SECTIONS = ("sensors",)
+
+
+def declared_names(exclude: Sequence[str] = ()) -> list[str]:
+    """Every dotted name a fit can take (numeric fields with a declared range), the
+    branches' fields both shared (``branches.field``) and per branch, without the sensor
+    model's (:data:`UNPROBED_SECTIONS`) and without any that sets a field of ``exclude``
+    (the fitted names: ``branches.field`` and ``branches[i].field`` set one another's).
+
+    Parameters
+    ----------
+    exclude
+        Dotted names already fitted.
+
+    Returns
+    -------
+    list of str
+        The names, in the order of the plant's sections and fields.
+    """
+    taken = {re.sub(r"\[\d\]", "", n) for n in exclude}
+    fitted = set(exclude)
+    out: list[str] = []
+    for section in (f.name for f in dataclasses.fields(PlantParams)):
+        if section in UNPROBED_SECTIONS:
+            continue
+        cls = Branch if section == "branches" else type(getattr(PlantParams(), section))
+        if not dataclasses.is_dataclass(cls):
+            continue
+        for f in dataclasses.fields(cls):
+            if "range" not in f.metadata:
+                continue
+            name = f"{section}.{f.name}"
+            if section != "branches":
+                if name not in fitted:
+                    out.append(name)
+                continue
+            per = [f"branches[{i}].{f.name}" for i in range(3)]
+            if name in taken:  # a branch's (or the shared) value is fitted
+                out.extend(n for n in per if n not in fitted and name not in fitted)
+                continue
+            out.extend([name, *per])
+    return out
+
+
 def parameter_space(base: PlantParams, names: str | Sequence[str] | None = None,
                     bounds: Mapping[str, tuple[float, float]] | None = None
                     ) -> ParameterSpace:

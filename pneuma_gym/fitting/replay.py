@@ -535,6 +535,24 @@ class FitProblem:
         res = np.concatenate(parts, axis=1)
         return np.where(np.isfinite(res), res, self.penalty), failed
 
+    def plant_costs(self, plants: Sequence[PlantParams | None], chunk: int = 32
+                    ) -> np.ndarray:
+        """Costs (B,) of whole plants replayed on the logs, in batches of ``chunk``
+        (None, or a plant whose replay fails, costs :attr:`penalty`): plants that differ
+        in parameters outside the fit's space, such as the probes of the parameters not
+        fitted."""
+        from pneuma_gym.parallel import numba_threads
+
+        out = []
+        for lo in range(0, len(plants), chunk):
+            part = list(plants[lo:lo + chunk])
+            infeasible = np.array([pl is None for pl in part])
+            with numba_threads(self.threads):
+                traces = [self._replay(log, part, infeasible) for log in self.logs]
+            res, failed = self.residuals(np.empty((len(part), 0)), traces)
+            out.append(np.where(failed, self.penalty, np.mean(res * res, axis=1)))
+        return np.concatenate(out) if out else np.empty(0)
+
     def evaluate(self, z: np.ndarray) -> FitEvaluation:
         """Costs and RMS parts of the candidates z (B, P)."""
         z = np.atleast_2d(np.asarray(z, dtype=float))

@@ -82,11 +82,10 @@ RESOLUTION_REL = 0.01
 #: noise and intervals that excluded the truth.
 MISMATCH_RATIO = 1.2
 #: Distance in z of the points of the Jacobian whose Hessian gives the valley paths: ten
-#: times JACOBIAN_STEP, as the jitter tilts the near-null eigenvector of a Jacobian over
-#: +-1e-3. Coulomb friction fitted with the three branch friction scales (a valley along
-#: (1, -1, -1, -1) in z, flat to the truth): over +-1e-3 one component came out 32 % off
-#: and the walk left the valley within 0.5 % of the value; over +-1e-2 at most 1.7 %
-#: off, and the walk went about 10 times as far.
+#: times JACOBIAN_STEP, where the cost's jitter weighs less. Its near-null eigenvector is
+#: still rough: on Coulomb friction fitted with the three branch friction scales (a valley
+#: along (1, -1, -1, -1) in z) it came out 1.7-49 % off, depending on the points, and a
+#: straight walk then leaves the valley early (docs/fitting.md): a lower bound.
 VALLEY_JACOBIAN_STEP = 1e-2
 #: Most doublings of the step of a valley probe (from the resolution floor's size in z).
 VALLEY_DOUBLINGS = 9
