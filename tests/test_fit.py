@@ -257,6 +257,7 @@ def test_a_fit_on_a_dask_cluster_gives_the_local_result(rig_csv: Path, tmp_path:
     assert remote.values == local.values
 
 
+@pytest.mark.slow  # ~150 replays of a 3 s log and the probes of the parameters not fitted
 def test_a_fit_started_at_the_true_plant_stays_there(tmp_path: Path) -> None:
     """The start plant is a candidate of the search and of the polish: a fit that starts at
     the plant that made the log, with a budget far too small to search, returns it. (A
