@@ -395,10 +395,9 @@ def run_with_fault(cfg: TuneConfig, cluster: ProcessCluster, kind: str,
 
 def study_trials(cfg: TuneConfig) -> list[optuna.trial.FrozenTrial]:
     """Every trial of ``cfg``'s study (journal in its run folder), in trial order."""
-    from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend
+    from tuning.journal import journal_storage
 
-    storage = JournalStorage(JournalFileBackend(str(Path(cfg.out) / "study.journal")))
+    storage = journal_storage(Path(cfg.out) / "study.journal")
     return optuna.load_study(study_name=cfg.name, storage=storage).get_trials(deepcopy=False)
 
 

@@ -128,12 +128,12 @@ def open_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study:
         except Exception as exc:  # sqlalchemy's and the drivers' errors are many
             raise storage_error(cfg.storage, exc) from None
     else:
-        from optuna.storages import JournalStorage
-        from optuna.storages.journal import JournalFileBackend
+        from tuning.journal import journal_storage
 
         run_dir.mkdir(parents=True, exist_ok=True)
         _check_journal(run_dir / "study.journal")  # optuna would append to any file
-        storage = JournalStorage(JournalFileBackend(str(run_dir / "study.journal")))
+        # flock-locked: a killed process never leaves a lock behind (tuning.journal)
+        storage = journal_storage(run_dir / "study.journal")
     kw = {"directions": ["minimize", "minimize"]} if cfg.optimizer == "nsga2" else {
         "direction": "minimize"}
     try:

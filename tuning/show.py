@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.errors import unknown_choice
 from tuning.config import OPTIMIZER_DESCRIPTIONS, ConfigError, TuneConfig, load_toml
 from tuning.run_folder import read_status, settings
-from tuning.search import Record, open_study, records, study_names
+from tuning.search import Record, records, storage_error, study_names
 from tuning.study_space import GainStudySpace
 
 #: ``pneuma-tune export --format`` choices
@@ -85,25 +86,32 @@ class RunView:
 
 
 def _existing_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study | None:
-    """The run's study if it exists (None otherwise); never creates one."""
+    """The run's study if it exists (None otherwise), loaded without writing anything:
+    never created (``optuna.create_study`` would append a record to the journal even for
+    a study that exists)."""
+    storage: str | optuna.storages.BaseStorage
     if cfg.storage:
         names = study_names(cfg.storage, "the run's --storage")
+        storage = cfg.storage
     else:
         journal = run_dir / "study.journal"
         if not journal.is_file() or journal.stat().st_size == 0:
             return None
-        from optuna.storages import JournalStorage
-        from optuna.storages.journal import JournalFileBackend
+        from tuning.journal import journal_storage
 
         try:
-            names = optuna.study.get_all_study_names(
-                JournalStorage(JournalFileBackend(str(journal))))
+            storage = journal_storage(journal)
+            names = optuna.study.get_all_study_names(storage)
         except Exception as exc:  # a journal that is not one
             raise ConfigError(f"{journal} is not a readable optuna journal "
                               f"({type(exc).__name__})") from None
     if cfg.name not in names:
         return None
-    return open_study(cfg, run_dir)
+    try:
+        return optuna.load_study(study_name=cfg.name, storage=storage)
+    except Exception as exc:  # a storage that went away between the two calls
+        raise storage_error(cfg.storage or str(run_dir / "study.journal"), exc,
+                            "the run's storage") from None
 
 
 def load_run(run_dir: str | Path) -> RunView:
@@ -160,7 +168,7 @@ def _state_line(view: RunView) -> list[str]:
             return [f"state: finished, {n} of {cfg.budget} evaluations"]
         return [f"state: finished, {n} of {cfg.budget} evaluations (the optimiser converged "
                 "before the budget)"]
-    why = {"interrupted": "interrupted (Ctrl-C)",
+    why = {"interrupted": f"interrupted ({(view.status or {}).get('signal', 'Ctrl-C')})",
            "stopped": f"stopped by an error ({(view.status or {}).get('error', '?')})",
            "killed": "stopped without finishing (its process is gone: killed?)",
            "running": f"running (process {(view.status or {}).get('pid')} on "
@@ -276,7 +284,9 @@ def write_export(text: str, out: Path, force: bool = False) -> Path:
                           "to overwrite it")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
+        tmp = out.with_name(f".{out.name}.partial")
+        tmp.write_text(text)  # then renamed: Ctrl-C or SIGTERM never leaves half a file
+        os.replace(tmp, out)
     except OSError as exc:
         raise ConfigError(f"--out {str(out)!r}: {exc.strerror or exc}") from None
     return out
