@@ -235,6 +235,46 @@ def _export(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _interrupted_message(args: argparse.Namespace, exc: KeyboardInterrupt) -> str:
+    """The line a command prints when Ctrl-C or SIGTERM stopped it: what it kept, and
+    how to go on."""
+    from tuning.interrupts import terminated
+    from tuning.run import RunInterrupted
+
+    command = args.command
+    what = "terminated (SIGTERM)" if terminated() else "interrupted"
+    head = f"pneuma-tune {command}: {what}"
+    study = ""
+    if isinstance(exc, RunInterrupted):
+        study = f" after {exc.n_evaluations} of {exc.budget} evaluations of {exc.run_dir}"
+        if exc.written:
+            study += f" (wrote {', '.join(exc.written)} from them)"
+    if command == "run":
+        if isinstance(exc, RunInterrupted) and exc.written:
+            return (f"{head} after {exc.n_evaluations} of {exc.budget} evaluations; wrote "
+                    f"{', '.join(exc.written)} from them in {exc.run_dir}; run the same "
+                    "command again to resume")
+        return (f"{head}; finished evaluations are kept in the study (run the same command "
+                "again to resume)")
+    if command == "compare":
+        out = (exc.run_dir.parent if isinstance(exc, RunInterrupted)
+               else Path(args.out or _COMPARE_DEFAULTS["out"]))
+        return (f"{head}{study}; the finished evaluations of both studies are kept in "
+                f"{out / 'pid'} and {out / 'cooperative'}; run the same command again to "
+                "resume (compare.md is written once both are done)")
+    if command == "bench":
+        return (f"{head}{study}; finished studies and evaluations are kept in {args.out}; "
+                "run the same command again to resume (the tables are written at the end)")
+    if command == "fit":
+        out = getattr(args, "out", None) or "the --out folder"
+        return (f"{head}; the finished replays are kept in the study of {out}; run the same "
+                "command again to resume (fitted_plant.toml and the report are written at "
+                "the end)")
+    if command == "export":
+        return f"{head}; nothing was written"
+    return f"{head}; nothing was changed"
+
+
 def main(argv: list[str] | None = None) -> int:
     """The ``pneuma-tune`` command: ``run``, ``compare``, ``bench``, ``show``, ``export``,
     ``list``, ``fit``.
@@ -250,7 +290,9 @@ def main(argv: list[str] | None = None) -> int:
         Exit status: 0 on success, 2 for a configuration, parameter or scenario error (the
         message, with the valid choices, goes to stderr), 1 when the Dask cluster stayed
         away for ``--dask-timeout`` s (one line on stderr; the study is resumable), 130
-        after Ctrl-C (the outputs of the finished evaluations are written; resumable).
+        after Ctrl-C and 143 after SIGTERM (handled alike: the outputs of the finished
+        evaluations are written, the same command resumes; one line on stderr says what
+        the command kept, :func:`_interrupted_message`).
     """
     parser, subs = _parser()
     args, extra = parser.parse_known_args(argv)
@@ -262,6 +304,14 @@ def main(argv: list[str] | None = None) -> int:
               "--help", file=sys.stderr)
         return 2
     shown = argv if argv is not None else sys.argv[1:]
+    from tuning.interrupts import sigterm_as_interrupt
+
+    with sigterm_as_interrupt():  # SIGTERM is handled as Ctrl-C (tuning.interrupts)
+        return _command(args, shown)
+
+
+def _command(args: argparse.Namespace, shown: list[str]) -> int:
+    """Run the parsed command; its exit status (see :func:`main`)."""
     try:
         if args.command == "bench":
             print(_bench(args, "pneuma-tune " + " ".join(shown)))
@@ -304,16 +354,10 @@ def main(argv: list[str] | None = None) -> int:
               "(and in history.csv): run the same command again to resume", file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:
-        from tuning.run import RunInterrupted
+        from tuning.interrupts import exit_status
 
-        if isinstance(exc, RunInterrupted) and exc.written:
-            print(f"pneuma-tune: interrupted after {exc.n_evaluations} of {exc.budget} "
-                  f"evaluations; wrote {', '.join(exc.written)} from them in {exc.run_dir}; "
-                  "run the same command again to resume", file=sys.stderr)
-        else:
-            print("pneuma-tune: interrupted; finished evaluations are kept in the study "
-                  "(run the same command again to resume)", file=sys.stderr)
-        return 130
+        print(_interrupted_message(args, exc), file=sys.stderr)
+        return exit_status()
     return 0
 
 

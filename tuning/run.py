@@ -6,8 +6,8 @@ interrupted or stopped, with the counts), ``best_gains.json`` (physical units, l
 (J vs evaluations, the hand-tuned J as a reference), ``best_rollout/*.png`` (the best gains
 on the first scenario), ``tuned_vs_hand_tuned.png`` (both on the first scenario),
 ``pareto.csv``/``pareto.png`` for nsga2 (:mod:`tuning.figures`), and a printed summary.
-Ctrl-C during the search writes the outputs of the finished trials, then raises
-:class:`RunInterrupted`.
+Ctrl-C (or SIGTERM under ``pneuma-tune``, :mod:`tuning.interrupts`) during the search
+writes the outputs of the finished trials, then raises :class:`RunInterrupted`.
 """
 
 from __future__ import annotations
@@ -34,8 +34,15 @@ from pneuma_gym.scenarios import Scenario
 from pneuma_gym.toml_files import check_output_dir
 from tuning.config import ConfigError, TuneConfig, short_cases_label
 from tuning.figures import plot_convergence, plot_tuned_vs_hand_tuned, write_pareto
+from tuning.interrupts import cause
 from tuning.objective import Objective
-from tuning.run_folder import check_run_folder, check_storage_free, make_room, write_status
+from tuning.run_folder import (
+    check_run_folder,
+    check_storage_free,
+    make_room,
+    read_status,
+    write_status,
+)
 from tuning.search import Record, Search, open_study, records
 from tuning.study_space import GainStudySpace
 
@@ -353,6 +360,11 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     run_dir.mkdir(parents=True, exist_ok=True)
     objective = make_objective(cfg)
     study = open_study(cfg, run_dir)
+    previous = read_status(run_dir)
+    if previous is not None and previous.get("state") == "killed" and notify is not None:
+        notify(f"the last process on {run_dir} (pid {previous.get('pid')}) is gone without "
+               f"finishing (killed); resuming from {done_before(study, cfg)} finished "
+               "evaluations")
     (run_dir / "config.toml").write_text(cfg.to_toml())
     # the resolved settings, for optuna's own tools (optuna-dashboard shows them)
     study.set_user_attr("config", dataclasses.asdict(cfg))
@@ -362,8 +374,9 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         compile_s = warm_up(cfg, notify)
     except BaseException as exc:
         objective.close()
-        write_status(run_dir, "interrupted" if isinstance(exc, KeyboardInterrupt)
-                     else "stopped", budget=cfg.budget, evaluations=done_before(study, cfg),
+        stop = ({"state": "interrupted", "signal": cause()}
+                if isinstance(exc, KeyboardInterrupt) else {"state": "stopped"})
+        write_status(run_dir, **stop, budget=cfg.budget, evaluations=done_before(study, cfg),
                      error=f"while compiling: {type(exc).__name__}: {exc}")
         raise
 
@@ -403,7 +416,8 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         found = write_results(cfg, study, run_dir)
         if found is None:
             if interrupted:
-                write_status(run_dir, "interrupted", budget=cfg.budget, evaluations=0)
+                write_status(run_dir, "interrupted", budget=cfg.budget, evaluations=0,
+                             signal=cause())
                 raise RunInterrupted(run_dir, 0, cfg.budget, ())
             raise ConfigError("the study holds no finished evaluation")
         hist, best, best_gains = found
@@ -421,7 +435,7 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
               "best_trial": best.number, "session_tuning_s": round(wall, 3),
               "session_compile_s": round(compile_s, 3)}
     if interrupted:
-        write_status(run_dir, "interrupted", **status)
+        write_status(run_dir, "interrupted", **status, signal=cause())
         raise RunInterrupted(run_dir, len(hist), cfg.budget, tuple(written))
     write_status(run_dir, "finished", **status)
     return res

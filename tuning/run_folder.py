@@ -9,7 +9,10 @@ old -> new) unless ``force``, which moves the old run's files into
 out, progress) say how long and where a run goes, not what it tunes: they may differ.
 
 ``run_status.json`` says what the last process that worked on the folder did: running,
-finished, interrupted (Ctrl-C), or stopped by an error; ``pneuma-tune show`` reads it.
+finished, interrupted (Ctrl-C or SIGTERM, named in ``signal``), or stopped by an error;
+it records that process (pid, host, start time), so that a "running" whose process is
+gone (SIGKILL, a crash, a power cut) reads as ``killed``. ``pneuma-tune show`` and the
+resume read it.
 """
 
 from __future__ import annotations
@@ -220,6 +223,32 @@ def _now() -> str:
     return datetime.datetime.now().astimezone().isoformat(timespec="seconds")
 
 
+def process_started(pid: int) -> int | None:
+    """When process ``pid`` started, in clock ticks after boot (``/proc/<pid>/stat``), or
+    None (no such process, or no ``/proc``): with the pid, it names a process even after
+    the pid is reused."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return int(stat.rsplit(")", 1)[1].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def process_alive(pid: int, started: int | None = None) -> bool:
+    """Whether process ``pid`` (of this host) exists, and is the one that started at
+    ``started`` (:func:`process_started`) when given."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process of that pid
+        pass
+    if started is not None:
+        now = process_started(pid)
+        return now is None or now == started
+    return True
+
+
 def write_status(run_dir: Path, state: str, **info: Any) -> None:
     """Write ``run_status.json``: the state, this process, the time, and ``info``.
 
@@ -228,13 +257,14 @@ def write_status(run_dir: Path, state: str, **info: Any) -> None:
     run_dir : pathlib.Path
         The run folder.
     state : str
-        ``running``, ``finished``, ``interrupted`` (Ctrl-C) or ``stopped`` (an error).
+        ``running``, ``finished``, ``interrupted`` (Ctrl-C or SIGTERM) or ``stopped`` (an
+        error).
     **info
         JSON-serialisable details (evaluations, budget, the error, ...).
     """
     path = run_dir / STATUS_FILE
     data = {"state": state, "pid": os.getpid(), "host": socket.gethostname(),
-            "updated_at": _now(), **info}
+            "pid_started": process_started(os.getpid()), "updated_at": _now(), **info}
     tmp = path.with_name(f".{STATUS_FILE}.{os.getpid()}")
     tmp.write_text(json.dumps(data, indent=2) + "\n")
     os.replace(tmp, path)
@@ -242,7 +272,8 @@ def write_status(run_dir: Path, state: str, **info: Any) -> None:
 
 def read_status(run_dir: Path) -> dict[str, Any] | None:
     """``run_status.json`` of a run folder, with ``state`` ``killed`` for a run that says
-    it is running although its process (on this host) is gone; None without the file.
+    it is running although its process (on this host) is gone, or its pid now belongs to
+    a process started later (``pid_started``); None without the file.
 
     Parameters
     ----------
@@ -261,12 +292,8 @@ def read_status(run_dir: Path) -> dict[str, Any] | None:
     if not isinstance(data, dict):
         return None
     if data.get("state") == "running" and data.get("host") == socket.gethostname():
-        pid = data.get("pid")
-        if isinstance(pid, int):
-            try:
-                os.kill(pid, 0)
-            except ProcessLookupError:
-                data["state"] = "killed"
-            except PermissionError:
-                pass
+        pid, started = data.get("pid"), data.get("pid_started")
+        if isinstance(pid, int) and not process_alive(
+                pid, started if isinstance(started, int) else None):
+            data["state"] = "killed"
     return data

@@ -443,30 +443,38 @@ class Search:
             # it; skip_if_exists narrows that to simultaneous starts
             self.study.enqueue_trial(self.space.to_params(self.z0), skip_if_exists=True)
         while (room := self.cfg.budget - self.n_complete()) > 0:
-            trials = [self.study.ask(dist) for _ in range(min(self.cfg.batch, room))]
-            for t in trials:
-                t.set_user_attr("pid", os.getpid())
-                t.set_user_attr("host", socket.gethostname())
-            z = np.array([self.space.from_params(t.params) for t in trials])
-            new = [i for i in range(len(z)) if _key(z[i]) not in self._cache]
+            trials: list[optuna.Trial] = []
             try:
-                res = self.objective(z[new]) if new else None
+                self._optuna_batch(dist, min(self.cfg.batch, room), trials)
             except (Exception, KeyboardInterrupt):
-                # the batch is lost (ClusterError, Ctrl-C): FAIL, not RUNNING, so the study
-                # shows at once what this process no longer evaluates
+                # the batch is lost (ClusterError, Ctrl-C or SIGTERM, which may come while
+                # its trials are asked or told): what is not told yet is FAIL, not
+                # RUNNING, so the study shows at once what this process no longer evaluates
                 for t in trials:
-                    self.study.tell(t, state=optuna.trial.TrialState.FAIL)
+                    self.study.tell(t, state=optuna.trial.TrialState.FAIL,
+                                    skip_if_finished=True)
                 raise
-            for i, t in enumerate(trials):
-                if i in new:
-                    rec = Record.from_batch(t.number, z[i], res, new.index(i))
-                    self._cache[_key(z[i])] = rec
-                else:  # the sampler proposed a known point: reuse its result
-                    rec = self._cache[_key(z[i])]
-                for k, v in _record_attrs(rec).items():
-                    t.set_user_attr(k, v)
-                self.study.tell(t, _record_values(self.cfg, rec))
             self.on_batch(len(trials), self.best())
+
+    def _optuna_batch(self, dist: dict, n: int, trials: list[optuna.Trial]) -> None:
+        """Ask ``n`` trials (appended to ``trials`` as they come), evaluate, tell them."""
+        for _ in range(n):
+            trials.append(self.study.ask(dist))
+        for t in trials:
+            t.set_user_attr("pid", os.getpid())
+            t.set_user_attr("host", socket.gethostname())
+        z = np.array([self.space.from_params(t.params) for t in trials])
+        new = [i for i in range(len(z)) if _key(z[i]) not in self._cache]
+        res = self.objective(z[new]) if new else None
+        for i, t in enumerate(trials):
+            if i in new:
+                rec = Record.from_batch(t.number, z[i], res, new.index(i))
+                self._cache[_key(z[i])] = rec
+            else:  # the sampler proposed a known point: reuse its result
+                rec = self._cache[_key(z[i])]
+            for k, v in _record_attrs(rec).items():
+                t.set_user_attr(k, v)
+            self.study.tell(t, _record_values(self.cfg, rec))
 
     def _cmaes(self) -> None:
         import cma
