@@ -141,6 +141,95 @@ def test_bench_checks_the_dask_address_and_its_study_folders_first(
     assert _snapshot(out) == before
 
 
+class _StudyStartedError(Exception):
+    """Raised by a stand-in for tune: the benchmark got as far as its first study."""
+
+
+def test_bench_force_moves_a_study_of_other_settings_aside_as_run_force_does(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Without --force the study folder of other settings is refused (above); with it the
+    check passes, says so, and the study's own tune(force=True) moves its files into
+    <study>/previous-1/ and starts over, as pneuma-tune run --force does."""
+    import tuning.bench
+    from tuning.bench_plan import get_plan
+    from tuning.run_folder import check_run_folder, make_room
+
+    plan = get_plan("quick")
+    out = tmp_path / "bench"
+    key = tuning.bench.run_keys(plan)[0]
+    cfg = tuning.bench._config(plan, key, out, "")
+    folder = Path(cfg.out)
+    folder.mkdir(parents=True)
+    other = dataclasses.replace(cfg, w_sync=2.0).to_toml()
+    (folder / "config.toml").write_text(other)
+    (folder / "history.csv").write_text("trial,cost\n")
+    seen = []
+
+    def first_study(c: TuneConfig, **kw: object) -> None:
+        seen.append((c, kw))
+        make_room(check_run_folder(c, bool(kw["force"])))  # what tune does first
+        raise _StudyStartedError
+
+    monkeypatch.setattr(tuning.bench, "tune", first_study)
+    with pytest.raises(_StudyStartedError):
+        main(["bench", "--out", str(out), "--no-progress", "--force"])
+    assert "--force: 1 study folders of other settings will be moved" in \
+        capsys.readouterr().err
+    (c, kw), = seen
+    assert c.out == cfg.out and kw["force"] is True
+    assert (folder / "previous-1" / "config.toml").read_text() == other
+    assert (folder / "previous-1" / "history.csv").is_file()
+    assert not (folder / "config.toml").exists()
+
+
+def test_bench_dask_timeout_reaches_every_study_and_is_checked(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import tuning.bench
+
+    out = tmp_path / "bench"
+    monkeypatch.setattr(tuning.bench, "tune_all", lambda *a, **k: pytest.fail("ran"))
+    for bad, says in (("0.5", "--dask-timeout = 0.5 must be >= 1"),
+                      ("inf", "--dask-timeout = inf must be a finite number")):
+        assert main(["bench", "--out", str(out), "--no-progress", "--dask-timeout",
+                     bad]) == 2
+        assert says in _error_line(capsys)
+        assert not out.exists()
+    seen: list[TuneConfig] = []
+
+    def study(c: TuneConfig, **kw: object) -> None:
+        seen.append(c)
+        raise _StudyStartedError
+
+    monkeypatch.undo()
+    monkeypatch.setattr(tuning.bench, "tune", study)
+    with pytest.raises(_StudyStartedError):
+        main(["bench", "--out", str(out), "--no-progress", "--dask-timeout", "7"])
+    assert seen[0].dask_timeout == 7.0
+    with pytest.raises(_StudyStartedError):
+        main(["bench", "--out", str(out), "--no-progress"])
+    assert seen[1].dask_timeout == 300.0  # run's default
+
+
+def test_bench_stops_after_dask_timeout_without_a_scheduler(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """As run: nothing listens at the address; the first study waits --dask-timeout s,
+    then the benchmark exits with status 1 and one line (resumable)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"127.0.0.1:{port}"
+    out = tmp_path / "bench"
+    assert main(["bench", "--out", str(out), "--no-progress", "--dask-scheduler", address,
+                 "--dask-timeout", "1"]) == 1
+    err = capsys.readouterr().err
+    assert f"no Dask scheduler answered at '{address}' for 1 s (--dask-timeout)" in err
+    assert "Traceback" not in err
+
+
 # ---------------------------------------------------------- 2. run folders and --force
 
 

@@ -34,6 +34,7 @@ from pneuma_gym.protocol import evaluate_suite, get_suite
 from pneuma_gym.rollout import Rollout, simulate
 from tuning.bench_plan import BenchPlan, scattered_plant
 from tuning.config import TuneConfig
+from tuning.objective import DASK_TIMEOUT_S
 from tuning.run import RunResult, tune
 from tuning.search import Record
 
@@ -190,20 +191,27 @@ def run_keys(plan: BenchPlan) -> list[RunKey]:
     return keys
 
 
-def _config(plan: BenchPlan, key: RunKey, out: Path, dask_scheduler: str) -> TuneConfig:
+def _config(plan: BenchPlan, key: RunKey, out: Path, dask_scheduler: str,
+            dask_timeout: float = DASK_TIMEOUT_S) -> TuneConfig:
     return TuneConfig(controller=key.controller, layout=key.layout, suite=plan.train,
                       optimizer=key.optimizer, budget=plan.max_budget, batch=plan.batch,
-                      seed=key.seed, dask_scheduler=dask_scheduler, progress=False,
+                      seed=key.seed, dask_scheduler=dask_scheduler,
+                      dask_timeout=dask_timeout, progress=False,
                       out=str(out / "runs" / key.folder))
 
 
 def tune_all(plan: BenchPlan, out: Path, dask_scheduler: str = "",
-             progress: Progress | None = None) -> dict[RunKey, TunedRun]:
-    """Run (or reuse) every study of the plan; ``progress(n)`` after every batch."""
+             progress: Progress | None = None, *, force: bool = False,
+             dask_timeout: float = DASK_TIMEOUT_S,
+             notify: Callable[[str], None] | None = None) -> dict[RunKey, TunedRun]:
+    """Run (or reuse) every study of the plan; ``progress(n)`` after every batch.
+    ``force``, ``dask_timeout`` and ``notify`` are :func:`tuning.run.tune`'s, for each
+    study."""
     runs = {}
     for key in run_keys(plan):
-        res = tune(_config(plan, key, out, dask_scheduler), figures=False,
-                   progress=(lambda n, _best: progress(n)) if progress else None)
+        res = tune(_config(plan, key, out, dask_scheduler, dask_timeout), figures=False,
+                   progress=(lambda n, _best: progress(n)) if progress else None,
+                   force=force, notify=notify)
         runs[key] = _tuned_run(key, res, plan.budgets)
     return runs
 
@@ -299,10 +307,13 @@ def family_rows(plan: BenchPlan, runs: dict[RunKey, TunedRun]) -> list[FamilyRow
 
 
 def sweep(plan: BenchPlan, out: Path, dask_scheduler: str = "",
-          progress: Progress | None = None) -> list[SweepPoint]:
+          progress: Progress | None = None, *, force: bool = False,
+          dask_timeout: float = DASK_TIMEOUT_S,
+          notify: Callable[[str], None] | None = None) -> list[SweepPoint]:
     """The heterogeneity sweep: for each scatter level and controller, tune with CMA-ES
     on the sweep scenario and plant, then measure hand-tuned and tuned gains on the same
-    scenario with the plan's evaluation sensor seeds."""
+    scenario with the plan's evaluation sensor seeds (``force``, ``dask_timeout``,
+    ``notify``: as :func:`tune_all`)."""
     folder = out / "sweep"
     folder.mkdir(parents=True, exist_ok=True)
     scenario = _sweep_scenario(plan, out)
@@ -317,9 +328,11 @@ def sweep(plan: BenchPlan, out: Path, dask_scheduler: str = "",
         for controller in plan.controllers:
             tuned = []
             for seed in plan.scatter_seeds:
-                cfg = _sweep_config(plan, out, level, controller, seed, dask_scheduler)
+                cfg = _sweep_config(plan, out, level, controller, seed, dask_scheduler,
+                                    dask_timeout)
                 res = tune(cfg, figures=False,
-                           progress=(lambda n, _best: progress(n)) if progress else None)
+                           progress=(lambda n, _best: progress(n)) if progress else None,
+                           force=force, notify=notify)
                 tuned.append(res.best)
             hand = [simulate(hand_tuned(controller), scenario=scenario, plant=plant_file,
                              seed=s) for s in plan.scatter_eval_seeds]
@@ -351,33 +364,45 @@ def _sweep_plant(out: Path, level: float) -> Path:
 
 
 def _sweep_config(plan: BenchPlan, out: Path, level: float, controller: str, seed: int,
-                  dask_scheduler: str) -> TuneConfig:
+                  dask_scheduler: str, dask_timeout: float = DASK_TIMEOUT_S) -> TuneConfig:
     return TuneConfig(controller=controller, scenarios=[_sweep_scenario(plan, out)],
                       plant=str(_sweep_plant(out, level)), optimizer="cmaes",
                       budget=plan.scatter_budget, batch=plan.batch, seed=seed,
-                      dask_scheduler=dask_scheduler, progress=False,
+                      dask_scheduler=dask_scheduler, dask_timeout=dask_timeout,
+                      progress=False,
                       out=str(out / "sweep" / f"{controller}-scatter-{level:g}-s{seed}"))
 
 
-def check_bench(plan: BenchPlan, out: Path, dask_scheduler: str = "") -> None:
+def check_bench(plan: BenchPlan, out: Path, dask_scheduler: str = "", *,
+                force: bool = False, dask_timeout: float = DASK_TIMEOUT_S) -> list[Path]:
     """Every study folder of the benchmark, checked before the first study runs: a folder
     of the same settings is reused or resumed, one of other settings (a changed plan, or
-    another command's run) is refused (:func:`tuning.run_folder.check_run_folder`).
+    another command's run) is refused (:func:`tuning.run_folder.check_run_folder`) unless
+    ``force``, with which each such study is moved into its folder's ``previous-<n>/``
+    when its turn comes, as ``pneuma-tune run --force`` does (nothing is deleted).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The study folders that ``force`` will move aside (empty without ``force``).
 
     Raises
     ------
     ConfigError
-        A bad ``dask_scheduler`` address, or a study folder of other settings.
+        A bad ``dask_scheduler`` address or ``dask_timeout``, or (without ``force``) a
+        study folder of other settings.
     """
     from tuning.run_folder import check_run_folder
 
     hint = "pneuma-tune bench with the plan that made it"
-    configs = [_config(plan, key, out, dask_scheduler) for key in run_keys(plan)]
-    configs += [_sweep_config(plan, out, level, controller, seed, dask_scheduler)
+    configs = [_config(plan, key, out, dask_scheduler, dask_timeout)
+               for key in run_keys(plan)]
+    configs += [_sweep_config(plan, out, level, controller, seed, dask_scheduler,
+                              dask_timeout)
                 for level in plan.scatter_levels for controller in plan.controllers
                 for seed in plan.scatter_seeds]
-    for cfg in configs:
-        check_run_folder(cfg, hint=hint)
+    return [check.run_dir for check in (check_run_folder(cfg, force, hint=hint)
+                                         for cfg in configs) if check.action == "replace"]
 
 
 def total_evaluations(plan: BenchPlan) -> int:
@@ -388,14 +413,23 @@ def total_evaluations(plan: BenchPlan) -> int:
 
 
 def run_bench(plan: BenchPlan, out: Path, dask_scheduler: str = "",
-              progress: Progress | None = None) -> BenchResult:
-    """The whole benchmark of ``plan`` (resumable; see the module docstring)."""
+              progress: Progress | None = None, *, force: bool = False,
+              dask_timeout: float = DASK_TIMEOUT_S,
+              notify: Callable[[str], None] | None = None) -> BenchResult:
+    """The whole benchmark of ``plan`` (resumable; see the module docstring).
+
+    ``force`` moves each study folder of other settings aside before its study starts
+    again (:func:`tuning.run.tune`); ``dask_timeout`` (s) is how long each batch waits in
+    total for the Dask cluster before the benchmark stops (resumable); ``notify`` gets
+    the studies' messages (what ``force`` moved where).
+    """
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
-    runs = tune_all(plan, out, dask_scheduler, progress)
+    kw = {"force": force, "dask_timeout": dask_timeout, "notify": notify}
+    runs = tune_all(plan, out, dask_scheduler, progress, **kw)
     tests = score_on_test(plan, runs)
     families = family_rows(plan, runs)
-    points = sweep(plan, out, dask_scheduler, progress)
+    points = sweep(plan, out, dask_scheduler, progress, **kw)
     return BenchResult(plan=plan, runs=runs, tests=tests, families=families, sweep=points,
                        wall_s=time.perf_counter() - t0)
 

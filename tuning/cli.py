@@ -97,10 +97,17 @@ def _bench(args: argparse.Namespace, command: str) -> str:
     plan = get_plan(args.suite)
     if args.dask_scheduler:
         check_dask_address(args.dask_scheduler)
+    from tuning.objective import DASK_TIMEOUT_S
+
+    timeout = DASK_TIMEOUT_S if args.dask_timeout is None else args.dask_timeout
     check_output_dir(args.out, "--out", ConfigError)  # before any study runs
     if args.results is not None:
         check_output_dir(args.results, "--results", ConfigError)
-    check_bench(plan, args.out, args.dask_scheduler)
+    replaced = check_bench(plan, args.out, args.dask_scheduler, force=args.force,
+                           dask_timeout=timeout)
+    if replaced:
+        _notify(f"--force: {len(replaced)} study folders of other settings will be moved "
+                "into their previous-<n>/ as their studies start again")
     from tuning.bench_report import write_report
 
     bar = None
@@ -111,7 +118,8 @@ def _bench(args: argparse.Namespace, command: str) -> str:
                    desc=f"bench {plan.name} (finished studies are reused)")
     try:
         res = run_bench(plan, args.out, args.dask_scheduler,
-                        progress=bar.update if bar is not None else None)
+                        progress=bar.update if bar is not None else None, force=args.force,
+                        dask_timeout=timeout, notify=_notify)
     finally:
         if bar is not None:
             bar.close()
@@ -179,6 +187,14 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     p_bench.add_argument("--dask-scheduler", default="",
                          help="evaluate every study's batches on this Dask scheduler "
                               "(host:port); results identical to a local run")
+    p_bench.add_argument("--dask-timeout", type=float, default=None,
+                         help="s a batch waits in total for the Dask scheduler and a worker "
+                              "to (re)appear before the benchmark stops (resumable) "
+                              "(default: 300.0)")
+    p_bench.add_argument("--force", action="store_true",
+                         help=_FORCE_HELP.replace("--out holds", "a study folder of the "
+                                                  "plan under --out holds").replace(
+                             "<out>/previous-<n>/", "<study folder>/previous-<n>/"))
     p_bench.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                          help="show a progress bar (default: on)")
     p_show = sub.add_parser("show", help="a run's best gains (with units), cost and its "
