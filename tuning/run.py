@@ -388,16 +388,17 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         if progress is not None:
             progress(n, best)
 
-    search = Search(cfg, objective, study, z0, on_batch)
-    done = search.n_complete()
-    if cfg.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=cfg.budget, initial=min(done, cfg.budget), unit="eval",
-                   desc=f"{cfg.optimizer} {cfg.controller}", dynamic_ncols=True)
     t0 = time.perf_counter()
     interrupted = False
-    try:
+    try:  # Ctrl-C or SIGTERM from here on writes what finished (opening the search too)
+        search = Search(cfg, objective, study, z0, on_batch)
+        if cfg.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.budget, initial=min(search.n_complete(), cfg.budget),
+                       unit="eval", desc=f"{cfg.optimizer} {cfg.controller}",
+                       dynamic_ncols=True)
+        t0 = time.perf_counter()
         search.run()
     except KeyboardInterrupt:
         interrupted = True
@@ -412,6 +413,7 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
+    written: list[str] = []
     try:
         found = write_results(cfg, study, run_dir)
         if found is None:
@@ -425,10 +427,22 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         res = RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist,
                         compile_s=compile_s)
         if figures:
-            res = write_figures(res, objective)
-            written += ["convergence.png", "tuned_vs_hand_tuned.png", "best_rollout/"]
-            if cfg.optimizer == "nsga2":
-                written += ["pareto.csv", "pareto.png"]
+            try:
+                res = write_figures(res, objective)
+            except KeyboardInterrupt:  # while drawing: the results are written already
+                interrupted = True
+            else:
+                written += ["convergence.png", "tuned_vs_hand_tuned.png", "best_rollout/"]
+                if cfg.optimizer == "nsga2":
+                    written += ["pareto.csv", "pareto.png"]
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, RunInterrupted):
+            raise
+        # Ctrl-C or SIGTERM while the results were written: say so, not "running"
+        write_status(run_dir, "interrupted", budget=cfg.budget,
+                     evaluations=done_before(study, cfg), signal=cause())
+        raise RunInterrupted(run_dir, done_before(study, cfg), cfg.budget,
+                             tuple(written)) from None
     finally:
         objective.close()
     status = {"budget": cfg.budget, "evaluations": len(hist), "best_cost": best.cost,
