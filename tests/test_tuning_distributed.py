@@ -58,51 +58,40 @@ def _trials(journal: Path) -> list[optuna.trial.FrozenTrial]:
     return optuna.load_study(study_name=STUDY, storage=storage).get_trials(deepcopy=False)
 
 
-def _wait_for(journal: Path, n: int, procs: list[subprocess.Popen], timeout: float) -> Snapshot:
+#: a ``pneuma-tune`` whose objective, at its ``HOLD_AT``-th batch, writes its pid to the
+#: file ``HOLD_MARKER`` and never returns: the process is then inside an evaluation, its
+#: batch's trials RUNNING with its pid and host, and holds no lock (the point to kill it)
+HOLDING_WORKER = """
+import os, sys, time
+from pathlib import Path
+import tuning.objective
+from tuning.cli import main
+
+hold_at, marker = int(os.environ["HOLD_AT"]), Path(os.environ["HOLD_MARKER"])
+original, calls = tuning.objective.Objective.__call__, []
+
+def held(obj, z):
+    calls.append(len(z))
+    if len(calls) == hold_at:
+        marker.write_text(str(os.getpid()))
+        while True:
+            time.sleep(60)
+    return original(obj, z)
+
+tuning.objective.Objective.__call__ = held
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def _wait_for_marker(marker: Path, procs: list[subprocess.Popen]) -> None:
+    """Until ``marker`` exists: its worker signalled that it holds mid-evaluation (fails
+    if every worker ended first; the limit only guards against a hang)."""
     t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        snap = _snapshot(journal)
-        if len(snap) >= n:
-            return snap
-        if all(p.poll() is not None for p in procs):
-            break
+    while not marker.exists():
+        if all(p.poll() is not None for p in procs) or time.monotonic() - t0 > 600:
+            raise AssertionError(f"{marker.name} never appeared (return codes "
+                                 f"{[p.poll() for p in procs]})")
         time.sleep(0.05)
-    raise AssertionError(f"the study never held {n} complete trials "
-                         f"(has {len(_snapshot(journal))}; "
-                         f"return codes {[p.poll() for p in procs]})")
-
-
-def _state(pid: int) -> str:
-    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-
-
-def _sigkill_mid_evaluation(p: subprocess.Popen, journal: Path) -> None:
-    """SIGKILL ``p`` while it evaluates a batch (its trials RUNNING, carrying its pid).
-
-    Two windows are avoided on purpose (each is covered elsewhere or reported):
-    * inside a journal write: ``study.journal.lock`` stays behind and every other process
-      waits optuna's 30 s grace period before breaking it (the study survives);
-    * between ``study.ask()`` and ``set_user_attr("pid"/"host")``: see
-      ``test_a_trial_orphaned_before_it_got_its_pid_does_not_block_the_study``.
-    So: stop the worker, check, kill; otherwise let it continue and try again.
-    """
-    lock = journal.with_name(journal.name + ".lock")
-    for _ in range(2000):
-        os.kill(p.pid, signal.SIGSTOP)
-        while _state(p.pid) != "T":
-            time.sleep(0.001)
-        if not lock.exists():
-            running = [t for t in _trials(journal)
-                       if t.state == optuna.trial.TrialState.RUNNING]
-            mine = [t for t in running if t.user_attrs.get("pid") == p.pid]
-            if mine and all("pid" in t.user_attrs and "host" in t.user_attrs
-                            for t in running):
-                os.kill(p.pid, signal.SIGKILL)
-                p.wait(timeout=10)
-                return
-        os.kill(p.pid, signal.SIGCONT)
-        time.sleep(0.002)
-    raise AssertionError("never found a moment to kill the worker")
 
 
 @dataclasses.dataclass
@@ -120,36 +109,49 @@ class KilledStudy:
 
 @pytest.fixture(scope="module")
 def killed_study(tmp_path_factory: pytest.TempPathFactory) -> Iterator[KilledStudy]:
-    """Two workers on one journal study; SIGKILL one mid-run, later the other; resume."""
+    """Two workers on one journal study; SIGKILL one mid-run, later the other; resume.
+
+    Each worker is killed where it signals that it holds in the middle of a batch (worker
+    a at its 3rd batch, b at its 8th: 4 + 14 trials of theirs complete), not after a
+    sleep: the same trials are in flight at each kill however loaded the machine is."""
     folder = tmp_path_factory.mktemp("killed")
     out = folder / "run"
     journal = out / "study.journal"
-    cmd = [str(PNEUMA_TUNE), "run", "--optimizer", "random", "--batch", "2",
-           "--budget", str(BUDGET), "--fast", "--no-progress", "--workers", "1",
-           "--scenarios", "paper-single-0.5", "--study-name", STUDY, "--out", str(out)]
+    args = ["run", "--optimizer", "random", "--batch", "2", "--budget", str(BUDGET),
+            "--fast", "--no-progress", "--workers", "1", "--scenarios", "paper-single-0.5",
+            "--study-name", STUDY, "--out", str(out)]
+    root = str(Path(__file__).resolve().parents[1])
     procs: list[subprocess.Popen] = []
 
-    def start() -> subprocess.Popen:
+    def start(hold_at: int = 0, marker: Path | None = None) -> subprocess.Popen:
+        env = dict(os.environ, PYTHONPATH=root)
+        if marker is not None:
+            env.update(HOLD_AT=str(hold_at), HOLD_MARKER=str(marker))
+            cmd = [sys.executable, "-c", HOLDING_WORKER, *args]
+        else:
+            cmd = [str(PNEUMA_TUNE), *args]
         p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                             cwd=folder, start_new_session=True)
+                             cwd=folder, start_new_session=True, env=env)
         procs.append(p)
         return p
 
     try:
-        a, b = start(), start()
-        first = _wait_for(journal, 6, [a, b], timeout=60)
+        a = start(3, folder / "a.holding")
+        b = start(8, folder / "b.holding")
+        _wait_for_marker(folder / "a.holding", [a, b])
         assert a.poll() is None and b.poll() is None, "a worker ended before the kill"
-        _sigkill_mid_evaluation(a, journal)
+        a.kill()
+        a.wait(timeout=60)
         assert a.returncode == -signal.SIGKILL
         first = _snapshot(journal)  # everything complete when worker a died
-        second = _wait_for(journal, len(first) + 12, [b], timeout=60)
-        assert b.poll() is None, "worker b finished before the second kill"
-        _sigkill_mid_evaluation(b, journal)
+        _wait_for_marker(folder / "b.holding", [b])
+        b.kill()
+        b.wait(timeout=60)
         assert b.returncode == -signal.SIGKILL
         second = _snapshot(journal)
-        assert len(second) < BUDGET
+        assert len(second) == 4 + 14 < BUDGET  # a's two batches and b's seven
         c = start()
-        out_c, _ = c.communicate(timeout=120)
+        out_c, _ = c.communicate(timeout=600)
         trials = _trials(journal)
         states = {st.name: sum(t.state == st for t in trials)
                   for st in optuna.trial.TrialState}
