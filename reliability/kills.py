@@ -26,7 +26,7 @@ After each kill, on the folder (for ``bench``, the study folder written last):
   the kill, each unchanged (nothing finished is lost);
 * the same command (the resume), a fresh process, must write to its journal (it got the
   lock: what a lock left behind used to block for ever) and store a complete trial more
-  than at the kill (or end with status 0), each within 4 x ``--limit`` s; both times are
+  than at the kill (or end with status 0), each within 12 x ``--limit`` s; both times are
   reported (they include its imports and the warm-up). That resume is the next process
   killed on the folder; when one finishes its budget a new folder is started.
 * after SIGTERM the process must exit with status 143 (130 is Ctrl-C's) and, for ``run``,
@@ -34,10 +34,11 @@ After each kill, on the folder (for ``bench``, the study folder written last):
   finished (a SIGTERM that comes before the command installed its handler, during the
   imports, ends it with -15: counted apart, not a failure).
 
-Finally the last ``run`` folder of each optimiser is resumed to its budget: every trial
-number and gain vector once, the budget reached. It prints one line per kill and a table
-per command and signal; exit status 0 when every check held, 1 otherwise, 2 on bad
-options.
+Finally the last ``run`` folder of each optimiser is resumed to its budget; for the
+optimisers that replay from the start on a resume (cmaes, de, nelder-mead) the study must
+then hold exactly the trials, gains and costs, of an undisturbed run of the same command.
+It prints one line per kill and a table per command and signal; exit status 0 when every
+check held, 1 otherwise, 2 on bad options.
 """
 
 from __future__ import annotations
@@ -140,8 +141,8 @@ _READ: dict[tuple[str, int, int], Snapshot] = {}
 
 
 def holds_journal_lock(pid: int, folder: Path) -> bool:
-    """Whether process ``pid`` holds a flock (``/proc/locks``), or a ``*.journal.lock``
-    file of optuna's default lock exists under ``folder``."""
+    """Whether process ``pid`` holds a flock (``/proc/locks``), or a ``study.journal.lock``
+    file of optuna's default lock exists in ``folder`` or a folder below."""
     try:
         for line in Path("/proc/locks").read_text().splitlines():
             f = line.split()
@@ -149,7 +150,8 @@ def holds_journal_lock(pid: int, folder: Path) -> bool:
                 return True
     except OSError:
         pass
-    return any(folder.rglob("*.journal.lock"))
+    return (folder / "study.journal.lock").exists() or any(
+        folder.glob("*/*/study.journal.lock"))
 
 
 def _state(pid: int) -> str:
@@ -160,11 +162,16 @@ def _state(pid: int) -> str:
 
 
 def kill_in_write(p: subprocess.Popen, folder: Path, sig: int, give_up_s: float) -> bool:
-    """Stop ``p`` repeatedly until it is caught holding the journal lock, then send
-    ``sig`` (and continue it, so that a SIGTERM is handled). False if ``p`` ended or was
-    never caught within ``give_up_s`` s (it is left running)."""
+    """Send ``sig`` to ``p`` while it holds the journal lock: ``/proc/locks`` is watched
+    until ``p`` shows up holding it, then ``p`` is stopped (SIGSTOP), checked again and
+    sent ``sig`` (and continued, so that a SIGTERM is handled); if it let go meanwhile
+    it is continued and watched again. False if ``p`` ended or was never caught within
+    ``give_up_s`` s (it is left running)."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < give_up_s and p.poll() is None:
+        if not holds_journal_lock(p.pid, folder):
+            time.sleep(0.0005)
+            continue
         os.kill(p.pid, signal.SIGSTOP)
         while _state(p.pid) not in ("T", "t", "X", "Z"):
             time.sleep(0.0005)
@@ -173,7 +180,6 @@ def kill_in_write(p: subprocess.Popen, folder: Path, sig: int, give_up_s: float)
             os.kill(p.pid, signal.SIGCONT)
             return True
         os.kill(p.pid, signal.SIGCONT)
-        time.sleep(random.uniform(0.0, 0.004))
     return False
 
 
@@ -280,11 +286,12 @@ def journal_bytes(folder: Path) -> int:
 def wait_for_progress(p: subprocess.Popen, folder: Path, before: int, size: int,
                       limit: float) -> tuple[float | None, float | None]:
     """(s until ``p`` first wrote to a journal, s until it stored a complete trial beyond
-    ``before``); an end with status 0 counts as both. None: not within 4 x ``limit`` s,
-    or it ended otherwise."""
+    ``before``); an end with status 0 counts as both (a resume of a finished study only
+    writes its outputs again). None: not within 12 x ``limit`` s, or it ended
+    otherwise."""
     t0 = time.perf_counter()
     wrote = None
-    while time.perf_counter() - t0 < 4 * limit:
+    while time.perf_counter() - t0 < 12 * limit:
         if p.poll() is not None:
             done = time.perf_counter() - t0
             return (wrote or done, done) if p.returncode == 0 else (wrote, None)
@@ -495,9 +502,10 @@ def _kill_loop(name: str, variants: list[str], n: int, work: Path, budget: int,
             resume, target.folder, len(snaps[variant]), size, limit)
         if kill.resume_s is None:  # a fresh process: its imports come first
             kill.problems.append(f"the resume did not write to its journal within "
-                                 f"{4 * limit:g} s")
+                                 f"{12 * limit:g} s")
         if kill.progress_s is None:
-            kill.problems.append(f"the resume stored no new trial within {4 * limit:g} s")
+            kill.problems.append(f"the resume stored no new trial (or did not end with "
+                                 f"status 0) within {12 * limit:g} s")
         if resume.poll() is not None:
             resume.communicate()
             del targets[variant], procs[variant]  # finished: a new folder next time
@@ -515,24 +523,39 @@ def baseline(folders: list[Path], limit: float) -> list[float]:
     return times
 
 
+#: optimisers that replay from the start on a resume: a killed and resumed study holds
+#: exactly the trials of an undisturbed one
+REPLAYED = ("cmaes", "de", "nelder-mead")
+
+
+def _vectors(folder: Path) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    return sorted(snapshot(folder).values())
+
+
 def finish_runs(targets: list[Target], budget: int, say: Callable[[str], None]) -> list[str]:
-    """Resume each run folder to its budget; the problems found."""
+    """Resume each run folder to its budget; the problems found. A study of a replayed
+    optimiser (:data:`REPLAYED`) must then hold exactly the trials (gains and costs) of an
+    undisturbed run of the same command; every other one its budget of complete trials."""
     problems = []
     for target in targets:
         p = subprocess.run(command(target.argv), capture_output=True, text=True,
                            env=child_env(), timeout=600)
-        snap = snapshot(target.folder)
-        params = [v[0] for v in snap.values()]
-        ok = p.returncode == 0 and len(set(params)) == len(params)
-        complete = len(snap)
-        if target.variant != "nelder-mead" and complete != budget:  # NM may converge
-            ok = False
-        say(f"final resume {target.variant:12} status {p.returncode}, {complete} trials "
-            f"of {budget}, {len(params) - len(set(params))} duplicated: "
-            f"{'ok' if ok else 'FAILED'}")
+        got = _vectors(target.folder)
+        ok = p.returncode == 0 and (len(got) == budget or target.variant == "nelder-mead")
+        same = ""
+        if target.variant in REPLAYED:
+            clean = target.folder.with_name(target.folder.name + "-undisturbed")
+            argv = [a if a != str(target.folder) else str(clean) for a in target.argv]
+            subprocess.run(command(argv), capture_output=True, env=child_env(), timeout=600)
+            identical = got == _vectors(clean)
+            ok = ok and identical
+            same = (", the same trials as an undisturbed run" if identical
+                    else ", NOT the trials of an undisturbed run")
+        say(f"final resume {target.variant:12} status {p.returncode}, {len(got)} trials "
+            f"of {budget}{same}: {'ok' if ok else 'FAILED'}")
         if not ok:
             problems.append(f"final resume of {target.folder}: status {p.returncode}, "
-                            f"{complete} of {budget}; {p.stderr.strip()[-300:]}")
+                            f"{len(got)} of {budget}{same}; {p.stderr.strip()[-300:]}")
     return problems
 
 

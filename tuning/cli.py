@@ -13,7 +13,8 @@
 
 An --out folder of the same settings is resumed; one of other settings is refused unless
 --force (which moves its files into <out>/previous-<n>/). Ctrl-C during a run writes the
-outputs of the finished evaluations and exits with status 130; the same command resumes.
+outputs of the finished evaluations and exits with status 130 (SIGTERM: the same, status
+143); the same command resumes. A killed command (even SIGKILL) leaves no lock behind.
 User errors (unknown flags or keys, bad values, missing files) print one line and exit
 with status 2. A Dask cluster that stays away for --dask-timeout s prints one line and
 exits with status 1; the same command resumes the study.
