@@ -130,12 +130,6 @@ def _call(argv: list[str]) -> tuple[int, str]:
     return code, err.getvalue()
 
 
-def _flags(command: str) -> list[str]:
-    from tuning.cli import _parser
-
-    return [o for a in _parser()[1][command]._actions for o in a.option_strings]
-
-
 class _HeavyError(Exception):
     pass
 
@@ -180,8 +174,6 @@ def test_each_command_refuses_another_commands_folder_and_writes_nothing(
     ]
     before = {kind: _snapshot(f) for kind, f in folders.items()}
     for argv, says in cases:
-        if force and argv[0] == "bench" and "--force" not in _flags("bench"):
-            continue  # bench has no --force (yet): nothing to test with it
         code, err = _call([*argv, "--force"] if force else argv)
         assert code == 2, (argv, err)
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err

@@ -15,7 +15,8 @@
 
 An --out folder of the same settings is resumed; one of other settings is refused unless
 --force (which moves its files into <out>/previous-<n>/). Ctrl-C during a run writes the
-outputs of the finished evaluations and exits with status 130; the same command resumes.
+outputs of the finished evaluations and exits with status 130 (SIGTERM: the same, status
+143); the same command resumes. A killed command (even SIGKILL) leaves no lock behind.
 User errors (unknown flags or keys, bad values, missing files) print one line and exit
 with status 2. A Dask cluster that stays away for --dask-timeout s prints one line and
 exits with status 1; the same command resumes the study.
@@ -99,10 +100,17 @@ def _bench(args: argparse.Namespace, command: str) -> str:
     plan = get_plan(args.suite)
     if args.dask_scheduler:
         check_dask_address(args.dask_scheduler)
+    from tuning.objective import DASK_TIMEOUT_S
+
+    timeout = DASK_TIMEOUT_S if args.dask_timeout is None else args.dask_timeout
     check_output_dir(args.out, "--out", ConfigError)  # before any study runs
     if args.results is not None:
         check_output_dir(args.results, "--results", ConfigError)
-    check_bench(plan, args.out, args.dask_scheduler)
+    replaced = check_bench(plan, args.out, args.dask_scheduler, force=args.force,
+                           dask_timeout=timeout)
+    if replaced:
+        _notify(f"--force: {len(replaced)} study folders of other settings will be moved "
+                "into their previous-<n>/ as their studies start again")
     from tuning.bench_report import write_report
 
     bar = None
@@ -113,7 +121,8 @@ def _bench(args: argparse.Namespace, command: str) -> str:
                    desc=f"bench {plan.name} (finished studies are reused)")
     try:
         res = run_bench(plan, args.out, args.dask_scheduler,
-                        progress=bar.update if bar is not None else None)
+                        progress=bar.update if bar is not None else None, force=args.force,
+                        dask_timeout=timeout, notify=_notify)
     finally:
         if bar is not None:
             bar.close()
@@ -190,6 +199,14 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     p_bench.add_argument("--dask-scheduler", default="",
                          help="evaluate every study's batches on this Dask scheduler "
                               "(host:port); results identical to a local run")
+    p_bench.add_argument("--dask-timeout", type=float, default=None,
+                         help="s a batch waits in total for the Dask scheduler and a worker "
+                              "to (re)appear before the benchmark stops (resumable) "
+                              "(default: 300.0)")
+    p_bench.add_argument("--force", action="store_true",
+                         help=_FORCE_HELP.replace("--out holds", "a study folder of the "
+                                                  "plan under --out holds").replace(
+                             "<out>/previous-<n>/", "<study folder>/previous-<n>/"))
     p_bench.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                          help="show a progress bar (default: on)")
     p_show = sub.add_parser("show", help="a run's best gains (with units), cost and its "
@@ -273,6 +290,46 @@ def _export(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _interrupted_message(args: argparse.Namespace, exc: KeyboardInterrupt) -> str:
+    """The line a command prints when Ctrl-C or SIGTERM stopped it: what it kept, and
+    how to go on."""
+    from tuning.interrupts import terminated
+    from tuning.run import RunInterrupted
+
+    command = args.command
+    what = "terminated (SIGTERM)" if terminated() else "interrupted"
+    head = f"pneuma-tune {command}: {what}"
+    study = ""
+    if isinstance(exc, RunInterrupted):
+        study = f" after {exc.n_evaluations} of {exc.budget} evaluations of {exc.run_dir}"
+        if exc.written:
+            study += f" (wrote {', '.join(exc.written)} from them)"
+    if command == "run":
+        if isinstance(exc, RunInterrupted) and exc.written:
+            return (f"{head} after {exc.n_evaluations} of {exc.budget} evaluations; wrote "
+                    f"{', '.join(exc.written)} from them in {exc.run_dir}; run the same "
+                    "command again to resume")
+        return (f"{head}; finished evaluations are kept in the study (run the same command "
+                "again to resume)")
+    if command == "compare":
+        out = (exc.run_dir.parent if isinstance(exc, RunInterrupted)
+               else Path(args.out or _COMPARE_DEFAULTS["out"]))
+        return (f"{head}{study}; the finished evaluations of both studies are kept in "
+                f"{out / 'pid'} and {out / 'cooperative'}; run the same command again to "
+                "resume (compare.md is written once both are done)")
+    if command == "bench":
+        return (f"{head}{study}; finished studies and evaluations are kept in {args.out}; "
+                "run the same command again to resume (the tables are written at the end)")
+    if command == "fit":
+        out = getattr(args, "out", None) or "the --out folder"
+        return (f"{head}; the finished replays are kept in the study of {out}; run the same "
+                "command again to resume (fitted_plant.toml and the report are written at "
+                "the end)")
+    if command == "export":
+        return f"{head}; nothing was written"
+    return f"{head}; nothing was changed"
+
+
 def main(argv: list[str] | None = None) -> int:
     """The ``pneuma-tune`` command: ``run``, ``compare``, ``bench``, ``show``, ``export``,
     ``list``, ``fit``, ``suite new``.
@@ -288,7 +345,9 @@ def main(argv: list[str] | None = None) -> int:
         Exit status: 0 on success, 2 for a configuration, parameter or scenario error (the
         message, with the valid choices, goes to stderr), 1 when the Dask cluster stayed
         away for ``--dask-timeout`` s (one line on stderr; the study is resumable), 130
-        after Ctrl-C (the outputs of the finished evaluations are written; resumable).
+        after Ctrl-C and 143 after SIGTERM (handled alike: the outputs of the finished
+        evaluations are written, the same command resumes; one line on stderr says what
+        the command kept, :func:`_interrupted_message`).
     """
     parser, subs = _parser()
     args, extra = parser.parse_known_args(argv)
@@ -300,6 +359,14 @@ def main(argv: list[str] | None = None) -> int:
               "--help", file=sys.stderr)
         return 2
     shown = argv if argv is not None else sys.argv[1:]
+    from tuning.interrupts import sigterm_as_interrupt
+
+    with sigterm_as_interrupt():  # SIGTERM is handled as Ctrl-C (tuning.interrupts)
+        return _command(args, shown)
+
+
+def _command(args: argparse.Namespace, shown: list[str]) -> int:
+    """Run the parsed command; its exit status (see :func:`main`)."""
     try:
         if args.command == "bench":
             print(_bench(args, "pneuma-tune " + " ".join(shown)))
@@ -350,16 +417,10 @@ def main(argv: list[str] | None = None) -> int:
               "(and in history.csv): run the same command again to resume", file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:
-        from tuning.run import RunInterrupted
+        from tuning.interrupts import exit_status
 
-        if isinstance(exc, RunInterrupted) and exc.written:
-            print(f"pneuma-tune: interrupted after {exc.n_evaluations} of {exc.budget} "
-                  f"evaluations; wrote {', '.join(exc.written)} from them in {exc.run_dir}; "
-                  "run the same command again to resume", file=sys.stderr)
-        else:
-            print("pneuma-tune: interrupted; finished evaluations are kept in the study "
-                  "(run the same command again to resume)", file=sys.stderr)
-        return 130
+        print(_interrupted_message(args, exc), file=sys.stderr)
+        return exit_status()
     return 0
 
 

@@ -6,8 +6,8 @@ interrupted or stopped, with the counts), ``best_gains.json`` (physical units, l
 (J vs evaluations, the hand-tuned J as a reference), ``best_rollout/*.png`` (the best gains
 on the first scenario), ``tuned_vs_hand_tuned.png`` (both on the first scenario),
 ``pareto.csv``/``pareto.png`` for nsga2 (:mod:`tuning.figures`), and a printed summary.
-Ctrl-C during the search writes the outputs of the finished trials, then raises
-:class:`RunInterrupted`.
+Ctrl-C (or SIGTERM under ``pneuma-tune``, :mod:`tuning.interrupts`) during the search
+writes the outputs of the finished trials, then raises :class:`RunInterrupted`.
 """
 
 from __future__ import annotations
@@ -36,8 +36,15 @@ from pneuma_gym.scenarios import Scenario
 from pneuma_gym.toml_files import check_output_dir
 from tuning.config import ConfigError, TuneConfig, short_cases_label
 from tuning.figures import plot_convergence, plot_tuned_vs_hand_tuned, write_pareto
+from tuning.interrupts import cause
 from tuning.objective import Objective
-from tuning.run_folder import check_run_folder, check_storage_free, make_room, write_status
+from tuning.run_folder import (
+    check_run_folder,
+    check_storage_free,
+    make_room,
+    read_status,
+    write_status,
+)
 from tuning.search import Record, Search, open_study, records
 from tuning.study_space import GainStudySpace
 
@@ -359,6 +366,11 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     run_dir.mkdir(parents=True, exist_ok=True)
     objective = make_objective(cfg)
     study = open_study(cfg, run_dir)
+    previous = read_status(run_dir)
+    if previous is not None and previous.get("state") == "killed" and notify is not None:
+        notify(f"the last process on {run_dir} (pid {previous.get('pid')}) is gone without "
+               f"finishing (killed); resuming from {done_before(study, cfg)} finished "
+               "evaluations")
     (run_dir / "config.toml").write_text(cfg.to_toml())
     if suite is not None and (folder.action != "resume" or not (run_dir / SUITE_FILE).exists()):
         (run_dir / SUITE_FILE).write_text(json.dumps(suite, indent=2) + "\n")
@@ -375,8 +387,9 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         compile_s = warm_up(cfg, notify)
     except BaseException as exc:
         objective.close()
-        status_file("interrupted" if isinstance(exc, KeyboardInterrupt)
-                     else "stopped", budget=cfg.budget, evaluations=done_before(study, cfg),
+        stop = ({"state": "interrupted", "signal": cause()}
+                if isinstance(exc, KeyboardInterrupt) else {"state": "stopped"})
+        status_file(**stop, budget=cfg.budget, evaluations=done_before(study, cfg),
                      error=f"while compiling: {type(exc).__name__}: {exc}")
         raise
 
@@ -388,16 +401,17 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         if progress is not None:
             progress(n, best)
 
-    search = Search(cfg, objective, study, z0, on_batch)
-    done = search.n_complete()
-    if cfg.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=cfg.budget, initial=min(done, cfg.budget), unit="eval",
-                   desc=f"{cfg.optimizer} {cfg.controller}", dynamic_ncols=True)
     t0 = time.perf_counter()
     interrupted = False
-    try:
+    try:  # Ctrl-C or SIGTERM from here on writes what finished (opening the search too)
+        search = Search(cfg, objective, study, z0, on_batch)
+        if cfg.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.budget, initial=min(search.n_complete(), cfg.budget),
+                       unit="eval", desc=f"{cfg.optimizer} {cfg.controller}",
+                       dynamic_ncols=True)
+        t0 = time.perf_counter()
         search.run()
     except KeyboardInterrupt:
         interrupted = True
@@ -412,11 +426,12 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
+    written: list[str] = []
     try:
         found = write_results(cfg, study, run_dir)
         if found is None:
             if interrupted:
-                status_file("interrupted", budget=cfg.budget, evaluations=0)
+                status_file("interrupted", budget=cfg.budget, evaluations=0, signal=cause())
                 raise RunInterrupted(run_dir, 0, cfg.budget, ())
             raise ConfigError("the study holds no finished evaluation")
         hist, best, best_gains = found
@@ -424,17 +439,29 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
         res = RunResult(run_dir, cfg, best_gains, best.cost, len(hist), wall, hist,
                         compile_s=compile_s)
         if figures:
-            res = write_figures(res, objective)
-            written += ["convergence.png", "tuned_vs_hand_tuned.png", "best_rollout/"]
-            if cfg.optimizer == "nsga2":
-                written += ["pareto.csv", "pareto.png"]
+            try:
+                res = write_figures(res, objective)
+            except KeyboardInterrupt:  # while drawing: the results are written already
+                interrupted = True
+            else:
+                written += ["convergence.png", "tuned_vs_hand_tuned.png", "best_rollout/"]
+                if cfg.optimizer == "nsga2":
+                    written += ["pareto.csv", "pareto.png"]
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, RunInterrupted):
+            raise
+        # Ctrl-C or SIGTERM while the results were written: say so, not "running"
+        status_file("interrupted", budget=cfg.budget,
+                    evaluations=done_before(study, cfg), signal=cause())
+        raise RunInterrupted(run_dir, done_before(study, cfg), cfg.budget,
+                             tuple(written)) from None
     finally:
         objective.close()
     status = {"budget": cfg.budget, "evaluations": len(hist), "best_cost": best.cost,
               "best_trial": best.number, "session_tuning_s": round(wall, 3),
               "session_compile_s": round(compile_s, 3)}
     if interrupted:
-        status_file("interrupted", **status)
+        status_file("interrupted", **status, signal=cause())
         raise RunInterrupted(run_dir, len(hist), cfg.budget, tuple(written))
     status_file("finished", **status)
     return res

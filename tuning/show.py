@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -89,9 +90,9 @@ class RunView:
 
 
 def _existing_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study | None:
-    """The run's study if it exists (None otherwise); never creates one, never writes
-    (``optuna.load_study``: ``open_study``'s ``create_study(load_if_exists=True)``
-    appends a record to a journal even when the study is there)."""
+    """The run's study if it exists (None otherwise), loaded without writing anything:
+    never created (``optuna.create_study`` would append a record to the journal even for
+    a study that exists)."""
     storage: str | optuna.storages.BaseStorage
     if cfg.storage:
         names = study_names(cfg.storage, "the run's --storage")
@@ -107,11 +108,10 @@ def _existing_study(cfg: TuneConfig, run_dir: Path) -> optuna.Study | None:
         except ConfigError:
             raise ConfigError(f"{journal} is not an optuna journal (its first line is no "
                               "journal record)") from None
-        from optuna.storages import JournalStorage
-        from optuna.storages.journal import JournalFileBackend
+        from tuning.journal import journal_storage
 
         try:
-            storage = JournalStorage(JournalFileBackend(str(journal)))
+            storage = journal_storage(journal)
             names = optuna.study.get_all_study_names(storage)
         except Exception as exc:  # a journal that is not one
             raise ConfigError(f"{journal} is not a readable optuna journal "
@@ -183,7 +183,7 @@ def _state_line(view: RunView) -> list[str]:
             return [f"state: finished, {n} of {cfg.budget} evaluations"]
         return [f"state: finished, {n} of {cfg.budget} evaluations (the optimiser converged "
                 "before the budget)"]
-    why = {"interrupted": "interrupted (Ctrl-C)",
+    why = {"interrupted": f"interrupted ({(view.status or {}).get('signal', 'Ctrl-C')})",
            "stopped": f"stopped by an error ({(view.status or {}).get('error', '?')})",
            "killed": "stopped without finishing (its process is gone: killed?)",
            "running": f"running (process {(view.status or {}).get('pid')} on "
@@ -299,7 +299,9 @@ def write_export(text: str, out: Path, force: bool = False) -> Path:
                           "to overwrite it")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
+        tmp = out.with_name(f".{out.name}.partial")
+        tmp.write_text(text)  # then renamed: Ctrl-C or SIGTERM never leaves half a file
+        os.replace(tmp, out)
     except OSError as exc:
         raise ConfigError(f"--out {str(out)!r}: {exc.strerror or exc}") from None
     return out
