@@ -651,3 +651,17 @@ def test_hand_tuned_reference_is_the_objective_of_the_hand_tuned_gains(
     assert res.hand_tuned_cost == pytest.approx(res.history[0].cost, rel=1e-12)
     assert (tmp_path / "r" / "tuned_vs_hand_tuned.png").is_file()
 
+
+
+def test_output_into_a_closed_pipe_ends_quietly() -> None:
+    """`pneuma-tune list scenarios | head -0`: the reader closed the pipe before anything
+    was written; the command ends with status 0 and no BrokenPipeError traceback."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "tuning.cli", "list", "scenarios"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the child has imported anything, so its print fails
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err

@@ -361,8 +361,21 @@ def main(argv: list[str] | None = None) -> int:
     shown = argv if argv is not None else sys.argv[1:]
     from tuning.interrupts import sigterm_as_interrupt
 
-    with sigterm_as_interrupt():  # SIGTERM is handled as Ctrl-C (tuning.interrupts)
-        return _command(args, shown)
+    try:
+        with sigterm_as_interrupt():  # SIGTERM is handled as Ctrl-C (tuning.interrupts)
+            return _command(args, shown)
+    except BrokenPipeError:  # `pneuma-tune show RUN | head`: the reader has what it wanted
+        _quiet_stdout()
+        return 0
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so that Python's flush at exit after a closed pipe
+    prints no second BrokenPipeError (the recipe of the ``signal`` module's docs)."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
 
 
 def _command(args: argparse.Namespace, shown: list[str]) -> int:
