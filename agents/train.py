@@ -613,9 +613,10 @@ def read_evaluations(run_dir: str | Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
-def _start_evaluations(run_dir: Path, case_ids: Sequence[str], upto: int | None) -> None:
+def _start_evaluations(run_dir: Path, case_ids: Sequence[str], upto: int | None) -> int:
     """A fresh ``evaluations.csv`` (``upto`` None), or the existing one cut after step
-    ``upto`` (a resume drops the evaluations of the steps it trains again)."""
+    ``upto`` (a resume drops the evaluations of the steps it trains again); returns the
+    step of its last evaluation kept (-1: none)."""
     path = run_dir / EVALUATIONS
     header = evaluation_header(case_ids)
     rows: list[list[str]] = []
@@ -632,6 +633,7 @@ def _start_evaluations(run_dir: Path, case_ids: Sequence[str], upto: int | None)
         w.writerow(header)
         w.writerows(rows)
     os.replace(tmp, path)
+    return int(rows[-1][0]) if rows else -1
 
 
 def config_record(spec: TrainSpec, raw: Mapping[str, Any]) -> dict[str, Any]:
@@ -888,7 +890,8 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         from pneuma_gym.protocol import get_suite
 
         case_ids = get_suite(spec.eval_suite).case_ids
-        _start_evaluations(run, case_ids, None if checkpoint is None else start_steps)
+        last_eval = _start_evaluations(run, case_ids,
+                                       None if checkpoint is None else start_steps)
         best = None
         if checkpoint is not None and (run / BEST).is_file():
             best = json.loads((run / BEST).read_text())
@@ -900,6 +903,9 @@ def train(spec: TrainSpec, resume: bool = False) -> TrainResult:
         evals = SuiteEval(eval_env, case_ids, every_eval, run,
                           float(r.env_kwargs.get("reward_scale", 1.0)), clock, best,
                           start_steps // every_eval, SaveBest(run), base_j)
+        # a run killed after its final evaluation and checkpoint (before result.json)
+        # resumes with nothing to train: its final evaluation is not made twice
+        evals.last_eval_timesteps = last_eval
     ckpt = GridCheckpoint(spec.checkpoint_freq, ckpt_dir, clock,
                           start_steps // spec.checkpoint_freq)
     end, per = planned_timesteps(model, r.n_timesteps)
