@@ -60,6 +60,15 @@ class _TaskFailedError(Exception):
         self.future = future
 
 
+class _DoneError(Exception):
+    """``done`` raised in this process (``error``): not a lost scheduler, even if it is
+    an OSError."""
+
+    def __init__(self, error: Exception) -> None:
+        super().__init__(error)
+        self.error = error
+
+
 class DaskTrainings:
     """Trainings as tasks on the Dask scheduler at ``address``; a context manager that
     closes its client on exit.
@@ -115,6 +124,8 @@ class DaskTrainings:
                 waited = self._gather(client, task, left, killed, waited, done)
             except _TaskFailedError as failed:
                 failed.future.result()  # re-raises the training's own exception
+            except _DoneError as failed:
+                raise failed.error from None
             except (OSError, CancelledError) as exc:  # the scheduler or the connection
                 _log.warning("lost the Dask scheduler at %s (%s); %d trainings not back; "
                              "reconnecting (waited %.1f of %g s, --dask-timeout)",
@@ -192,5 +203,8 @@ class DaskTrainings:
                 if future.status == "cancelled":
                     raise CancelledError(name)
                 result = future.result()
-                done(left.pop(name), result)
+                try:
+                    done(left.pop(name), result)
+                except Exception as exc:  # an OSError here is not the scheduler's
+                    raise _DoneError(exc) from exc
         return waited

@@ -1,7 +1,8 @@
 """``python -m agents.benchmark --dask-scheduler`` on a loopback ``LocalCluster``: the same
 results as a local run, a worker killed mid-training whose task resumes from its
-checkpoint on another worker, and a scheduler that stays away (one line, status 1, the
-run resumable with or without a scheduler).
+checkpoint on another worker, a scheduler that stays away (one line, status 1, the run
+resumable with or without a scheduler), and a worker that does not share the benchmark
+folder (named at once).
 
 The plans are the quick plan cut down (the ``scheduling`` task only, PPO, 2048 steps in
 two rollouts of 16 x 64) and the fixed gains are given (``--fixed-from``), so that no
@@ -19,6 +20,7 @@ import dataclasses
 import io
 import json
 import os
+import re
 import signal
 import threading
 import time
@@ -223,6 +225,25 @@ def test_a_scheduler_that_stays_away_stops_the_run_resumably(
     assert (kept.read_text(), kept.stat().st_mtime_ns) == before
     assert json.loads((run_dir / "result.json").read_text())["start_timesteps"] == 2048
     assert _run_files(out, TINY) == pair.local  # and the same numbers as before
+
+
+@pytest.mark.slow
+def test_a_worker_that_does_not_see_the_benchmark_folder_is_named(
+        cluster: str, tmp_path: Path) -> None:
+    """The run folders must be on a file system the workers share: a worker without the
+    fixed gains' file raises at once (not retried), naming the worker and the file."""
+    from agents.benchmark_dask import DaskTrainings
+
+    missing = tmp_path / "elsewhere" / "best_gains.json"
+    job = benchmark.make_job(TINY, "scheduling", "ppo", 0, tmp_path / "out", missing,
+                             progress=False)
+    with DaskTrainings(cluster, 60.0) as trainings, pytest.raises(
+            benchmark.UnsharedFolderError,
+            match=r"the Dask worker tcp://127\.0\.0\.1:\d+ \(.+\) does not see "
+                  + re.escape(str(missing))) as info:
+        trainings.run([job], benchmark.run_job, lambda job, data: None)
+    assert "mounts at the same path" in str(info.value)
+    assert not (tmp_path / "out").exists()  # nothing trained
 
 
 def test_bad_dask_options_are_one_line_errors_with_status_2(
