@@ -32,13 +32,10 @@ import time
 import uuid
 from collections.abc import Callable
 from concurrent.futures import CancelledError
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from tuning.config import ClusterError
 from tuning.objective import DASK_TIMEOUT_S, close_client
-
-if TYPE_CHECKING:
-    from agents.benchmark import TrainJob
 
 _log = logging.getLogger(__name__)
 
@@ -49,7 +46,19 @@ _PAUSE_S = 0.1  # s between losing a scheduler and trying to reconnect
 #: the prefix of every task key (``agents-train-<task>-<algo>-s<seed>-<random>``)
 KEY_PREFIX = "agents-train-"
 
-Done = Callable[["TrainJob", dict[str, Any]], None]
+
+
+class TrainJob(Protocol):
+    """What a job must have here (:class:`agents.benchmark.TrainJob` has it): a name
+    unique among the jobs of a run; the rest is the task's business."""
+
+    @property
+    def name(self) -> str:
+        """``<task>-<algo>-s<seed>``."""
+        ...
+
+
+Done = Callable[[Any, dict[str, Any]], None]
 
 
 class _TaskFailedError(Exception):
