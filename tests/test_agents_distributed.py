@@ -36,7 +36,7 @@ from agents.benchmark_dask import KEY_PREFIX
 from agents.benchmark_plan import PLANS
 from agents.train import complete_checkpoints
 from pneuma_gym.controllers.gains import GainSet
-from reliability.dask_faults import free_port
+from reliability.dask_faults import free_port, process_cluster
 
 TINY = dataclasses.replace(PLANS["quick"], name="tiny", tasks=("scheduling",))
 #: one training with four checkpoints (every 1024 steps): room to kill it after the first
@@ -225,6 +225,49 @@ def test_a_scheduler_that_stays_away_stops_the_run_resumably(
     assert (kept.read_text(), kept.stat().st_mtime_ns) == before
     assert json.loads((run_dir / "result.json").read_text())["start_timesteps"] == 2048
     assert _run_files(out, TINY) == pair.local  # and the same numbers as before
+
+
+@pytest.mark.slow
+def test_a_scheduler_lost_mid_run_stops_it_resumably(
+        pair: Pair, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A scheduler (own processes, one worker) SIGKILLed for good once the first training
+    is back, its worker SIGSTOPped first so that nothing more comes back: the run stops
+    after --dask-timeout with one line and status 1; a local run of the same command
+    reads the first training back and finishes the second."""
+    monkeypatch.setitem(PLANS, TINY.name, TINY)
+    out = tmp_path / "out"
+    first = out / "agents" / "scheduling-ppo-s0" / "test_scores.json"
+    second = out / "agents" / "scheduling-ppo-s1"
+    status: dict[str, int] = {}
+    (tmp_path / "logs").mkdir()
+    with process_cluster(tmp_path / "logs", n_workers=1) as cluster:
+        argv = _argv(TINY.name, out, pair.src)
+        remote = [*argv, "--dask-scheduler", cluster.address, "--dask-timeout", "3"]
+        thread = threading.Thread(target=lambda: status.update(rc=benchmark.main(remote)))
+        thread.start()
+        try:
+            while not first.exists() and thread.is_alive():
+                time.sleep(0.01)
+            for pid in cluster.pids().values():
+                os.kill(pid, signal.SIGSTOP)
+            cluster.kill_scheduler()
+        finally:
+            thread.join(timeout=600)
+    assert status == {"rc": 1}
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"python -m agents.benchmark: error: no Dask scheduler answered "
+                          f"at '{cluster.address}' for 3 s (--dask-timeout)")
+    assert not (second / "test_scores.json").exists()
+    kept = first.read_text(), first.stat().st_mtime_ns
+    assert benchmark.main(argv) == 0
+    stdout = capsys.readouterr().out
+    assert "s0: " in stdout and ", finished before: read back" in stdout
+    assert (first.read_text(), first.stat().st_mtime_ns) == kept
+    assert (second / "test_scores.json").is_file()
+    # the first training ran undisturbed on the cluster: the local run's numbers
+    assert _run_files(out, TINY)[first.parent.name] == pair.local[first.parent.name]
 
 
 @pytest.mark.slow
