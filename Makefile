@@ -28,9 +28,10 @@ $(FULL): pyproject.toml | $(VENV)/bin/python
 demo: $(CORE)
 	$(PY) -m tuning.cli compare --budget 300 --eval-plants 5 --out runs/demo
 
+# the suite on one worker per core (pytest-xdist), each test file on one worker
 test: $(FULL)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 bench: $(FULL)
 	$(PY) benchmarks/bench_plant.py

@@ -5,6 +5,13 @@
 stable-baselines3 among them. Modules whose source has no ``>>>`` example are not
 collected, so only the modules with examples are imported; those share the compiled
 kernels (numba's on-disk cache) and the imports with the tests of the same run.
+
+``make test`` runs the suite on parallel workers (pytest-xdist, ``-n auto --dist
+loadfile``: each test file on one worker, so a module-scoped fixture is built once). The
+workers share numba's on-disk caches in the package's ``__pycache__``: a kernel one worker
+compiled loads from disk in the other. The controller process checks those caches against
+the kernel sources once, before any worker starts (:func:`pytest_configure`), so no worker
+deletes the files another has just written.
 """
 
 from __future__ import annotations
@@ -16,6 +23,23 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent
 PACKAGES = tuple(ROOT / name for name in ("pneuma_gym", "tuning", "agents"))
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In the controller of a parallel run (or a plain run), drop numba caches that no longer
+    match the kernel sources before any test imports a kernel.
+
+    Parameters
+    ----------
+    config : pytest.Config
+        The run's configuration; an xdist worker has ``config.workerinput`` and skips this
+        (its controller has done it).
+    """
+    if hasattr(config, "workerinput"):
+        return
+    from pneuma_gym import kernel_cache  # checks on import (invalidate_stale_caches)
+
+    kernel_cache.invalidate_stale_caches()
 
 
 def pytest_ignore_collect(collection_path: Path) -> bool | None:
