@@ -68,13 +68,22 @@ def test_reduced_soak_is_flat_and_exercises_autoreset(baseline: Any) -> None:
     assert [c.step for c in res.checkpoints] == list(range(0, ENV_STEPS + 1, ENV_STEPS // 32))
 
 
+#: a short soak (64 vector steps, before the first episode ends) is enough to tell two
+#: seeds apart from the first reset on, and the same seed from a repeat of it in the same
+#: process: the full reduced run is needed by the memory judge and the autoresets, which
+#: the baseline fixture, the injected leak and the other process's run exercise
+SHORT_STEPS = 64 * 64
+
+
 @pytest.mark.slow
-def test_same_seed_same_run_other_seed_other_run(baseline: Any) -> None:
-    other = _reduced(1)
-    assert other.failures == [], other.failures
-    assert other.digest != baseline.digest
-    assert other.checkpoints[0].digest != baseline.checkpoints[0].digest  # the first reset
-    assert soak.compare_runs(baseline.to_json(), other.to_json()) is not None
+def test_same_seed_same_run_other_seed_other_run() -> None:
+    first, again, other = (soak.run_soak(SHORT_STEPS, 64, seed=seed) for seed in (0, 0, 1))
+    assert again.digest == first.digest
+    assert [c.digest for c in again.checkpoints] == [c.digest for c in first.checkpoints]
+    assert soak.compare_runs(first.to_json(), again.to_json()) is None
+    assert other.digest != first.digest
+    assert other.checkpoints[0].digest != first.checkpoints[0].digest  # the first reset
+    assert soak.compare_runs(first.to_json(), other.to_json()) is not None
 
 
 @pytest.mark.slow

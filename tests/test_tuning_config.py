@@ -170,7 +170,7 @@ def test_written_config_of_a_run_is_a_valid_config_that_reproduces_it(
     scen.write_text('type = "named"\nscenario = "paper-heave"\nduration_s = 1.0\n')
     cfg = TuneConfig(scenarios=[str(scen)], budget=4, batch=4, fast=True, progress=False,
                      w_effort=0.5, seed=3, out=str(tmp_path / "run"))
-    res = tuning.run.tune(cfg)
+    res = tuning.run.tune(cfg, figures=False)
     assert res.n_evaluations == 4
     written = tmp_path / "run" / "config.toml"
     assert load_toml(written).keys() == set(FIELDS)

@@ -298,7 +298,7 @@ def _orphan_cfg(tmp_path: Path) -> TuneConfig:
 def test_a_dead_workers_running_trial_is_failed(tmp_path: Path) -> None:
     cfg = _orphan_cfg(tmp_path)
     number = _orphan(cfg, pid=_dead_pid(), host=socket.gethostname())
-    res = tune(cfg)
+    res = tune(cfg, figures=False)
     assert res.n_evaluations == cfg.budget
     trials = _trials(Path(cfg.out) / "study.journal")
     assert trials[number].state == optuna.trial.TrialState.FAIL
@@ -310,7 +310,7 @@ def test_a_trial_orphaned_before_it_got_its_pid_does_not_block_the_study(
         tmp_path: Path) -> None:
     cfg = _orphan_cfg(tmp_path)
     _orphan(cfg)  # killed right after ask(): no pid, no host
-    res = tune(cfg)
+    res = tune(cfg, figures=False)
     assert res.n_evaluations == cfg.budget
 
 
@@ -335,7 +335,7 @@ def test_dask_cluster_gives_the_local_result(tmp_path: Path, dask_cluster: str,
     cfg = TuneConfig(optimizer="cmaes", budget=24, batch=8, seed=2, fast=True,
                      progress=False, scenarios=[str(_short_scenario(tmp_path))],
                      out=str(tmp_path / "local"))
-    local = tune(cfg)
+    local = tune(cfg, figures=False)
 
     def no_local_evaluation(*args: object, **kwargs: object) -> None:
         raise AssertionError("evaluated in the driver process, not on the cluster")
@@ -343,7 +343,7 @@ def test_dask_cluster_gives_the_local_result(tmp_path: Path, dask_cluster: str,
     # the workers import their own tuning.objective; the driver must not evaluate
     monkeypatch.setattr(tuning.objective, "evaluate", no_local_evaluation)
     remote = tune(dataclasses.replace(cfg, out=str(tmp_path / "dask"),
-                                      dask_scheduler=dask_cluster))
+                                      dask_scheduler=dask_cluster), figures=False)
     assert remote.n_evaluations == local.n_evaluations == 24
     assert [r.cost for r in remote.history] == [r.cost for r in local.history]
     for a, b in zip(remote.history, local.history, strict=True):

@@ -1,4 +1,10 @@
-"""``tuning.run.tune``: every optimiser, its outputs, determinism, resumption, warm starts."""
+"""``tuning.run.tune``: every optimiser, its outputs, determinism, resumption, warm starts.
+
+Runs whose figures no test here reads pass ``figures=False``: drawing them (the best
+rollout simulated and plotted, the convergence and tuned-vs-hand-tuned figures) takes
+seconds, where a 24-evaluation study of the 2 s scenario takes a fraction of one. The
+``runs`` fixture and the CLI test check the figures.
+"""
 
 from __future__ import annotations
 
@@ -169,12 +175,12 @@ def test_no_search_ends_worse_than_its_start(tmp_path: Path, scenario: str, opti
 @pytest.mark.parametrize("optimizer", ["cmaes", pytest.param("tpe", marks=pytest.mark.slow)])
 def test_same_seed_gives_the_same_history(tmp_path: Path, scenario: str,
                                           optimizer: str) -> None:
-    a = tune(_cfg(scenario, tmp_path / "a", optimizer=optimizer, seed=4))
-    b = tune(_cfg(scenario, tmp_path / "b", optimizer=optimizer, seed=4))
+    a = tune(_cfg(scenario, tmp_path / "a", optimizer=optimizer, seed=4), figures=False)
+    b = tune(_cfg(scenario, tmp_path / "b", optimizer=optimizer, seed=4), figures=False)
     ha, hb = _history(a.run_dir / "history.csv"), _history(b.run_dir / "history.csv")
     assert [r["cost"] for r in ha] == [r["cost"] for r in hb]
     assert ha == hb
-    c = tune(_cfg(scenario, tmp_path / "c", optimizer=optimizer, seed=5))
+    c = tune(_cfg(scenario, tmp_path / "c", optimizer=optimizer, seed=5), figures=False)
     assert [r["cost"] for r in _history(c.run_dir / "history.csv")] != [r["cost"] for r in ha]
 
 
@@ -184,19 +190,19 @@ def test_resume_replays_without_reevaluation(tmp_path: Path, scenario: str, opti
                                              monkeypatch: pytest.MonkeyPatch) -> None:
     count = _Counter(monkeypatch)
     cfg = _cfg(scenario, tmp_path / "run", optimizer=optimizer, batch=16, seed=1)
-    first = tune(cfg)
+    first = tune(cfg, figures=False)
     assert count.n == 24 == first.n_evaluations
     h1 = _history(first.run_dir / "history.csv")  # the same folder is resumed below
     count.n = 0
-    resumed = tune(dataclasses.replace(cfg, budget=40))
+    resumed = tune(dataclasses.replace(cfg, budget=40), figures=False)
     assert count.n == 16  # only the new candidates were evaluated
     assert resumed.n_evaluations == 40
     h2 = _history(resumed.run_dir / "history.csv")
     assert len(h2) == 40 and h2[:24] == h1
     count.n = 0
-    again = tune(dataclasses.replace(cfg, budget=40))  # nothing left to do
+    again = tune(dataclasses.replace(cfg, budget=40), figures=False)  # nothing left to do
     assert count.n == 0 and again.n_evaluations == 40
-    fresh = tune(dataclasses.replace(cfg, budget=40, out=str(tmp_path / "fresh")))
+    fresh = tune(dataclasses.replace(cfg, budget=40, out=str(tmp_path / "fresh")), figures=False)
     assert _history(fresh.run_dir / "history.csv") == h2  # replay determinism
 
 
@@ -206,10 +212,10 @@ def test_resumed_optuna_study_keeps_the_first_session_and_draws_new_points(
         tmp_path: Path, scenario: str, optimizer: str, monkeypatch: pytest.MonkeyPatch) -> None:
     count = _Counter(monkeypatch)
     cfg = _cfg(scenario, tmp_path / "run", optimizer=optimizer, seed=2)
-    first = tune(cfg)
+    first = tune(cfg, figures=False)
     h1 = _history(first.run_dir / "history.csv")
     count.n = 0
-    resumed = tune(dataclasses.replace(cfg, budget=40))
+    resumed = tune(dataclasses.replace(cfg, budget=40), figures=False)
     assert resumed.n_evaluations == 40
     if optimizer == "nsga2":  # children that copy a known point are served from the study
         assert 0 < count.n <= 16
@@ -223,7 +229,8 @@ def test_resumed_optuna_study_keeps_the_first_session_and_draws_new_points(
         assert not repeated, f"trials {repeated} repeat gains evaluated in the first session"
         assert len({tuple(r.z) for r in resumed.history}) == 40
     if optimizer == "random":  # draws depend on (seed, trial number) only
-        fresh = tune(dataclasses.replace(cfg, budget=40, out=str(tmp_path / "fresh")))
+        fresh = tune(dataclasses.replace(cfg, budget=40, out=str(tmp_path / "fresh")),
+                     figures=False)
         assert _history(fresh.run_dir / "history.csv") == h2
 
 
@@ -248,7 +255,7 @@ def test_warm_start_from_a_gains_file(tmp_path: Path, scenario: str) -> None:
     gains.save(tmp_path / "start.json")
     cfg = _cfg(scenario, tmp_path / "run", optimizer="random", budget=4,
                warm_start=str(tmp_path / "start.json"))
-    res = tune(cfg)
+    res = tune(cfg, figures=False)
     layout = make_objective(cfg).gain_layout
     np.testing.assert_allclose(layout.from_normalized(res.history[0].z), gains.values,
                                rtol=1e-9)
@@ -265,7 +272,7 @@ def test_warm_start_from_a_gains_file(tmp_path: Path, scenario: str) -> None:
     hand_tuned("pid").save(tmp_path / "pid.json")
     with pytest.raises(ConfigError, match="--warm-start"):
         tune(dataclasses.replace(cfg, warm_start=str(tmp_path / "pid.json"),
-                                 out=str(tmp_path / "pid-run")))
+                                 out=str(tmp_path / "pid-run")), figures=False)
 
 
 # --------------------------------------------------------------------------- robust tuning
@@ -273,7 +280,7 @@ def test_warm_start_from_a_gains_file(tmp_path: Path, scenario: str) -> None:
 
 def test_robust_tuning_over_randomised_plants(tmp_path: Path, scenario: str) -> None:
     cfg = _cfg(scenario, tmp_path / "robust", n_plants=2, budget=8, seed=3)
-    res = tune(cfg)
+    res = tune(cfg, figures=False)
     assert res.n_evaluations == 8
     best = min(res.history, key=lambda r: r.cost)
     ev = evaluate("cooperative", best.z[None], normalized=True, scenario=scenario,
@@ -281,7 +288,8 @@ def test_robust_tuning_over_randomised_plants(tmp_path: Path, scenario: str) -> 
     assert ev.per_plant.shape == (1, 2)
     assert ev.cost[0] == pytest.approx(res.best_cost, rel=1e-12)
     assert ev.per_plant[0, 0] != ev.per_plant[0, 1]  # two different plants
-    nominal = tune(dataclasses.replace(cfg, n_plants=0, out=str(tmp_path / "nominal")))
+    nominal = tune(dataclasses.replace(cfg, n_plants=0, out=str(tmp_path / "nominal")),
+                   figures=False)
     assert nominal.history[0].cost != res.history[0].cost
 
 
