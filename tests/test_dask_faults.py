@@ -91,7 +91,8 @@ def test_a_worker_killed_mid_batch_loses_and_duplicates_no_trial(
     assert fault.error is None, fault.error
     assert fault.log.batch_at(fault.killed_at) is not None, "the kill hit no batch"
     assert fault.rerun_tasks >= 1  # it held tasks of the batch, run again elsewhere
-    assert len(fault.log.spans) == cfg.budget // cfg.batch
+    # the start point (CMA-ES's centre, evaluated first on its own), then the batches
+    assert len(fault.log.spans) == 1 + -(-(cfg.budget - 1) // cfg.batch)
     up.monitor.wait_for_workers(up.n_workers, timeout=START_TIMEOUT_S)
     assert len(set(up.pids().values()) - pids) == 1  # its nanny restarted the killed one
     _assert_every_trial_once_and_complete(cfg)

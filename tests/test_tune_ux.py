@@ -354,27 +354,28 @@ def _interrupt_at_batch(monkeypatch: pytest.MonkeyPatch, batch: int):
 def test_ctrl_c_writes_what_finished_and_the_same_command_resumes(
         tmp_path: Path, scenario: str, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    original = _interrupt_at_batch(monkeypatch, 3)
+    # the start point alone (CMA-ES evaluates it first), two batches of 8, then Ctrl-C
+    original = _interrupt_at_batch(monkeypatch, 4)
     out = tmp_path / "run"
     argv = _argv("run", scenario, out, "--budget", "32")
     assert main(argv) == 130
     err = capsys.readouterr().err
-    assert f"interrupted after 16 of 32 evaluations; wrote best_gains.json, history.csv, " \
+    assert f"interrupted after 17 of 32 evaluations; wrote best_gains.json, history.csv, " \
            f"convergence.png, tuned_vs_hand_tuned.png, best_rollout/ from them in {out}" in err
     for name in ("best_gains.json", "history.csv", "convergence.png",
                  "tuned_vs_hand_tuned.png", "best_rollout/tracking.png"):
         assert (out / name).is_file(), name
     first = _history(out / "history.csv")
-    assert len(first) == 16
+    assert len(first) == 17
     assert read_status(out)["state"] == "interrupted"
     assert main(["show", str(out)]) == 0
     shown = capsys.readouterr().out
-    assert "state: interrupted (Ctrl-C), 16 of 32 evaluations done" in shown
+    assert "state: interrupted (Ctrl-C), 17 of 32 evaluations done" in shown
     assert f"resume with: pneuma-tune run --config {out / 'config.toml'}" in shown
     monkeypatch.setattr(tuning.objective.Objective, "__call__", original)
     assert main(argv) == 0
     final = _history(out / "history.csv")
-    assert len(final) == 32 and final[:16] == first
+    assert len(final) == 32 and final[:17] == first
     assert read_status(out)["state"] == "finished"
 
 
