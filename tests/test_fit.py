@@ -233,8 +233,8 @@ def test_confounded_parameters_are_reported(rig_csv: Path, tmp_path: Path,
     report = (out / "fit_report.md").read_text()
     assert ("**Warning:** the logs cannot tell apart `friction.coulomb` and "
             "`branches.friction_scale`") in report
-    assert "(not identifiable; in a valley: the interval is a lower bound)" in text
-    assert "] (valley) |" in report  # no +-1 % floor: how far it moves along the valley
+    assert "(not identifiable; in a valley: a profile interval)" in text
+    assert "] (profile" in report  # no +-1 % floor: how far it moves along the valley
     summary = json.loads((out / "fit_summary.json").read_text())
     assert summary["parameters"]["friction.coulomb"]["correlated_with"] == [
         "branches.friction_scale"]

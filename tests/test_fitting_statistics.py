@@ -11,10 +11,10 @@ from pneuma_gym.fitting.statistics import (
     Z95,
     cluster_covariance,
     confidence,
+    profile,
     regression_jacobian,
     regression_points,
     valley_paths,
-    valley_probes,
 )
 from pneuma_gym.params import preset
 
@@ -115,11 +115,13 @@ def test_a_fit_away_from_its_minimum_is_not_converged() -> None:
     assert not away.converged and not away.identifiable.any()
 
 
-def test_a_parameter_in_a_valley_gets_the_valley_as_its_interval() -> None:
+def test_a_parameter_in_a_valley_gets_its_profile_interval() -> None:
     """Two parameters that act only through their sum: the logs fix the sum, not either.
     A regression Jacobian (noisy, as stick-slip jumps make it) sees some curvature along
-    the valley, so the linearised interval is narrower than the +-1 % floor; the walk
-    along the valley path finds the cost flat and the interval spans the valley."""
+    the valley, so the linearised interval is narrower than the +-1 % floor; the profile
+    finds the cost flat up to the fit's bound on one side ("to the bound") and, on the
+    other, up to where the partner reaches its own bound and can no longer compensate
+    (z0 + z1 = 0.1 with z1 <= 1: z0 >= -0.9)."""
     rng = np.random.default_rng(6)
     m, k = 300, 2e4
     col, noise = rng.normal(size=m), rng.normal(size=m)
@@ -140,29 +142,64 @@ def test_a_parameter_in_a_valley_gets_the_valley_as_its_interval() -> None:
     assert conf.valley.all() and conf.partners(0) == [SPACE.names[1]]
     floor = RESOLUTION_REL * np.abs(conf.values)
     assert np.all(conf.linear_high - conf.linear_low < floor)  # the narrow Jacobian
-    dirs, steps = valley_paths(SPACE, z_hat, jac, [0, 1])
+    dirs, steps = valley_paths(SPACE, z_hat, jac, [0])
     limit = float(cost(z_hat[None])[0]) + conf.band_rise
-    pts, costs = valley_probes(cost, z_hat, dirs, steps, limit)
-    walked = confidence(SPACE, z_hat, r0, jac, np.arange(m), np.vstack([z_hat, pts]),
-                        np.append(cost(z_hat[None]), costs), jitter=0.0)
-    # a point far along the valley fits as well, and lies inside both intervals
-    far = SPACE.values(z_hat + np.array([0.5, -0.5]))
-    assert cost((z_hat + np.array([0.5, -0.5]))[None])[0] <= limit
-    assert np.all((walked.low <= far) & (far <= walked.high))
-    assert np.all(walked.high - walked.low > 20 * floor)
-    assert not walked.identifiable.any()
-    assert walked.verdict(0).startswith("no: correlated with")
+    pr = profile(resid, z_hat, 0, float(steps[0]), lambda: limit, direction=dirs[0])
+    assert pr.high == 1.0 and pr.high_at_bound and not pr.low_at_bound
+    # the wall is a cliff: the edge is the last point inside, within a bisection (1/8 of
+    # the last step, about 1 here) of it
+    assert -0.9 - 1e-3 <= pr.low <= -0.9 + 0.15
+    assert pr.replays > 0 and len(pr.costs) == len(pr.points)
+    profiled = confidence(SPACE, z_hat, r0, jac, np.arange(m), np.vstack([z_hat, pr.points]),
+                          np.append(cost(z_hat[None]), pr.costs), jitter=0.0, profiles=[pr])
+    low, high = SPACE.parameters[0].to_value(np.array([pr.low, pr.high]))
+    assert profiled.low[0] == pytest.approx(low) and profiled.high[0] == pytest.approx(high)
+    assert profiled.profiled[0] and profiled.high_at_bound[0]
+    assert profiled.profile_replays == pr.replays
+    # the partner's interval spans the valley too: the profile points are band candidates
+    assert profiled.high[1] - profiled.low[1] > 20 * floor[1]
+    assert not profiled.identifiable.any()
+    assert profiled.verdict(0).startswith("no: correlated with")
 
 
-def test_the_valley_walk_stops_where_the_cost_rises() -> None:
-    """On a quadratic cost the walk's edge lands within a bisection of where the cost
-    crosses the limit, both ways."""
-    def cost(z: np.ndarray) -> np.ndarray:
-        return 1.0 + 4.0 * np.atleast_2d(z)[:, 0] ** 2
+def _banana(z: np.ndarray, s: float = 2.0) -> np.ndarray:
+    """Residuals (B, 2) of a curved valley z1 = z0^2 / 2 with steep walls, its floor
+    rising gently: the profiled cost of z0 is ((z0 - 0.1) / s)^2 / 2."""
+    z = np.atleast_2d(z)
+    return np.stack([(z[:, 1] - 0.5 * z[:, 0] ** 2) / 0.01, (z[:, 0] - 0.1) / s], axis=1)
 
-    pts, costs = valley_probes(cost, np.zeros(2), np.array([[1.0, 0.0]]), np.array([0.01]),
-                               limit=2.0)
-    inside = pts[costs <= 2.0, 0]
-    assert inside.max() == pytest.approx(0.5, abs=0.1)
-    assert inside.min() == pytest.approx(-0.5, abs=0.1)
-    assert np.all(costs[np.abs(pts[:, 0]) > 0.5] > 2.0)
+
+def test_the_profile_follows_a_curved_valley_to_its_closed_form_interval() -> None:
+    """Profiled cost ((z0 - 0.1) / 2)^2 / 2 <= 0.02: z0 in [0.1 - 0.4, 0.1 + 0.4] exactly.
+    A straight walk along the valley's direction at the optimum leaves the curved valley
+    long before; the profile, re-optimising z1 at each z0, stays on its floor."""
+    z_hat = np.array([0.1, 0.005])
+    limit = 0.02
+    pr = profile(_banana, z_hat, 0, 0.01, lambda: limit, direction=np.array([1.0, 0.1]))
+    assert pr.low == pytest.approx(-0.3, abs=0.01)
+    assert pr.high == pytest.approx(0.5, abs=0.01)
+    assert not pr.low_at_bound and not pr.high_at_bound
+    inside = pr.points[pr.costs <= limit]
+    assert np.all(np.abs(inside[:, 1] - 0.5 * inside[:, 0] ** 2) < 1e-3)  # on the floor
+    straight = z_hat + 0.4 * np.array([1.0, 0.1])
+    assert np.mean(_banana(straight) ** 2) > 100 * limit
+
+
+def test_a_flat_valley_profiles_to_both_bounds() -> None:
+    """No edge inside the bounds: the interval runs to them, and says so."""
+    pr = profile(lambda z: _banana(z, 1e3), np.array([0.1, 0.005]), 0, 0.01, lambda: 0.02)
+    assert (pr.low, pr.high) == (-1.0, 1.0)
+    assert pr.low_at_bound and pr.high_at_bound
+
+
+def test_the_closed_loop_noise_floor_moves_the_mismatch_margin() -> None:
+    """Residuals 1.5 times the sensor's noise are a mismatch against the open loop's floor
+    (1) but not against a closed loop's floor of 1.4 (the loop's own noise)."""
+    z = np.zeros(2)
+    resid = np.full(100, 1.5)
+    jac = np.stack([np.linspace(-1, 1, 100), np.linspace(0, 1, 100) ** 2], axis=1)
+    args = (SPACE, z, resid, jac, np.arange(100), z[None], np.array([2.25]), 0.0)
+    assert confidence(*args).mismatch
+    closed = confidence(*args, noise_floor=1.4)
+    assert not closed.mismatch and closed.noise_floor == 1.4
+    assert confidence(*args, noise_floor=1.2).mismatch

@@ -136,7 +136,7 @@ def _fit(args: argparse.Namespace, command: str) -> str:
     for i, name in enumerate(conf.names):
         mark = ("" if conf.identifiable[i] else
                 "  (identifiable if the model is right)" if conf.conditional[i] else
-                "  (not identifiable; in a valley: the interval is a lower bound)"
+                "  (not identifiable; in a valley: a profile interval)"
                 if conf.valley is not None and conf.valley[i] else "  (not identifiable)")
         lines.append(f"{name:30} {start[i]:11.5g} {conf.values[i]:11.5g}  "
                      f"[{conf.low[i]:.5g}, {conf.high[i]:.5g}]{mark}")

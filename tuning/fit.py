@@ -12,7 +12,7 @@ The method (``docs/fitting.md``):
    on the residual vector (its Jacobian a linear fit of the residuals around the point,
    see :mod:`pneuma_gym.fitting.statistics`), keeping its start unless it improves: no
    fit ends worse than its start;
-4. confidence intervals (walking the valley of a parameter correlated beyond the limit),
+4. confidence intervals (a profile interval for a parameter correlated beyond the limit),
    correlations, RMS residuals per log and channel, and the same for the validation
    logs;
 5. the parameters left out of the fit, probed one at a time at the fitted plant
@@ -50,13 +50,14 @@ from pneuma_gym.fitting.replay import FitProblem, ReplaySettings, prepare_log
 from pneuma_gym.fitting.statistics import (
     VALLEY_JACOBIAN_STEP,
     Confidence,
+    Profile,
     confidence,
     jitter_points,
     principal_probes,
+    profile,
     regression_jacobian,
     regression_points,
     valley_paths,
-    valley_probes,
 )
 from pneuma_gym.params import PlantParams
 from pneuma_gym.params import resolve as resolve_plant
@@ -294,18 +295,22 @@ def _confidence(problem: FitProblem, z: np.ndarray,
     seen.extend(zip(jit, costs, strict=True))
     jitter = float(np.std(np.append(costs, np.mean(r0[0] ** 2))))
     clusters = problem.clusters()
+    noise_floor = problem.noise_floor(z)
 
-    def conf_of_seen() -> Confidence:
+    def conf_of_seen(profiles: Sequence[Profile] = ()) -> Confidence:
         zs = np.array([s[0] for s in seen])
         cs = np.array([s[1] for s in seen])
-        return confidence(problem.space, z, r0[0], jac, clusters, zs, cs, jitter)
+        return confidence(problem.space, z, r0[0], jac, clusters, zs, cs, jitter, profiles,
+                          noise_floor)
 
     # probe along the valley of the linearised interval, then count what is in the band
     probes = principal_probes(z, conf_of_seen().covariance_z)
     seen.extend(zip(probes, problem.evaluate(probes).cost, strict=True))
     conf = conf_of_seen()
-    # a parameter in a valley (correlated beyond the limit) moves along it as far as the
-    # cost stays within the band: walk its valley path, and the band takes the probes in
+    # a parameter in a valley (correlated beyond the limit): its profile interval, the
+    # others re-optimised at each fixed value, as far as the profiled cost stays within
+    # the band; the eigenvector of the valley (a wider regression) is the first guess of
+    # how the others follow it
     assert conf.valley is not None
     walk = np.flatnonzero(conf.valley)
     if walk.size:
@@ -315,11 +320,19 @@ def _confidence(problem: FitProblem, z: np.ndarray,
                     in zip(wide, r_wide, failed_wide, strict=True) if not f)
         dirs, steps = valley_paths(problem.space, z,
                                    regression_jacobian(z, wide, r0[0], r_wide), walk)
-        limit = float(min(s[1] for s in seen)) + conf.band_rise
-        pts, costs = valley_probes(lambda zz: problem.evaluate(zz).cost, z, dirs, steps,
-                                   limit)
-        seen.extend(zip(pts, costs, strict=True))
-        conf = conf_of_seen()
+        rise = conf.band_rise
+        root_penalty = float(np.sqrt(problem.penalty))
+
+        def residuals(zz: np.ndarray) -> np.ndarray:
+            r, failed = problem.residuals(zz)
+            r[failed] = root_penalty
+            seen.extend((pt, float(np.mean(ri ** 2))) for pt, ri in zip(zz, r, strict=True))
+            return r
+
+        profiles = [profile(residuals, z, int(i), float(step),
+                            lambda: float(min(s[1] for s in seen)) + rise, direction=d)
+                    for i, d, step in zip(walk, dirs, steps, strict=True)]
+        conf = conf_of_seen(profiles)
     return conf
 
 

@@ -14,6 +14,7 @@ from pneuma_gym.fitting.statistics import (
     IDENTIFIABLE_REL,
     MISMATCH_RATIO,
     RESOLUTION_REL,
+    Confidence,
 )
 from pneuma_gym.params import save
 from tuning.fit_result import FitResult, LogFit, Suggestion
@@ -45,6 +46,16 @@ def lowering(res: FitResult) -> list[Suggestion]:
     return [g for g in res.suggestions if g.cost < res.cost - drop]
 
 
+def profile_mark(conf: Confidence, i: int) -> str:
+    """`` (profile)`` after a profile interval, `` (profile, to the bound)`` or
+    `` (profile, to the bounds)`` where it runs to the fit's bound; else empty."""
+    if conf.profiled is None or not conf.profiled[i]:
+        return ""
+    assert conf.low_at_bound is not None and conf.high_at_bound is not None
+    ends = int(conf.low_at_bound[i]) + int(conf.high_at_bound[i])
+    return (" (profile)", " (profile, to the bound)", " (profile, to the bounds)")[ends]
+
+
 def warnings(res: FitResult) -> list[str]:
     """What a fit's reader must know before trusting its intervals, one sentence each
     (the report and the terminal print them): a fit that has not converged, residuals
@@ -58,8 +69,12 @@ def warnings(res: FitResult) -> list[str]:
                    "called identifiable until then.")
     if conf.mismatch:
         top = ", ".join(f"{g.name} (cost {g.cost:.4g})" for g in lowering(res)[:2])
+        floor = ("" if conf.noise_floor == 1.0 else
+                 f" (the loop's own noise floor, the fitted plant against its own noisy "
+                 f"replays: {conf.noise_floor:.2f} times the noise level)")
         out.append(f"model mismatch: the fitted plant leaves residuals {conf.noise_ratio:.2f} "
-                   f"times the noise level (more than {MISMATCH_RATIO:g}): the model misses "
+                   f"times the noise level{floor}, more than {MISMATCH_RATIO:g} times what "
+                   "a right model leaves: the model misses "
                    "something the logs show (or --position-sigma is set too low). The "
                    "intervals hold only if the model is right." +
                    (f" Left out of the fit and lowering the cost most: {top}." if top else ""))
@@ -94,19 +109,22 @@ def report(res: FitResult, command: str = "") -> str:
         f"cost's jitter band ({conf.band_size} candidates; jitter {conf.jitter:.3g}), and "
         f"never narrower than +-{RESOLUTION_REL:.0%} of the value (the resolution of a log "
         "replay, measured on synthetic logs of known plants), except for a parameter in a "
-        f"valley (|correlation| above {CORRELATION_LIMIT:g}, marked \"(valley)\"): its "
-        "interval is how far a straight walk along the valley, its partners following, got "
-        "before the cost left the band -- a lower bound of how far it can move, not a "
-        "confidence interval. "
+        f"valley (|correlation| above {CORRELATION_LIMIT:g}, marked \"(profile)\"): its "
+        "interval is its profile interval, the values at which the cost, with the other "
+        "fitted parameters re-optimised, stays within the band "
+        f"({conf.profile_replays} replays); \"to the bound\" marks an end where the "
+        "profiled cost never left the band before the fit's bound, so the logs give no "
+        "edge there. "
         f"Identifiable: interval within {IDENTIFIABLE_REL:.0%} of the value, no "
         f"|correlation| above {CORRELATION_LIMIT:g}, a converged fit, and residuals within "
-        f"{MISMATCH_RATIO:g} times the noise level (else \"yes, if the model is right\"; "
+        f"{MISMATCH_RATIO:g} times what a right model leaves (the noise level; in closed "
+        "loop the fitted plant's own noise floor) (else \"yes, if the model is right\"; "
         "docs/fitting.md).", "",
         "| parameter | unit | start | fitted | 95 % interval | +- % | identifiable |",
         "|---|---|---:|---:|---|---:|---|"]
     for i, name in enumerate(conf.names):
         rel = conf.half_width_rel[i]
-        valley = " (valley)" if conf.valley is not None and conf.valley[i] else ""
+        valley = profile_mark(conf, i)
         lines.append(f"| `{name}` | {space.parameters[i].unit} | {_num(start[i])} | "
                      f"{_num(conf.values[i])} | [{_num(conf.low[i])}, "
                      f"{_num(conf.high[i])}]{valley} | {100 * rel:.2f} | "

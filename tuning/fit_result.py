@@ -90,14 +90,19 @@ class FitResult:
                 "unit": self.space.parameters[i].unit,
                 "identifiable": bool(conf.identifiable[i]),
                 "verdict": conf.verdict(i),
-                "correlated_with": conf.partners(i)}
+                "correlated_with": conf.partners(i),
+                "profile": bool(conf.profiled is not None and conf.profiled[i]),
+                "to_bound": [bool(conf.low_at_bound is not None and conf.low_at_bound[i]),
+                             bool(conf.high_at_bound is not None
+                                  and conf.high_at_bound[i])]}
             for i, n in enumerate(conf.names)}
         return {
             "parameters": params,
             "correlation": conf.correlation.round(6).tolist(),
             "cost": self.cost, "start_cost": self.start_cost, "s2": conf.s2,
             "converged": conf.converged, "residual_noise_ratio": conf.noise_ratio,
-            "model_mismatch": conf.mismatch,
+            "model_mismatch": conf.mismatch, "noise_floor": conf.noise_floor,
+            "profile_replays": conf.profile_replays,
             "not_fitted": [{"name": g.name, "unit": g.unit, "start": g.start,
                             "value": g.value, "cost": g.cost} for g in self.suggestions],
             "jitter": conf.jitter, "band_size": conf.band_size,

@@ -342,13 +342,16 @@ class Traces:
     """Simulated channels of B candidates at a log's N samples.
 
     ``x`` (B, N, 3) m, ``p_cap`` and ``p_rod`` (B, N, 3) Pa abs, ``failed`` (B,) True where
-    the candidate was infeasible or its replay left the state's bounds.
+    the candidate was infeasible or its replay left the state's bounds. A closed-loop
+    replay also gives ``x_spread`` (B, N, 3) m^2: the variance of the positions between
+    its noise streams (unbiased; None in open loop or with one stream).
     """
 
     x: np.ndarray
     p_cap: np.ndarray
     p_rod: np.ndarray
     failed: np.ndarray
+    x_spread: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -494,6 +497,7 @@ class FitProblem:
         stepping = solver.stepping
         n = log.n_samples
         out = np.zeros((b_n, n, 9))
+        spread = None
         if self.settings.mode == "open-loop":
             impact = np.zeros((b_n, 3))
             fail_codes = np.full(b_n, -1, dtype=np.int64)
@@ -530,12 +534,15 @@ class FitProblem:
                                        np.tile(platform_seeds(0, k), b_n), every, records,
                                        fail_codes)
             failed |= (fail_codes >= 0).reshape(b_n, k).any(axis=1)
-            picked = records[:, log.sample_ticks // every, :9]
-            out[:] = picked.reshape(b_n, k, n, 9).mean(axis=1)
+            picked = records[:, log.sample_ticks // every, :9].reshape(b_n, k, n, 9)
+            out[:] = picked.mean(axis=1)
+            if k > 1:
+                spread = picked[:, :, :, plant_layout.R_X:plant_layout.R_X + 3].var(
+                    axis=1, ddof=1)
         return Traces(x=out[:, :, plant_layout.R_X:plant_layout.R_X + 3],
                       p_cap=out[:, :, plant_layout.R_P_CAP:plant_layout.R_P_CAP + 3],
                       p_rod=out[:, :, plant_layout.R_P_ROD:plant_layout.R_P_ROD + 3],
-                      failed=failed)
+                      failed=failed, x_spread=spread)
 
     def residuals(self, z: np.ndarray, traces: list[Traces] | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
@@ -580,6 +587,23 @@ class FitProblem:
         res, failed = self.residuals(z, traces)
         cost = np.where(failed, self.penalty, np.mean(res * res, axis=1))
         return FitEvaluation(cost=cost, parts=self.rms_parts(traces), failed=failed)
+
+    def noise_floor(self, z: np.ndarray) -> float:
+        """The RMS scaled residual that the plant z (P,) leaves on logs it made itself, if
+        it is right: 1 (the sensor noise) in open loop. In closed loop the rig's log is
+        one noise stream's trajectory plus the sensor's noise, and the replay the mean
+        of ``noise_streams`` streams: with s^2 the variance of the positions between the
+        replay's streams (scaled by the position noise level, averaged over the
+        residuals; pressure residuals count as 0), a right model leaves
+        sqrt(1 + (1 + 1/k) s^2) -- the loop's own noise, which no replay repeats."""
+        k = self.settings.noise_streams
+        if self.settings.mode != "closed-loop" or k < 2:
+            return 1.0
+        traces = self.simulate(np.atleast_2d(z))
+        total = sum(float(np.sum(tr.x_spread[0])) for tr in traces
+                    if tr.x_spread is not None)
+        s2 = total / self.settings.position_sigma**2 / self.n_residuals
+        return float(np.sqrt(1.0 + (1.0 + 1.0 / k) * s2))
 
     def rms_parts(self, traces: list[Traces]) -> dict[str, np.ndarray]:
         """RMS residual per log and channel, name -> (B,): ``rms_x_um[<log>]`` in um,

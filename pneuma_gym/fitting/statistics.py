@@ -87,10 +87,6 @@ MISMATCH_RATIO = 1.2
 #: along (1, -1, -1, -1) in z) it came out 1.7-49 % off, depending on the points, and a
 #: straight walk then leaves the valley early (docs/fitting.md): a lower bound.
 VALLEY_JACOBIAN_STEP = 1e-2
-#: Most doublings of the step of a valley probe (from the resolution floor's size in z).
-VALLEY_DOUBLINGS = 9
-#: Bisections of the edge of the valley after the doublings.
-VALLEY_BISECTIONS = 2
 
 
 def regression_points(z: np.ndarray, step: float, n: int, seed: int = 0) -> np.ndarray:
@@ -184,75 +180,211 @@ def valley_paths(space: ParameterSpace, z: np.ndarray, jac: np.ndarray,
     return np.array(dirs).reshape(-1, p), np.array(steps)
 
 
-def valley_probes(cost: Callable[[np.ndarray], np.ndarray], z: np.ndarray,
-                  directions: np.ndarray, first_steps: np.ndarray, limit: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Walk each valley path both ways from z until the cost exceeds ``limit``.
+#: Most residual evaluations of the least_squares re-optimisation of the other parameters
+#: at each point of a profile (each of its Jacobians costs 2(P-1) replays more).
+PROFILE_EVALUATIONS = 3
+#: Distance in z of the Jacobian's regression points in a profile's re-optimisation, and
+#: the scale of its first trust region (as the polish: the cliffs are a few 1e-3 apart).
+PROFILE_JACOBIAN_STEP = 1e-3
+#: Growth of the step of a profile from point to point (from the resolution floor's size).
+PROFILE_GROWTH = 2.0
+#: Bisections of the crossing of the threshold after the geometric steps.
+PROFILE_BISECTIONS = 3
 
-    The step along a path (in z of its parameter) starts at its first step and doubles
-    (at most VALLEY_DOUBLINGS times, or until the path leaves [-1, 1]) while the cost stays
-    within ``limit``; the edge between the last point inside and the first outside is
-    then bisected VALLEY_BISECTIONS times. Every round is one batch of ``cost``.
+
+@dataclass(frozen=True)
+class Profile:
+    """The profile of one parameter: its interval in z where the cost, the other fitted
+    parameters re-optimised at each fixed value, stays within a threshold.
+
+    Attributes
+    ----------
+    index : int
+        The profiled parameter.
+    low, high : float
+        The interval's ends in z of that parameter: where the profiled cost crosses the
+        threshold (interpolated between the last point inside and the first outside), or
+        the bound -1 / 1 of z.
+    low_at_bound, high_at_bound : bool
+        The profiled cost stayed within the threshold up to the bound of z (the
+        parameter's fit bound): the interval runs *to the range bound*, the logs give no
+        edge there.
+    points, costs : numpy.ndarray
+        (N, P) every profile point (the other parameters re-optimised) and (N,) its cost.
+    replays : int
+        Residual evaluations (replays) the profile spent.
+    """
+
+    index: int
+    low: float
+    high: float
+    low_at_bound: bool
+    high_at_bound: bool
+    points: np.ndarray
+    costs: np.ndarray
+    replays: int
+
+
+def _predict(ts: list[float], opts: list[np.ndarray], t: float) -> np.ndarray:
+    """The other parameters at step t, extrapolated from the profile's last (up to) three
+    optima ``opts`` at steps ``ts`` (a polynomial in t of degree up to 2)."""
+    ts_a, ys = np.array(ts[-3:]), np.array(opts[-3:])
+    deg = len(ts_a) - 1
+    if deg == 0:
+        return ys[0]
+    coef = np.polyfit(ts_a, ys, deg)
+    return np.array([np.polyval(coef[:, j], t) for j in range(ys.shape[1])])
+
+
+def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index: int,
+            first_step: float, limit: Callable[[], float],
+            direction: np.ndarray | None = None,
+            max_evaluations: int = PROFILE_EVALUATIONS,
+            jacobian_step: float = PROFILE_JACOBIAN_STEP) -> Profile:
+    """The profile interval of parameter ``index`` (Venzon & Moolgavkar 1988; Raue et al.
+    2009): fix it at values stepping outwards from the optimum z both ways, re-optimise
+    the other parameters at each (scipy ``least_squares``, at most ``max_evaluations``
+    residual evaluations and a regression Jacobian over 2(P-1) points
+    ``jacobian_step`` apart, warm-started from the profile's earlier optima
+    extrapolated), and stop where the profiled cost (mean squared residual) exceeds
+    ``limit()`` or the parameter reaches the bound of z.
+
+    The step grows by PROFILE_GROWTH from ``first_step``; the crossing is then bisected
+    PROFILE_BISECTIONS times and interpolated linearly between the last point inside and
+    the first outside.
 
     Parameters
     ----------
-    cost
-        Candidates (B, P) -> costs (B,).
+    residuals
+        Candidates (B, P) in [-1, 1] -> residuals (B, M).
     z
         (P,) the optimum.
-    directions, first_steps
-        (K, P) and (K,), from :func:`valley_paths`.
+    index
+        The parameter to profile.
+    first_step
+        The first step in z of that parameter.
     limit
-        The highest cost inside the valley (the best cost plus the band's height).
+        The threshold of the profiled cost, asked anew at each decision (the best cost
+        seen so far plus the band's height: a profile point that lowers the best cost
+        raises the bar with it).
+    direction
+        (P,) an estimate of the valley's direction with ``direction[index] = 1``
+        (:func:`valley_paths`), the first step's guess of how the others follow; None:
+        they start where they are.
 
     Returns
     -------
-    tuple of numpy.ndarray
-        (N, P) every probe and (N,) its cost.
+    Profile
     """
-    walks = [(d, s, sgn) for d, s in zip(directions, first_steps, strict=True)
-             for sgn in (-1.0, 1.0)]
-    inside = [0.0] * len(walks)  # farthest step found within the limit
-    outside: list[float | None] = [None] * len(walks)  # nearest step found beyond it
-    active = [True] * len(walks)
+    from scipy.optimize import least_squares
+
+    z = np.asarray(z, dtype=float)
+    p = len(z)
+    free = np.array([j for j in range(p) if j != index], dtype=int)
+    spent = [0]
     points: list[np.ndarray] = []
-    costs: list[np.ndarray] = []
+    costs: list[float] = []
 
-    def point(k: int, t: float) -> np.ndarray:
-        d, _, sgn = walks[k]
-        return np.clip(z + sgn * t * d, -1.0, 1.0)
+    def batch(zz: np.ndarray) -> np.ndarray:
+        spent[0] += len(zz)
+        return np.asarray(residuals(zz), dtype=float)
 
-    def run(todo: list[tuple[int, float]]) -> None:
-        if not todo:
-            return
-        batch = np.array([point(k, t) for k, t in todo])
-        c = np.asarray(cost(batch), dtype=float)
-        points.append(batch)
+    def optimise(zi: float, guess: np.ndarray) -> tuple[np.ndarray, float]:
+        """The other parameters at z[index] = zi, from ``guess``; (z (P,), cost)."""
+        x0 = np.clip(guess, -1.0, 1.0)
+        cache: dict[bytes, np.ndarray] = {}
+
+        def full(dx: np.ndarray) -> np.ndarray:
+            out = np.empty(p)
+            out[index] = zi
+            out[free] = np.clip(x0 + dx, -1.0, 1.0)
+            return out
+
+        def fun(dx: np.ndarray) -> np.ndarray:
+            key = np.asarray(dx, dtype=float).tobytes()
+            if key not in cache:
+                cache[key] = batch(full(dx)[None])[0]
+            return cache[key]
+
+        def jac(dx: np.ndarray) -> np.ndarray:
+            centre = x0 + dx
+            pts = regression_points(centre, jacobian_step, max(2 * len(free), 1),
+                                    seed=spent[0])
+            full_pts = np.repeat(full(dx)[None], len(pts), axis=0)
+            full_pts[:, free] = pts
+            return regression_jacobian(centre, pts, fun(dx), batch(full_pts))
+
+        if len(free) == 0:
+            zz = full(np.empty(0))
+            r = fun(np.empty(0))
+            return zz, float(np.mean(r**2))
+        res = least_squares(fun, np.zeros(len(free)), jac=jac,
+                            bounds=(-1.0 - x0 - 1e-12, 1.0 - x0 + 1e-12),
+                            x_scale=np.full(len(free), jacobian_step), method="trf",
+                            max_nfev=max_evaluations)
+        # the best point least_squares evaluated (it may end on a rejected step)
+        best_key = min(cache, key=lambda k: float(np.mean(cache[k] ** 2)))
+        dx = np.frombuffer(best_key, dtype=float)
+        del res
+        zz = full(dx)
+        c = float(np.mean(cache[best_key] ** 2))
+        points.append(zz)
         costs.append(c)
-        for (k, t), ck in zip(todo, c, strict=True):
-            if ck <= limit:
-                inside[k] = max(inside[k], t)
-            else:
-                active[k] = False
-                outside[k] = t if outside[k] is None else min(outside[k], t)
+        return zz, c
 
-    for n in range(VALLEY_DOUBLINGS + 1):
-        todo = []
-        for k, (_, first, _) in enumerate(walks):
-            t = first * 2.0**n
-            if active[k] and n > 0 and np.array_equal(point(k, t), point(k, t / 2.0)):
-                active[k] = False  # the path reached the box
-            if active[k]:
-                todo.append((k, t))
-        if not todo:
-            break
-        run(todo)
-    for _ in range(VALLEY_BISECTIONS):
-        run([(k, 0.5 * (inside[k] + out)) for k, out in enumerate(outside)
-             if out is not None])
-    if not points:
-        return np.empty((0, len(z))), np.empty(0)
-    return np.concatenate(points), np.concatenate(costs)
+    at_optimum: list[float] = []
+
+    def cost0() -> float:
+        if not at_optimum:
+            at_optimum.append(float(np.mean(batch(z[None])[0] ** 2)))
+        return at_optimum[0]
+
+    ends: list[float] = []
+    at_bound: list[bool] = []
+    for sgn in (-1.0, 1.0):
+        room = (1.0 + z[index]) if sgn < 0 else (1.0 - z[index])
+        ts: list[float] = [0.0]
+        opts: list[np.ndarray] = [z[free]]
+        inside = (0.0, float("nan"))  # (step, cost) of the farthest point within
+        outside: tuple[float, float] | None = None
+        t = min(first_step, room)
+        while room > 0.0:
+            guess = (_predict(ts, opts, t) if len(ts) > 1 or direction is None
+                     else z[free] + sgn * t * np.asarray(direction, dtype=float)[free])
+            zz, c = optimise(z[index] + sgn * t, guess)
+            if c <= limit():
+                inside = (t, c)
+                ts.append(t)
+                opts.append(zz[free])
+                if t >= room:
+                    break
+                t = min(t * PROFILE_GROWTH, room)
+            else:
+                outside = (t, c)
+                break
+        if outside is None:
+            ends.append(z[index] + sgn * inside[0])
+            at_bound.append(room > 0.0 and inside[0] >= room)
+            continue
+        for _ in range(PROFILE_BISECTIONS):
+            t = 0.5 * (inside[0] + outside[0])
+            zz, c = optimise(z[index] + sgn * t, _predict(ts, opts, t))
+            if c <= limit():
+                inside = (t, c)
+                ts.append(t)
+                opts.append(zz[free])
+            else:
+                outside = (t, c)
+        c_in = inside[1] if inside[0] > 0.0 else cost0()
+        lim = limit()
+        frac = (lim - c_in) / (outside[1] - c_in) if outside[1] > c_in else 0.0
+        t_end = inside[0] + float(np.clip(frac, 0.0, 1.0)) * (outside[0] - inside[0])
+        ends.append(z[index] + sgn * t_end)
+        at_bound.append(False)
+    return Profile(index=index, low=float(ends[0]), high=float(ends[1]),
+                   low_at_bound=at_bound[0], high_at_bound=at_bound[1],
+                   points=np.array(points).reshape(-1, p), costs=np.array(costs),
+                   replays=spent[0])
 
 
 def band_height(jitter: float, s2: float, jac: np.ndarray, cov: np.ndarray, m: int
@@ -305,6 +437,17 @@ class Confidence:
     noise_ratio : float
         RMS of the scaled residuals at the optimum: the residuals in units of the noise
         level (about 1 for a model that leaves only the noise).
+    profiled : numpy.ndarray or None
+        (P,) bool: the interval is a profile interval (:func:`profile`), joined with the
+        others.
+    low_at_bound, high_at_bound : numpy.ndarray or None
+        (P,) bool: a profile interval that runs to the fit's bound on that side (the
+        profiled cost never left the band).
+    profile_replays : int
+        Replays the profiles spent.
+    noise_floor : float
+        The RMS scaled residual a right model leaves (1 in open loop; in closed loop the
+        fitted plant's own replays say how much the loop adds, :data:`MISMATCH_RATIO`).
     """
 
     names: tuple[str, ...]
@@ -323,12 +466,18 @@ class Confidence:
     band_rise: float = 0.0
     valley: np.ndarray | None = None
     noise_ratio: float = 1.0
+    profiled: np.ndarray | None = None
+    low_at_bound: np.ndarray | None = None
+    high_at_bound: np.ndarray | None = None
+    profile_replays: int = 0
+    noise_floor: float = 1.0
 
     @property
     def mismatch(self) -> bool:
-        """Whether the residuals exceed the noise level by more than MISMATCH_RATIO: the
-        model misses something the logs show, and the intervals hold only if it is right."""
-        return self.noise_ratio > MISMATCH_RATIO
+        """Whether the residuals exceed the noise floor a right model leaves
+        (:attr:`noise_floor`) by more than MISMATCH_RATIO: the model misses something the
+        logs show, and the intervals hold only if it is right."""
+        return self.noise_ratio > MISMATCH_RATIO * self.noise_floor
 
     @property
     def converged(self) -> bool:
@@ -387,7 +536,8 @@ class Confidence:
 
 def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
                jac: np.ndarray, clusters: np.ndarray, evaluated: np.ndarray,
-               costs: np.ndarray, jitter: float) -> Confidence:
+               costs: np.ndarray, jitter: float, profiles: Sequence[Profile] = (),
+               noise_floor: float = 1.0) -> Confidence:
     """The :class:`Confidence` of the optimum ``z`` (P,).
 
     Parameters
@@ -407,6 +557,12 @@ def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
         scaled residual), for the jitter band.
     jitter
         Standard deviation of the cost under perturbations of JITTER_STEP.
+    profiles
+        Profile intervals (:func:`profile`) of parameters in a valley: each widens its
+        parameter's interval (its points are candidates of the band too, if in
+        ``evaluated``).
+    noise_floor
+        The RMS scaled residual a right model leaves (:attr:`Confidence.noise_floor`).
     """
     m, p = jac.shape
     s2 = float(residuals @ residuals) / max(1, m - p)
@@ -432,11 +588,22 @@ def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
     floor = np.where(valley, 0.0, RESOLUTION_REL * np.abs(values))
     lows = np.array([p.low for p in space.parameters])
     highs = np.array([p.high for p in space.parameters])
-    low = np.maximum(lows, np.minimum.reduce([lin_lo, band_values.min(axis=0), values - floor]))
+    prof_lo, prof_hi = values.copy(), values.copy()
+    profiled, lo_bound, hi_bound = (np.zeros(p, dtype=bool) for _ in range(3))
+    for pr in profiles:
+        i = pr.index
+        ends = space.parameters[i].to_value(np.array([pr.low, pr.high]))
+        prof_lo[i], prof_hi[i] = min(prof_lo[i], ends[0]), max(prof_hi[i], ends[1])
+        profiled[i], lo_bound[i], hi_bound[i] = True, pr.low_at_bound, pr.high_at_bound
+    low = np.maximum(lows, np.minimum.reduce([lin_lo, band_values.min(axis=0), values - floor,
+                                              prof_lo]))
     high = np.minimum(highs, np.maximum.reduce([lin_hi, band_values.max(axis=0),
-                                                values + floor]))
+                                                values + floor, prof_hi]))
     return Confidence(names=space.names, values=values, low=low, high=high,
                       linear_low=lin_lo, linear_high=lin_hi, correlation=corr, s2=s2,
                       jitter=float(jitter), band_size=len(band), covariance_z=cov,
                       predicted_drop=drop, singular=singular, band_rise=rise,
-                      valley=valley, noise_ratio=float(np.sqrt(residuals @ residuals / m)))
+                      valley=valley, noise_ratio=float(np.sqrt(residuals @ residuals / m)),
+                      profiled=profiled, low_at_bound=lo_bound, high_at_bound=hi_bound,
+                      profile_replays=int(sum(pr.replays for pr in profiles)),
+                      noise_floor=float(noise_floor))
