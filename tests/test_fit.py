@@ -319,3 +319,51 @@ def test_a_model_mismatch_is_reported_with_what_the_fit_left_out(
     assert "friction.static" in [g["name"] for g in summary["not_fitted"][:2]]
     report = (out / "fit_report.md").read_text()
     assert "**Warning:** model mismatch" in report and "## Parameters not fitted" in report
+
+
+@pytest.mark.slow  # a 2 s log, 24 replays of search, then the profiles (several hundred)
+def test_coulomb_friction_in_its_valley_gets_a_profile_interval_holding_the_truth() -> None:
+    """Coulomb friction fitted with the three branch friction scales, which multiply it:
+    the logs fix the products only. The fit lands far from the true 30 N along the valley;
+    its profile interval, the scales re-optimised at each Coulomb value, reaches the truth
+    and is far wider than the +-1 % a local statistic gives."""
+    plant = preset("paper-rig").replace(branches=[{"friction_scale": 1.1},
+                                                  {"friction_scale": 1.4},
+                                                  {"friction_scale": 0.7}])
+    log, _ = _rig_log(get_scenario("random-smooth", duration_s=2.0), 1, "rig", plant)
+    res = fit([log], ["friction.coulomb", "branches[*].friction_scale"], budget=24, batch=12,
+              seed=0)
+    conf = res.confidence
+    i = conf.names.index("friction.coulomb")
+    assert conf.valley[i] and conf.profiled[i]
+    assert conf.low[i] <= 30.0 <= conf.high[i], (conf.low[i], conf.values[i], conf.high[i])
+    assert conf.half_width_rel[i] > 0.1
+    assert conf.profile_replays > 0
+    assert not conf.identifiable[i] and conf.verdict(i).startswith("no: correlated with")
+
+
+@pytest.mark.slow  # two closed-loop fits of a 2 s log, 12 replays of search each
+def test_a_closed_loop_fit_is_conditional_only_when_the_model_misses_something(
+        tmp_path: Path) -> None:
+    """In closed loop even the right plant leaves residuals well above the sensor's noise
+    (the loop turns the noise into motion no replay repeats); the mismatch margin is
+    measured against the fitted plant's own noise floor instead. A right model's fit of
+    the valve area is not conditional; with static friction 30 N where the model has
+    42 N (left out of the fit) it is."""
+    gains = tmp_path / "gains.json"
+    hand_tuned("cooperative").save(gains)
+    verdicts = {}
+    for name, plant in (("right", preset("paper-rig")),
+                        ("mismatched", preset("paper-rig").replace(
+                            friction={"static": 30.0, "viscous": 110.0}))):
+        log, _ = _rig_log(get_scenario("random-smooth", duration_s=2.0), 1, "rig", plant)
+        res = fit([log], "valve.effective_area", mode="closed-loop", gains=str(gains),
+                  budget=12, batch=12, seed=0)
+        conf = res.confidence
+        assert conf.noise_floor > 1.5  # the loop's own noise, far above the sensor's
+        verdicts[name] = (conf.mismatch, conf.noise_ratio / conf.noise_floor,
+                          conf.verdict(0))
+    assert not verdicts["right"][0] and verdicts["right"][1] <= 1.2, verdicts
+    assert verdicts["right"][2] != "yes, if the model is right", verdicts
+    assert verdicts["mismatched"][0] and verdicts["mismatched"][1] > 1.2, verdicts
+    assert verdicts["mismatched"][2] != "yes", verdicts

@@ -35,16 +35,18 @@ other parameter correlates with it beyond :data:`CORRELATION_LIMIT` in absolute 
 
 A parameter correlated beyond that limit lies in a *valley*: the logs fix a combination
 of it and its partners, not the parameter. Its interval gets no resolution floor (which
-would make it look determined to +-1 %); instead :func:`valley_paths` gives the path
-along which it moves while the others compensate it (the near-null eigenvector of the
-Hessian J^T J it has a share in), and :func:`valley_probes` walks that path, doubling the
-step, until the cost rises above the band, then bisects the edge: the probes inside the
-band widen the interval to how far the parameter moves along the valley. A straight
-path from a local Hessian can leave a curved valley early, so the walk gives a lower
-bound of the valley's extent, not the whole of it.
+would make it look determined to +-1 %); instead :func:`profile` gives its *profile
+interval* (Venzon & Moolgavkar 1988; Raue et al. 2009): the parameter is fixed at values
+stepping outwards from the optimum, the others are re-optimised at each, and the interval
+ends where that profiled cost leaves the band (or at the fit's bound, "to the bound").
+The near-null eigenvector of the Hessian J^T J (:func:`valley_paths`) is only the first
+guess of how the others follow; a straight walk along it left a real valley within a few
+steps.
 
-Model mismatch: when the residuals exceed the noise level by more than
-:data:`MISMATCH_RATIO` (RMS, so a cost above its square), the residuals hold a
+Model mismatch: when the residuals exceed what a right model leaves (the noise level in
+open loop; in closed loop the fitted plant's own noise floor,
+:meth:`~pneuma_gym.fitting.replay.FitProblem.noise_floor`) by more than
+:data:`MISMATCH_RATIO` (RMS), the residuals hold a
 systematic part the intervals do not describe -- they hold only *if the model is right*
 (:attr:`Confidence.mismatch`).
 """
@@ -83,9 +85,8 @@ RESOLUTION_REL = 0.01
 MISMATCH_RATIO = 1.2
 #: Distance in z of the points of the Jacobian whose Hessian gives the valley paths: ten
 #: times JACOBIAN_STEP, where the cost's jitter weighs less. Its near-null eigenvector is
-#: still rough: on Coulomb friction fitted with the three branch friction scales (a valley
-#: along (1, -1, -1, -1) in z) it came out 1.7-49 % off, depending on the points, and a
-#: straight walk then leaves the valley early (docs/fitting.md): a lower bound.
+#: still rough (on Coulomb friction fitted with the three branch friction scales it came
+#: out 1.7-49 % off the valley): only the first guess of a profile (:func:`profile`).
 VALLEY_JACOBIAN_STEP = 1e-2
 
 
