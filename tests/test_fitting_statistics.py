@@ -187,7 +187,11 @@ def test_the_profile_follows_a_curved_valley_to_its_closed_form_interval() -> No
 
 def test_a_flat_valley_profiles_to_both_bounds() -> None:
     """No edge inside the bounds: the interval runs to them, and says so."""
-    pr = profile(lambda z: _banana(z, 1e3), np.array([0.1, 0.005]), 0, 0.01, lambda: 0.02)
+    def ridge(z: np.ndarray) -> np.ndarray:
+        z = np.atleast_2d(z)
+        return np.stack([(z[:, 1] - 0.5 * z[:, 0]) / 0.01, (z[:, 0] - 0.1) / 1e3], axis=1)
+
+    pr = profile(ridge, np.array([0.1, 0.05]), 0, 0.01, lambda: 0.02)
     assert (pr.low, pr.high) == (-1.0, 1.0)
     assert pr.low_at_bound and pr.high_at_bound
 

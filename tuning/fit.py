@@ -329,7 +329,9 @@ def _confidence(problem: FitProblem, z: np.ndarray,
             seen.extend((pt, float(np.mean(ri ** 2))) for pt, ri in zip(zz, r, strict=True))
             return r
 
-        profiles = [profile(residuals, z, int(i), float(step),
+        # a quarter of the floor's size first: the eigenvector's error (up to half of the
+        # step, in the partners) then stays within what a few least_squares steps undo
+        profiles = [profile(residuals, z, int(i), 0.25 * float(step),
                             lambda: float(min(s[1] for s in seen)) + rise, direction=d)
                     for i, d, step in zip(walk, dirs, steps, strict=True)]
         conf = conf_of_seen(profiles)

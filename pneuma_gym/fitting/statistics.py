@@ -183,7 +183,7 @@ def valley_paths(space: ParameterSpace, z: np.ndarray, jac: np.ndarray,
 
 #: Most residual evaluations of the least_squares re-optimisation of the other parameters
 #: at each point of a profile (each of its Jacobians costs 2(P-1) replays more).
-PROFILE_EVALUATIONS = 3
+PROFILE_EVALUATIONS = 4
 #: Distance in z of the Jacobian's regression points in a profile's re-optimisation, and
 #: the scale of its first trust region (as the polish: the cliffs are a few 1e-3 apart).
 PROFILE_JACOBIAN_STEP = 1e-3
@@ -191,6 +191,10 @@ PROFILE_JACOBIAN_STEP = 1e-3
 PROFILE_GROWTH = 2.0
 #: Bisections of the crossing of the threshold after the geometric steps.
 PROFILE_BISECTIONS = 3
+#: Further re-optimisations (each of PROFILE_EVALUATIONS, from the last one's result) of a
+#: profile point whose cost exceeds the threshold, before it counts as outside: the
+#: valley is narrow, and a guess extrapolated over a long step may land on its wall.
+PROFILE_RETRIES = 1
 
 
 @dataclass(frozen=True)
@@ -227,14 +231,14 @@ class Profile:
 
 
 def _predict(ts: list[float], opts: list[np.ndarray], t: float) -> np.ndarray:
-    """The other parameters at step t, extrapolated from the profile's last (up to) three
-    optima ``opts`` at steps ``ts`` (a polynomial in t of degree up to 2)."""
-    ts_a, ys = np.array(ts[-3:]), np.array(opts[-3:])
-    deg = len(ts_a) - 1
-    if deg == 0:
-        return ys[0]
-    coef = np.polyfit(ts_a, ys, deg)
-    return np.array([np.polyval(coef[:, j], t) for j in range(ys.shape[1])])
+    """The other parameters at step t, extrapolated linearly from the profile's last two
+    optima ``opts`` at steps ``ts`` (the last one alone if there is one). Linear, not
+    quadratic: the optima carry the cost's jitter, which a quadratic extrapolation over
+    doubling steps amplifies about 8 times more."""
+    if len(ts) == 1:
+        return opts[0]
+    (t1, t2), (y1, y2) = ts[-2:], opts[-2:]
+    return y2 + (y2 - y1) * (t - t2) / (t2 - t1)
 
 
 def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index: int,
@@ -247,12 +251,13 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
     the other parameters at each (scipy ``least_squares``, at most ``max_evaluations``
     residual evaluations and a regression Jacobian over 2(P-1) points
     ``jacobian_step`` apart, warm-started from the profile's earlier optima
-    extrapolated), and stop where the profiled cost (mean squared residual) exceeds
+    extrapolated linearly), and stop where the profiled cost (mean squared residual) exceeds
     ``limit()`` or the parameter reaches the bound of z.
 
     The step grows by PROFILE_GROWTH from ``first_step``; the crossing is then bisected
     PROFILE_BISECTIONS times and interpolated linearly between the last point inside and
-    the first outside.
+    the first outside. A point above the threshold is re-optimised PROFILE_RETRIES more
+    times from where the last round ended before it counts as outside.
 
     Parameters
     ----------
@@ -340,6 +345,15 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
             at_optimum.append(float(np.mean(batch(z[None])[0] ** 2)))
         return at_optimum[0]
 
+    def settle(zi: float, guess: np.ndarray) -> tuple[np.ndarray, float]:
+        """:func:`optimise`, retried PROFILE_RETRIES times while above the threshold."""
+        zz, c = optimise(zi, guess)
+        for _ in range(PROFILE_RETRIES):
+            if c <= limit():
+                break
+            zz, c = optimise(zi, zz[free])
+        return zz, c
+
     ends: list[float] = []
     at_bound: list[bool] = []
     for sgn in (-1.0, 1.0):
@@ -352,7 +366,7 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
         while room > 0.0:
             guess = (_predict(ts, opts, t) if len(ts) > 1 or direction is None
                      else z[free] + sgn * t * np.asarray(direction, dtype=float)[free])
-            zz, c = optimise(z[index] + sgn * t, guess)
+            zz, c = settle(z[index] + sgn * t, guess)
             if c <= limit():
                 inside = (t, c)
                 ts.append(t)
@@ -369,7 +383,7 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
             continue
         for _ in range(PROFILE_BISECTIONS):
             t = 0.5 * (inside[0] + outside[0])
-            zz, c = optimise(z[index] + sgn * t, _predict(ts, opts, t))
+            zz, c = settle(z[index] + sgn * t, _predict(ts, opts, t))
             if c <= limit():
                 inside = (t, c)
                 ts.append(t)
