@@ -150,11 +150,13 @@ def test_a_parameter_in_a_valley_gets_its_profile_interval() -> None:
     # the last step, about 1 here) of it
     assert -0.9 - 1e-3 <= pr.low <= -0.9 + 0.15
     assert pr.replays > 0 and len(pr.costs) == len(pr.points)
+    assert pr.partners_at_bound == (1,)  # the partner's bound ends the valley
     profiled = confidence(SPACE, z_hat, r0, jac, np.arange(m), np.vstack([z_hat, pr.points]),
                           np.append(cost(z_hat[None]), pr.costs), jitter=0.0, profiles=[pr])
     low, high = SPACE.parameters[0].to_value(np.array([pr.low, pr.high]))
     assert profiled.low[0] == pytest.approx(low) and profiled.high[0] == pytest.approx(high)
     assert profiled.profiled[0] and profiled.high_at_bound[0]
+    assert profiled.bounded_by[0] == (SPACE.names[1],) and profiled.bounded_by[1] == ()
     assert profiled.profile_replays == pr.replays
     # the partner's interval spans the valley too: the profile points are band candidates
     assert profiled.high[1] - profiled.low[1] > 20 * floor[1]
@@ -179,6 +181,7 @@ def test_the_profile_follows_a_curved_valley_to_its_closed_form_interval() -> No
     assert pr.low == pytest.approx(-0.3, abs=0.01)
     assert pr.high == pytest.approx(0.5, abs=0.01)
     assert not pr.low_at_bound and not pr.high_at_bound
+    assert pr.partners_at_bound == ()  # the cost's rise ends it, not a bound
     inside = pr.points[pr.costs <= limit]
     assert np.all(np.abs(inside[:, 1] - 0.5 * inside[:, 0] ** 2) < 1e-3)  # on the floor
     straight = z_hat + 0.4 * np.array([1.0, 0.1])

@@ -48,12 +48,17 @@ def lowering(res: FitResult) -> list[Suggestion]:
 
 def profile_mark(conf: Confidence, i: int) -> str:
     """`` (profile)`` after a profile interval, `` (profile, to the bound)`` or
-    `` (profile, to the bounds)`` where it runs to the fit's bound; else empty."""
+    `` (profile, to the bounds)`` where it runs to the fit's bound, naming the partners
+    whose bounds end it; else empty."""
     if conf.profiled is None or not conf.profiled[i]:
         return ""
     assert conf.low_at_bound is not None and conf.high_at_bound is not None
     ends = int(conf.low_at_bound[i]) + int(conf.high_at_bound[i])
-    return (" (profile)", " (profile, to the bound)", " (profile, to the bounds)")[ends]
+    mark = ("profile", "profile, to the bound", "profile, to the bounds")[ends]
+    partners = conf.bounded_by[i] if i < len(conf.bounded_by) else ()
+    if partners:
+        mark += "; ends where " + ", ".join(f"`{n}`" for n in partners) + " reach their bounds"
+    return f" ({mark})"
 
 
 def warnings(res: FitResult) -> list[str]:
@@ -114,7 +119,8 @@ def report(res: FitResult, command: str = "") -> str:
         "fitted parameters re-optimised, stays within the band "
         f"({conf.profile_replays} replays); \"to the bound\" marks an end where the "
         "profiled cost never left the band before the fit's bound, so the logs give no "
-        "edge there. "
+        "edge there; an end where partners reach their bounds is where they can no longer "
+        "compensate (wider --bounds for them would let the valley run further). "
         f"Identifiable: interval within {IDENTIFIABLE_REL:.0%} of the value, no "
         f"|correlation| above {CORRELATION_LIMIT:g}, a converged fit, and residuals within "
         f"{MISMATCH_RATIO:g} times what a right model leaves (the noise level; in closed "

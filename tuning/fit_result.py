@@ -94,7 +94,9 @@ class FitResult:
                 "profile": bool(conf.profiled is not None and conf.profiled[i]),
                 "to_bound": [bool(conf.low_at_bound is not None and conf.low_at_bound[i]),
                              bool(conf.high_at_bound is not None
-                                  and conf.high_at_bound[i])]}
+                                  and conf.high_at_bound[i])],
+                "profile_ends_at_bounds_of": list(conf.bounded_by[i]
+                                                  if i < len(conf.bounded_by) else ())}
             for i, n in enumerate(conf.names)}
         return {
             "parameters": params,

@@ -218,6 +218,10 @@ class Profile:
         (N, P) every profile point (the other parameters re-optimised) and (N,) its cost.
     replays : int
         Residual evaluations (replays) the profile spent.
+    partners_at_bound : tuple of int
+        The other parameters that sat on their bound of z at the first point outside
+        either end: there the valley ends because they can no longer compensate, and
+        wider bounds for them would let it run further.
     """
 
     index: int
@@ -228,6 +232,7 @@ class Profile:
     points: np.ndarray
     costs: np.ndarray
     replays: int
+    partners_at_bound: tuple[int, ...] = ()
 
 
 def _predict(ts: list[float], opts: list[np.ndarray], t: float) -> np.ndarray:
@@ -356,6 +361,7 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
 
     ends: list[float] = []
     at_bound: list[bool] = []
+    stuck: set[int] = set()
     for sgn in (-1.0, 1.0):
         room = (1.0 + z[index]) if sgn < 0 else (1.0 - z[index])
         ts: list[float] = [0.0]
@@ -376,6 +382,7 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
                 t = min(t * PROFILE_GROWTH, room)
             else:
                 outside = (t, c)
+                stuck.update(int(j) for j in free if abs(zz[j]) >= 1.0 - 1e-9)
                 break
         if outside is None:
             ends.append(z[index] + sgn * inside[0])
@@ -390,6 +397,7 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
                 opts.append(zz[free])
             else:
                 outside = (t, c)
+                stuck.update(int(j) for j in free if abs(zz[j]) >= 1.0 - 1e-9)
         c_in = inside[1] if inside[0] > 0.0 else cost0()
         lim = limit()
         frac = (lim - c_in) / (outside[1] - c_in) if outside[1] > c_in else 0.0
@@ -399,7 +407,7 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
     return Profile(index=index, low=float(ends[0]), high=float(ends[1]),
                    low_at_bound=at_bound[0], high_at_bound=at_bound[1],
                    points=np.array(points).reshape(-1, p), costs=np.array(costs),
-                   replays=spent[0])
+                   replays=spent[0], partners_at_bound=tuple(sorted(stuck)))
 
 
 def band_height(jitter: float, s2: float, jac: np.ndarray, cov: np.ndarray, m: int
@@ -460,6 +468,9 @@ class Confidence:
         profiled cost never left the band).
     profile_replays : int
         Replays the profiles spent.
+    bounded_by : tuple of tuple of str
+        Per parameter (empty if not profiled): the partners whose fit bounds end its
+        profile (:attr:`Profile.partners_at_bound`).
     noise_floor : float
         The RMS scaled residual a right model leaves (1 in open loop; in closed loop the
         fitted plant's own replays say how much the loop adds, :data:`MISMATCH_RATIO`).
@@ -486,6 +497,7 @@ class Confidence:
     high_at_bound: np.ndarray | None = None
     profile_replays: int = 0
     noise_floor: float = 1.0
+    bounded_by: tuple[tuple[str, ...], ...] = ()
 
     @property
     def mismatch(self) -> bool:
@@ -605,8 +617,10 @@ def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
     highs = np.array([p.high for p in space.parameters])
     prof_lo, prof_hi = values.copy(), values.copy()
     profiled, lo_bound, hi_bound = (np.zeros(p, dtype=bool) for _ in range(3))
+    bounded: list[tuple[str, ...]] = [()] * p
     for pr in profiles:
         i = pr.index
+        bounded[i] = tuple(space.names[j] for j in pr.partners_at_bound)
         ends = space.parameters[i].to_value(np.array([pr.low, pr.high]))
         prof_lo[i], prof_hi[i] = min(prof_lo[i], ends[0]), max(prof_hi[i], ends[1])
         profiled[i], lo_bound[i], hi_bound[i] = True, pr.low_at_bound, pr.high_at_bound
@@ -621,4 +635,4 @@ def confidence(space: ParameterSpace, z: np.ndarray, residuals: np.ndarray,
                       valley=valley, noise_ratio=float(np.sqrt(residuals @ residuals / m)),
                       profiled=profiled, low_at_bound=lo_bound, high_at_bound=hi_bound,
                       profile_replays=int(sum(pr.replays for pr in profiles)),
-                      noise_floor=float(noise_floor))
+                      noise_floor=float(noise_floor), bounded_by=tuple(bounded))
