@@ -210,3 +210,11 @@ def test_the_closed_loop_noise_floor_moves_the_mismatch_margin() -> None:
     closed = confidence(*args, noise_floor=1.4)
     assert not closed.mismatch and closed.noise_floor == 1.4
     assert confidence(*args, noise_floor=1.2).mismatch
+
+
+def test_a_single_parameter_profile_is_its_cost_along_itself() -> None:
+    """With nothing to re-optimise, the profile is the cost itself: 4 z^2 <= 1 at
+    |z| <= 0.5, reached within the interpolation of its quadratic rise."""
+    pr = profile(lambda z: 2.0 * np.atleast_2d(z), np.zeros(1), 0, 0.01, lambda: 1.0)
+    assert pr.low == pytest.approx(-0.5, abs=0.02) and pr.high == pytest.approx(0.5, abs=0.02)
+    assert len(pr.points) == len(pr.costs) > 0

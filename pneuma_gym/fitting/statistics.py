@@ -325,18 +325,18 @@ def profile(residuals: Callable[[np.ndarray], np.ndarray], z: np.ndarray, index:
             full_pts[:, free] = pts
             return regression_jacobian(centre, pts, fun(dx), batch(full_pts))
 
-        if len(free) == 0:
-            zz = full(np.empty(0))
-            r = fun(np.empty(0))
-            return zz, float(np.mean(r**2))
-        res = least_squares(fun, np.zeros(len(free)), jac=jac,
-                            bounds=(-1.0 - x0 - 1e-12, 1.0 - x0 + 1e-12),
-                            x_scale=np.full(len(free), jacobian_step), method="trf",
-                            max_nfev=max_evaluations)
+        if len(free) == 0:  # nothing to re-optimise: the cost along the parameter
+            zz, c = full(np.empty(0)), float(np.mean(fun(np.empty(0)) ** 2))
+            points.append(zz)
+            costs.append(c)
+            return zz, c
+        least_squares(fun, np.zeros(len(free)), jac=jac,
+                      bounds=(-1.0 - x0 - 1e-12, 1.0 - x0 + 1e-12),
+                      x_scale=np.full(len(free), jacobian_step), method="trf",
+                      max_nfev=max_evaluations)
         # the best point least_squares evaluated (it may end on a rejected step)
         best_key = min(cache, key=lambda k: float(np.mean(cache[k] ** 2)))
         dx = np.frombuffer(best_key, dtype=float)
-        del res
         zz = full(dx)
         c = float(np.mean(cache[best_key] ** 2))
         points.append(zz)
