@@ -221,19 +221,24 @@ def test_the_saved_config_resumes_the_fit(rig_csv: Path, tmp_path: Path,
     assert "in 24 replays" in text and _trials(out, {"valve.effective_area"}) == 24
 
 
-def test_confounded_parameters_are_reported(rig_csv: Path, tmp_path: Path,
+@pytest.mark.slow  # the profiles of the two valley parameters: about 30 s of a 1 s log
+def test_confounded_parameters_are_reported(tmp_path: Path,
                                             capsys: pytest.CaptureFixture) -> None:
     """The shared friction scale multiplies the Coulomb and static friction: the logs
-    cannot tell the two apart, and the report says so."""
+    cannot tell the two apart, and the report says so (a profile interval, not +-1 %)."""
+    ro = pneuma_gym.simulate("cooperative", scenario=get_scenario("random-smooth",
+                                                                  duration_s=1.0),
+                             plant=MYSTERY, seed=1)
+    ro.save_csv(tmp_path / "rig.csv", measured=True)
     out = tmp_path / "fit"
-    code, text, err = _run(capsys, "--log", str(rig_csv), "--out", str(out), "--budget", "48",
-                           "--batch", "12", "--params", "friction.coulomb,branches.friction_scale",
-                           "--no-progress")
+    code, text, err = _run(capsys, "--log", str(tmp_path / "rig.csv"), "--out", str(out),
+                           "--budget", "24", "--batch", "12", "--params",
+                           "friction.coulomb,branches.friction_scale", "--no-progress")
     assert code == 0, err
     report = (out / "fit_report.md").read_text()
     assert ("**Warning:** the logs cannot tell apart `friction.coulomb` and "
             "`branches.friction_scale`") in report
-    assert "(not identifiable; in a valley: a profile interval)" in text
+    assert "(not identifiable; in a valley: profile interval" in text
     assert "] (profile" in report  # no +-1 % floor: how far it moves along the valley
     summary = json.loads((out / "fit_summary.json").read_text())
     assert summary["parameters"]["friction.coulomb"]["correlated_with"] == [

@@ -126,7 +126,7 @@ def _fit(args: argparse.Namespace, command: str) -> str:
     """Run ``pneuma-tune fit``; returns what it prints."""
     from tuning.fit import run_fit
     from tuning.fit_config import FitConfig
-    from tuning.fit_report import lowering, warnings
+    from tuning.fit_report import lowering, profile_mark, warnings
 
     cfg = resolve_config(args, cls=FitConfig)
     res = run_fit(cfg, command=command)
@@ -136,7 +136,9 @@ def _fit(args: argparse.Namespace, command: str) -> str:
     for i, name in enumerate(conf.names):
         mark = ("" if conf.identifiable[i] else
                 "  (identifiable if the model is right)" if conf.conditional[i] else
-                "  (not identifiable; in a valley: a profile interval)"
+                "  (not identifiable; in a valley: "
+                + (profile_mark(conf, i)[2:-1] or "profile").replace(
+                    "profile", "profile interval", 1) + ")"
                 if conf.valley is not None and conf.valley[i] else "  (not identifiable)")
         lines.append(f"{name:30} {start[i]:11.5g} {conf.values[i]:11.5g}  "
                      f"[{conf.low[i]:.5g}, {conf.high[i]:.5g}]{mark}")
