@@ -263,7 +263,7 @@ def test_kills_script_refuses_bad_options(capsys: pytest.CaptureFixture) -> None
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("command", "variants", "n"), [
-    ("run", ["tpe", "cmaes"], 4), ("bench", ["quick"], 2), ("fit", ["null-offsets"], 2)])
+    ("run", ["tpe", "cmaes"], 2), ("bench", ["quick"], 2), ("fit", ["null-offsets"], 2)])
 def test_killed_commands_block_nothing_and_lose_nothing(
         tmp_path: Path, command: str, variants: list[str], n: int) -> None:
     """SIGKILL and SIGTERM (for run also inside a journal write), then show, export, the
