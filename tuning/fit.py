@@ -517,7 +517,9 @@ def run_fit(cfg: FitConfig, logs: Sequence[RigLog] | None = None,
     failed = bool(both.failed[0])
     if start_cost <= cost:
         z, cost, failed = z_start, start_cost, bool(both.failed[1])
-    seen = [(best.z, float(both.cost[0])), (z_start, start_cost)]
+    # the polish's regression points are seeded by len(seen): one entry, as before the
+    # start was a candidate, so a fit whose search beats its start polishes as it did
+    seen = [(z, cost)]
     if cfg.polish and not failed:
         z, cost, polished = _polish(problem, z, cost, seen)
     conf = _confidence(problem, z, seen)
