@@ -114,19 +114,22 @@ def _stiff_valve() -> PlantParams:
 
 def test_a_plant_too_stiff_for_the_step_runs_at_a_finer_one_said_once() -> None:
     """The widest valve of the declared ranges was refused; now the solver divides its
-    step by the smallest whole factor that follows the chamber, warns once (Python shows a
-    message once) and records the step in the rollout."""
+    step by the smallest whole factor that follows the chamber, warns and records the step
+    in the rollout. Both runs warn from one code location with one text, which is what
+    makes Python's default filter show the message once (checked with every warning
+    recorded: whether Python shows the second depends on whether anything changed the
+    warning filters in between, e.g. a module imported on first use)."""
     p = _stiff_valve()
     stiff = stiffness_factor(pack(p), Solver())
     assert stiff.factor == 2 and stiff.name == "chamber"
     scenario = get_scenario("paper-heave").with_overrides(duration_s=0.3)
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")  # show each message once, as Python does
-        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        warnings.simplefilter("always")
         ro = simulate("pid", scenario=scenario, plant=p, raise_on_failure=True)
         again = simulate("pid", scenario=scenario, plant=p, raise_on_failure=True)
     refined = [w for w in caught if issubclass(w.category, StepRefinedWarning)]
-    assert len(refined) == 1, [str(w.message) for w in caught]
+    assert len(refined) == 2, [str(w.message) for w in caught]  # one per run
+    assert len({(w.filename, w.lineno, str(w.message)) for w in refined}) == 1, refined
     msg = str(refined[0].message)
     assert re.match(r"the chamber of branch \d has a time scale of 3\.5\de-07 s", msg)
     assert "refined 2-fold to 0.0005 s" in msg
