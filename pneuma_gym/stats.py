@@ -84,6 +84,52 @@ def iqm(scores: np.ndarray) -> float:
     return float(trim_mean(_matrix(scores).ravel(), proportiontocut=0.25))
 
 
+def _iqm_rows(stack: np.ndarray) -> np.ndarray:
+    """:func:`iqm` of each matrix of a (reps, runs, tasks) stack; (reps,)."""
+    return trim_mean(stack.reshape(len(stack), -1), proportiontocut=0.25, axis=1)
+
+
+def _mean_rows(stack: np.ndarray) -> np.ndarray:
+    """``np.mean`` of each matrix of a (reps, runs, tasks) stack; (reps,)."""
+    return stack.reshape(len(stack), -1).mean(axis=1)
+
+
+def _median_rows(stack: np.ndarray) -> np.ndarray:
+    """``np.median`` of each matrix of a (reps, runs, tasks) stack; (reps,)."""
+    return np.median(stack.reshape(len(stack), -1), axis=1)
+
+
+#: statistics whose bootstrap replicates are computed all at once: the same values as one
+#: call per replicate (up to the order of a sum), two orders of magnitude faster; any
+#: other callable is called once per replicate
+_ROWWISE: dict[Callable[..., object], Callable[[np.ndarray], np.ndarray]] = {
+    iqm: _iqm_rows, np.mean: _mean_rows, np.median: _median_rows}
+
+
+def _replicates(stack: np.ndarray, statistic: Statistic) -> np.ndarray:
+    """``statistic`` of each resampled matrix of a (reps, runs, tasks) stack; (reps,)."""
+    rowwise = _ROWWISE.get(statistic)
+    if rowwise is not None:
+        return np.asarray(rowwise(stack), dtype=float)
+    return np.array([float(statistic(m)) for m in stack])
+
+
+def _draw_rows(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
+    """One replicate's resampled run index per (run, task) cell: (runs, tasks) ints."""
+    return rng.integers(0, shape[0], size=shape)
+
+
+def _resampled(a: np.ndarray, reps: int, seed: int) -> np.ndarray:
+    """``reps`` stratified resamples of the (runs, tasks) matrix ``a``: (reps, runs, tasks).
+
+    The replicates are drawn one after another from ``default_rng(seed)``, so a seed gives
+    the intervals it gave when each replicate was evaluated in a loop.
+    """
+    rng = np.random.default_rng(seed)
+    rows = np.stack([_draw_rows(rng, a.shape) for _ in range(reps)])
+    return a[rows, np.arange(a.shape[1])]
+
+
 def stratified_bootstrap_ci(scores: np.ndarray, statistic: Statistic = iqm, *,
                             reps: int = 5000, confidence: float = 0.95,
                             seed: int = 0) -> tuple[float, float]:
@@ -116,13 +162,7 @@ def stratified_bootstrap_ci(scores: np.ndarray, statistic: Statistic = iqm, *,
         raise ValueError(f"reps = {reps!r} must be a whole number >= 100")
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence = {confidence} must be in (0, 1)")
-    rng = np.random.default_rng(seed)
-    n_runs, n_tasks = a.shape
-    cols = np.arange(n_tasks)
-    values = np.empty(reps)
-    for b in range(reps):
-        rows = rng.integers(0, n_runs, size=(n_runs, n_tasks))
-        values[b] = statistic(a[rows, cols])
+    values = _replicates(_resampled(a, reps, seed), statistic)
     tail = 100.0 * (1.0 - confidence) / 2.0
     lo, hi = np.percentile(values, [tail, 100.0 - tail])
     return float(lo), float(hi)
@@ -200,10 +240,19 @@ def performance_profile(scores: np.ndarray, thresholds: np.ndarray, *, reps: int
     taus = np.asarray(thresholds, dtype=float).ravel()
     if taus.size == 0 or not np.isfinite(taus).all():
         raise ValueError("thresholds must be a non-empty array of finite numbers")
+    if not isinstance(reps, int) or reps < 100:
+        raise ValueError(f"reps = {reps!r} must be a whole number >= 100")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence = {confidence} must be in (0, 1)")
     frac = (a.ravel()[:, None] <= taus[None, :]).mean(axis=0)
-    bands = [stratified_bootstrap_ci(a, lambda m, t=t: float((m <= t).mean()), reps=reps,
-                                     confidence=confidence, seed=seed) for t in taus]
-    lo, hi = (np.array(v) for v in zip(*bands, strict=True))
+    # every threshold's band from the same resamples (one seed), as separate bootstraps
+    # with that seed would draw them; sorted once, each replicate's fraction at or below
+    # tau is a search, not a pass over the matrix per threshold
+    flat = np.sort(_resampled(a, reps, seed).reshape(reps, -1), axis=1)
+    below = np.stack([np.searchsorted(row, taus, side="right") for row in flat])
+    fractions = below / flat.shape[1]  # (reps, T)
+    tail = 100.0 * (1.0 - confidence) / 2.0
+    lo, hi = np.percentile(fractions, [tail, 100.0 - tail], axis=0)
     return Profile(thresholds=taus, fraction=frac, lower=lo, upper=hi)
 
 
@@ -277,11 +326,9 @@ def difference_ci(x: np.ndarray, y: np.ndarray, statistic: Statistic = iqm, *,
         raise ValueError(f"confidence = {confidence} must be in (0, 1)")
     rng = np.random.default_rng(seed)
     cols = np.arange(a.shape[1])
-    values = np.empty(reps)
-    for r in range(reps):
-        ra = rng.integers(0, a.shape[0], size=a.shape)
-        rb = rng.integers(0, b.shape[0], size=b.shape)
-        values[r] = float(statistic(a[ra, cols])) - float(statistic(b[rb, cols]))
+    draws = [(_draw_rows(rng, a.shape), _draw_rows(rng, b.shape)) for _ in range(reps)]
+    ra, rb = (np.stack(d) for d in zip(*draws, strict=True))
+    values = _replicates(a[ra, cols], statistic) - _replicates(b[rb, cols], statistic)
     tail = 100.0 * (1.0 - confidence) / 2.0
     lo, hi = np.percentile(values, [tail, 100.0 - tail])
     return Difference(float(statistic(a)) - float(statistic(b)), float(lo), float(hi),

@@ -103,3 +103,28 @@ def test_iqm_ci_is_the_iqm_with_its_stratified_bootstrap_interval() -> None:
     assert mid == iqm(scores)
     assert (lo, hi) == stratified_bootstrap_ci(scores, iqm, reps=500, seed=4)
     assert lo < mid < hi
+
+
+def test_batched_statistics_give_the_values_of_one_call_per_replicate() -> None:
+    """iqm, np.mean and np.median are evaluated on all replicates at once; wrapped in a
+    lambda they go through the loop of one call per resampled matrix. Both give the same
+    intervals, and a performance profile's band is that of a bootstrap of the fraction
+    at or below each threshold on its own."""
+    from pneuma_gym.stats import difference_ci
+
+    rng = np.random.default_rng(5)
+    a, b = rng.lognormal(size=(5, 7)), rng.lognormal(size=(4, 7))
+    for stat in (iqm, np.mean, np.median):
+        looped = stratified_bootstrap_ci(a, lambda m, s=stat: float(s(m)), reps=300, seed=2)
+        assert stratified_bootstrap_ci(a, stat, reps=300, seed=2) == \
+            pytest.approx(looped, rel=1e-12)
+        d = difference_ci(a, b, stat, reps=300, seed=4)
+        d_looped = difference_ci(a, b, lambda m, s=stat: float(s(m)), reps=300, seed=4)
+        assert (d.lower, d.upper) == pytest.approx((d_looped.lower, d_looped.upper),
+                                                   rel=1e-12)
+    taus = np.array([0.5, 1.0, 2.5])
+    prof = performance_profile(a, taus, reps=200, seed=1)
+    for i, t in enumerate(taus):
+        band = stratified_bootstrap_ci(a, lambda m, t=t: float((m <= t).mean()), reps=200,
+                                       seed=1)
+        assert (prof.lower[i], prof.upper[i]) == pytest.approx(band, abs=1e-12)
