@@ -12,10 +12,21 @@ workers share numba's on-disk caches in the package's ``__pycache__``: a kernel 
 compiled loads from disk in the other. The controller process checks those caches against
 the kernel sources once, before any worker starts (:func:`pytest_configure`), so no worker
 deletes the files another has just written.
+
+Each worker of a parallel run computes on one thread (``numba.set_num_threads(1)``), and
+OpenMP threads sleep instead of spinning while they wait (``OMP_WAIT_POLICY=PASSIVE``, read
+when numba's OpenMP layer loads; the commands the tests start inherit it). Two workers
+that each ran numba's kernels on every core, with OpenMP's default of spinning between
+parallel regions, took twice the CPU time of the same work on one thread each: measured
+on a 2-core machine, two concurrent runs of the open-loop fit test took 62 s each, and
+30 s each on one thread per worker. torch's default thread count follows
+``OMP_NUM_THREADS``, set to 1 alike. Tests that ask for a thread count
+(``threads=2``, ``numba_threads``) still get it: ``NUMBA_NUM_THREADS`` is left as it is.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -36,10 +47,22 @@ def pytest_configure(config: pytest.Config) -> None:
         (its controller has done it).
     """
     if hasattr(config, "workerinput"):
+        if config.workerinput.get("workercount", 1) > 1:
+            _share_the_cores()
         return
     from pneuma_gym import kernel_cache  # checks on import (invalidate_stale_caches)
 
     kernel_cache.invalidate_stale_caches()
+
+
+def _share_the_cores() -> None:
+    """One numba thread for this worker's tests, and OpenMP threads that sleep while they
+    wait: parallel workers share the cores instead of spinning against each other."""
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # torch's default intra-op threads
+    import numba
+
+    numba.set_num_threads(1)
 
 
 def pytest_ignore_collect(collection_path: Path) -> bool | None:

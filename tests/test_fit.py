@@ -56,9 +56,9 @@ def _check_recovery(res, truth: dict[str, float], least: int) -> None:
         assert abs(conf.values[i] - true) <= 0.05 * abs(true), (name, conf.values[i], true)
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # 8 s of log: every parameter within 1 % of the truth (within 5 % asked)
 def test_open_loop_fit_recovers_the_hidden_plant_and_predicts_an_unseen_log() -> None:
-    log, _ = _rig_log("random-smooth", 1, "rig")
+    log, _ = _rig_log(get_scenario("random-smooth", duration_s=8.0), 1, "rig")
     unseen, floor = _rig_log("roll-heave", 2, "unseen")
     res = fit([log], validate=[unseen], seed=0)
     _check_recovery(res, TRUTH, least=6)
@@ -75,13 +75,15 @@ def test_closed_loop_fit_recovers_what_a_slow_log_can_tell(tmp_path: Path) -> No
     area still shows, even in a log taken at the paper's 4 Hz."""
     hidden = {"valve.effective_area": 1.9e-6}
     plant = preset("paper-rig").replace(valve={"effective_area": 1.9e-6})
-    log, _ = _rig_log("random-smooth", 1, "rig", plant)
+    scenario = tmp_path / "random-smooth-10s.toml"  # what ran on the rig: 10 s of it
+    scenario.write_text('type = "named"\nscenario = "random-smooth"\nduration_s = 10.0\n')
+    log, _ = _rig_log(get_scenario("random-smooth", duration_s=10.0), 1, "rig", plant)
     slow = log_from_arrays(log.t[::250], log.x[::250], demand=log.demand[::250], name="slow")
-    unseen, _ = _rig_log("roll-heave", 2, "unseen", plant)
+    unseen, _ = _rig_log(get_scenario("roll-heave", duration_s=5.0), 2, "unseen", plant)
     gains = tmp_path / "gains.json"
     hand_tuned("cooperative").save(gains)
     res = fit([slow], "valve.effective_area", validate=[unseen], mode="closed-loop",
-              gains=str(gains), scenario="random-smooth", budget=96, batch=12, seed=0)
+              gains=str(gains), scenario=str(scenario), budget=96, batch=12, seed=0)
     _check_recovery(res, hidden, least=1)
     # the unseen log replayed on the hidden plant itself: the loop's own floor
     settings = ReplaySettings(mode="closed-loop", gains=hand_tuned("cooperative"),

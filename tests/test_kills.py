@@ -261,19 +261,35 @@ def test_kills_script_refuses_bad_options(capsys: pytest.CaptureFixture) -> None
     assert "--n 0 must be >= 1" in capsys.readouterr().err
 
 
+@pytest.fixture(scope="module")
+def warm(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """The script's fork server: show and export after each kill run in processes forked
+    from one that imported pneuma-tune already, as in the script's own runs."""
+    kills._WARM.append(kills.Warm(tmp_path_factory.mktemp("warm")))
+    try:
+        yield
+    finally:
+        kills._WARM.pop().close()
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize(("command", "variants", "n"), [
-    ("run", ["tpe", "cmaes"], 2), ("bench", ["quick"], 2), ("fit", ["null-offsets"], 2)])
+@pytest.mark.parametrize(("command", "variants", "n", "budget", "max_delay"), [
+    # run: 32 evaluations (about 3 s of search) and a kill within 2 s of the first write,
+    # so that it lands inside an append of the search, not after the search has ended
+    ("run", ["cmaes"], 2, 32, 2.0), ("bench", ["quick"], 2, 16, 6.0),
+    ("fit", ["null-offsets"], 2, 16, 6.0)])
 def test_killed_commands_block_nothing_and_lose_nothing(
-        tmp_path: Path, command: str, variants: list[str], n: int) -> None:
+        tmp_path: Path, command: str, variants: list[str], n: int, budget: int,
+        max_delay: float, warm: None) -> None:
     """SIGKILL and SIGTERM (for run also inside a journal write), then show, export, the
-    journals and the resume; the last run folder resumed to its budget. The limit is a
-    guard against a hang (the measured times are in docs/reliability.md)."""
+    journals and the resume; the run folder resumed to its budget holds the trials of an
+    undisturbed run (CMA-ES replays its generations). The limit is a guard against a hang
+    (the measured times, over every optimiser, are in docs/reliability.md)."""
     rig_log = kills.prepare_inputs(tmp_path)
     lines: list[str] = []
     points = ("in-write", "random") if command == "run" else ("random",)
-    done, left = kills.run_command(command, variants, n, tmp_path, 16, rig_log,
-                                   max_delay=6.0, limit=HUNG_S / 4, say=lines.append,
+    done, left = kills.run_command(command, variants, n, tmp_path, budget, rig_log,
+                                   max_delay=max_delay, limit=HUNG_S / 4, say=lines.append,
                                    points=points)
     assert len(done) == n
     assert {k.signal for k in done} == {"SIGKILL", "SIGTERM"}
@@ -282,4 +298,4 @@ def test_killed_commands_block_nothing_and_lose_nothing(
     assert all(k.ok for k in done), "\n".join(lines)
     assert sum(k.lost for k in done) == 0
     if command == "run":
-        assert kills.finish_runs(left, 16, lines.append) == [], "\n".join(lines)
+        assert kills.finish_runs(left, budget, lines.append) == [], "\n".join(lines)

@@ -16,15 +16,20 @@ def test_sets_and_restores_the_thread_count() -> None:
 
 
 def test_restores_when_the_block_raises() -> None:
+    before = numba.get_num_threads()
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    with pytest.raises(RuntimeError, match="boom"), numba_threads(1):
-        assert numba.get_num_threads() == 1
-        raise RuntimeError("boom")
-    assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
+    try:
+        with pytest.raises(RuntimeError, match="boom"), numba_threads(1):
+            assert numba.get_num_threads() == 1
+            raise RuntimeError("boom")
+        assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
+    finally:
+        numba.set_num_threads(before)
 
 
 def test_none_leaves_the_count_and_out_of_range_counts_are_clipped() -> None:
     cores = numba.config.NUMBA_NUM_THREADS
+    before = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
         with numba_threads(None) as inside:
@@ -33,6 +38,6 @@ def test_none_leaves_the_count_and_out_of_range_counts_are_clipped() -> None:
             assert inside == cores
         with numba_threads(0) as inside:
             assert inside == 1
+        assert numba.get_num_threads() == 1
     finally:
-        numba.set_num_threads(cores)
-    assert numba.get_num_threads() == cores
+        numba.set_num_threads(before)

@@ -48,8 +48,11 @@ def _reduced(seed: int = 0, **kw: Any) -> Any:
 
 @pytest.fixture(scope="module")
 def baseline() -> Any:
-    """The reduced soak with seed 0 (numba's default thread count)."""
-    return _reduced(0)
+    """The reduced soak with seed 0 on every core numba has (a parallel test run gives its
+    workers one thread each by default; the other process's run below uses one)."""
+    import numba
+
+    return _reduced(0, threads=numba.config.NUMBA_NUM_THREADS)
 
 
 # --- the reduced soak -----------------------------------------------------------------
@@ -90,7 +93,7 @@ def test_same_seed_same_run_other_seed_other_run() -> None:
 def test_cli_in_another_process_with_one_thread_reproduces_the_run(
         baseline: Any, tmp_path: Path) -> None:
     """The same seed in another process, with another ``PYTHONHASHSEED`` and one numba
-    thread instead of the default: the same hash at every checkpoint."""
+    thread instead of every core: the same hash at every checkpoint."""
     earlier = tmp_path / "a.json"
     earlier.write_text(json.dumps(baseline.to_json()))
     out = tmp_path / "b.json"
