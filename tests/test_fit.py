@@ -167,7 +167,7 @@ def test_other_settings_in_the_same_folder_need_force(
         rig_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "fit"
     base = ["--log", str(rig_csv), "--out", str(out), "--budget", "12", "--batch", "12",
-            "--no-progress", "--no-polish"]
+            "--no-progress", "--no-polish", "--no-figures"]
     assert _run(capsys, *base, "--params", "branches[0].null_offset")[0] == 0
     before = (out / "fitted_plant.toml").read_bytes()
     code, _, err = _run(capsys, *base, "--params", "valve.effective_area")
@@ -217,7 +217,9 @@ def test_the_saved_config_resumes_the_fit(rig_csv: Path, tmp_path: Path,
     out = tmp_path / "fit"
     assert _run(capsys, "--log", str(rig_csv), "--out", str(out), "--budget", "12",
                 "--batch", "12", "--params", "valve.effective_area", "--no-progress",
-                "--no-polish")[0] == 0
+                "--no-polish", "--no-figures")[0] == 0
+    assert not (out / "figures").exists()  # --no-figures: plant, summary and report only
+    assert "## Figures" not in (out / "fit_report.md").read_text()
     code, text, err = _run(capsys, "--config", str(out / "fit_config.toml"), "--budget", "24")
     assert code == 0, err
     assert "in 24 replays" in text and _trials(out, {"valve.effective_area"}) == 24
@@ -235,7 +237,8 @@ def test_confounded_parameters_are_reported(tmp_path: Path,
     out = tmp_path / "fit"
     code, text, err = _run(capsys, "--log", str(tmp_path / "rig.csv"), "--out", str(out),
                            "--budget", "24", "--batch", "12", "--params",
-                           "friction.coulomb,branches.friction_scale", "--no-progress")
+                           "friction.coulomb,branches.friction_scale", "--no-progress",
+                           "--no-figures")
     assert code == 0, err
     report = (out / "fit_report.md").read_text()
     assert ("**Warning:** the logs cannot tell apart `friction.coulomb` and "
@@ -289,7 +292,7 @@ def test_a_fit_that_has_not_converged_says_so_in_the_terminal(
     out = tmp_path / "fit"
     code, text, err = _run(capsys, "--log", str(tmp_path / "rig.csv"), "--out", str(out),
                            "--budget", "1", "--params", "branches[*].null_offset",
-                           "--no-progress", "--no-polish")
+                           "--no-progress", "--no-polish", "--no-figures")
     assert code == 0, err
     assert "warning: the fit has not converged" in text
     assert "raise --budget" in text
@@ -316,7 +319,7 @@ def test_a_model_mismatch_is_reported_with_what_the_fit_left_out(
     out = tmp_path / "fit"
     code, text, err = _run(capsys, "--log", str(tmp_path / "rig.csv"), "--out", str(out),
                            "--budget", "12", "--batch", "12", "--params", "friction.viscous",
-                           "--no-progress")
+                           "--no-progress", "--no-figures")
     assert code == 0, err
     summary = json.loads((out / "fit_summary.json").read_text())
     viscous = summary["parameters"]["friction.viscous"]

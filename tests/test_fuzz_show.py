@@ -66,7 +66,7 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = base / "run"
     code, _, err = _call(["run", "--scenarios", str(scen), "--optimizer", "random",
                           "--budget", "2", "--batch", "2", "--fast", "--no-progress",
-                          "--out", str(out)])
+                          "--no-figures", "--out", str(out)])
     assert code == 0, err
     for name in TARGETS:
         assert (out / name).is_file(), name

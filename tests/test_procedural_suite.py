@@ -393,7 +393,7 @@ def test_pneuma_tune_runs_on_a_sample(tmp_path: Path, capsys: pytest.CaptureFixt
 
     out = tmp_path / "run"
     assert main(["run", "--suite", f"{NAME}@2", "--budget", "2", "--batch", "2",
-                 "--out", str(out), "--no-progress"]) == 0
+                 "--out", str(out), "--no-progress", "--no-figures"]) == 0
     text = capsys.readouterr().out
     assert f"suite {NAME}@2" in text and "proc-0000" in text
     assert (out / "best_gains.json").is_file()

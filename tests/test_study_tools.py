@@ -39,7 +39,7 @@ def tuned(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("tools") / "run"
     assert main(["run", "--controller", "pid", "--optimizer", "tpe", "--budget", "16",
                  "--batch", "8", "--fast", "--scenarios", "paper-single-0.1",
-                 "--no-progress", "--out", str(out)]) == 0
+                 "--no-progress", "--no-figures", "--out", str(out)]) == 0
     return out
 
 
@@ -77,13 +77,16 @@ def test_optuna_dashboard_reads_a_tuning_study(tuned: Path) -> None:
 def test_optuna_dashboard_reads_a_fit_study(tmp_path: Path) -> None:
     optuna_dashboard = pytest.importorskip("optuna_dashboard")
     import pneuma_gym
+    from pneuma_gym.scenarios import get_scenario
 
-    ro = pneuma_gym.simulate("pid", scenario="paper-single-0.1", plant="paper-rig", seed=1)
+    # 5 s of the step: a fit study (its replays are what the dashboard reads) in seconds
+    ro = pneuma_gym.simulate("pid", scenario=get_scenario("paper-single-0.1", duration_s=5.0),
+                             plant="paper-rig", seed=1)
     ro.save_csv(tmp_path / "rig.csv", measured=True)
     out = tmp_path / "fit"
     assert main(["fit", "--log", str(tmp_path / "rig.csv"), "--out", str(out), "--budget",
                  "12", "--batch", "12", "--params", "valve.effective_area,friction.viscous",
-                 "--no-progress", "--no-polish"]) == 0
+                 "--no-progress", "--no-polish", "--no-figures"]) == 0
     app = optuna_dashboard.wsgi(_storage(out))
     (study,) = _get(app, "/api/studies")["study_summaries"]
     detail = _get(app, f"/api/studies/{study['study_id']}")

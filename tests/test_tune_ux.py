@@ -46,9 +46,12 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> str:
     return str(path)
 
 
-def _argv(command: str, scenario: str, out: Path, *extra: str) -> list[str]:
+def _argv(command: str, scenario: str, out: Path, *extra: str, figures: bool = False
+          ) -> list[str]:
+    """A short run (``--no-figures`` unless ``figures``: drawing takes seconds a run)."""
     return [command, "--scenarios", scenario, "--budget", "8", "--batch", "8", "--fast",
-            "--no-progress", "--out", str(out), *extra]
+            "--no-progress", "--out", str(out), *extra,
+            *(() if figures else ("--no-figures",))]
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
@@ -249,7 +252,7 @@ def test_settings_and_run_keys_partition_the_fields() -> None:
     assert settings_diff(old, cfg) == []
 
 
-@pytest.mark.slow  # four runs with figures, ~8 s
+@pytest.mark.slow  # four runs, ~5 s
 def test_another_runs_folder_is_refused_naming_the_keys_and_force_moves_it_aside(
         tmp_path: Path, scenario: str, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
@@ -350,14 +353,14 @@ def _interrupt_at_batch(monkeypatch: pytest.MonkeyPatch, batch: int):
     return original
 
 
-@pytest.mark.slow  # three runs with figures, ~8 s
+@pytest.mark.slow  # two runs with figures, ~8 s
 def test_ctrl_c_writes_what_finished_and_the_same_command_resumes(
         tmp_path: Path, scenario: str, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
     # the start point alone (CMA-ES evaluates it first), two batches of 8, then Ctrl-C
     original = _interrupt_at_batch(monkeypatch, 4)
     out = tmp_path / "run"
-    argv = _argv("run", scenario, out, "--budget", "32")
+    argv = _argv("run", scenario, out, "--budget", "32", figures=True)
     assert main(argv) == 130
     err = capsys.readouterr().err
     assert f"interrupted after 17 of 32 evaluations; wrote best_gains.json, history.csv, " \
@@ -402,7 +405,7 @@ def test_ctrl_c_leaves_no_running_trial_in_an_optuna_sampled_study(
 # ------------------------------------------------------------- 4. say what it did
 
 
-@pytest.mark.slow  # a run with figures and a slowed warm-up, ~3 s
+@pytest.mark.slow  # a run with a slowed warm-up, ~2 s
 def test_compiling_is_announced_before_the_bar_and_kept_out_of_the_tuning_time(
         tmp_path: Path, scenario: str, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
@@ -493,6 +496,23 @@ def test_top_level_help_examples_are_the_readmes(capsys: pytest.CaptureFixture) 
         if line.startswith("pneuma-tune ") and " " in line:
             cmd = " ".join(line.split("#")[0].split())
             assert cmd in readme, cmd
+
+
+def test_no_figures_writes_the_results_and_the_summary_and_a_resume_draws_them(
+        tmp_path: Path, scenario: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--no-figures`` is no setting: the same folder resumed with ``--figures`` draws
+    them from the same study, evaluating nothing more."""
+    out = tmp_path / "run"
+    assert main(_argv("run", scenario, out)) == 0
+    text = capsys.readouterr().out
+    assert "hand-tuned" in text and "the hand-tuned gains on it:" in text
+    assert sorted(p.name for p in out.iterdir()) == [
+        "best_gains.json", "config.toml", "history.csv", "run_status.json", "study.journal"]
+    before = _history(out / "history.csv")
+    assert main(_argv("run", scenario, out, figures=True)) == 0
+    for name in ("convergence.png", "tuned_vs_hand_tuned.png", "best_rollout/tracking.png"):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG", name
+    assert _history(out / "history.csv") == before
 
 
 # ------------------------------------------------------------- 5. show, export, list

@@ -118,8 +118,8 @@ def killed_study(tmp_path_factory: pytest.TempPathFactory) -> Iterator[KilledStu
     out = folder / "run"
     journal = out / "study.journal"
     args = ["run", "--optimizer", "random", "--batch", "2", "--budget", str(BUDGET),
-            "--fast", "--no-progress", "--workers", "1", "--scenarios", "paper-single-0.5",
-            "--study-name", STUDY, "--out", str(out)]
+            "--fast", "--no-progress", "--no-figures", "--workers", "1", "--scenarios",
+            "paper-single-0.5", "--study-name", STUDY, "--out", str(out)]
     root = str(Path(__file__).resolve().parents[1])
     procs: list[subprocess.Popen] = []
 
@@ -213,7 +213,7 @@ def test_two_workers_sharing_a_study_complete_the_budget(tmp_path: Path) -> None
     budget = 60
     out = tmp_path / "run"
     cmd = [str(PNEUMA_TUNE), "run", "--optimizer", "random", "--batch", "2",
-           "--budget", str(budget), "--fast", "--no-progress", "--workers", "1",
+           "--budget", str(budget), "--fast", "--no-progress", "--no-figures", "--workers", "1",
            "--scenarios", str(_short_scenario(tmp_path)), "--study-name", STUDY,
            "--out", str(out)]
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

@@ -3,7 +3,8 @@
 Runs whose figures no test here reads pass ``figures=False``: drawing them (the best
 rollout simulated and plotted, the convergence and tuned-vs-hand-tuned figures) takes
 seconds, where a 24-evaluation study of the 2 s scenario takes a fraction of one. The
-``runs`` fixture and the CLI test check the figures.
+``runs`` fixture draws them for CMA-ES and NSGA-II (its Pareto files) only, and the CLI
+test checks them: the figures are the same code whatever the optimiser.
 """
 
 from __future__ import annotations
@@ -72,7 +73,12 @@ def _hand_tuned_cost(cfg: TuneConfig) -> float:
 @pytest.fixture(scope="module")
 def runs(scenario: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     root = tmp_path_factory.mktemp("opt")
-    return {opt: tune(_cfg(scenario, root / opt, optimizer=opt)) for opt in OPTIMIZERS}
+    return {opt: tune(_cfg(scenario, root / opt, optimizer=opt, figures=opt in DRAWN))
+            for opt in OPTIMIZERS}
+
+
+#: the runs of the ``runs`` fixture that draw their figures (the others: --no-figures)
+DRAWN = ("cmaes", "nsga2")
 
 
 @pytest.mark.slow  # the ``runs`` fixture: six studies, ~5 s
@@ -89,7 +95,10 @@ def test_optimizer_completes_the_budget_and_writes_the_outputs(
                                                              rel=1e-8)
     assert res.best_cost == min(r.cost for r in res.history)
     png = run / "convergence.png"
-    assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if optimizer in DRAWN:
+        assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    else:
+        assert not png.exists() and not (run / "best_rollout").exists()
     assert (run / "config.toml").is_file() and (run / "study.journal").is_file()
     # best_gains.json is physical gains that pneuma_gym.simulate runs, at the best cost
     gains = GainSet.load(run / "best_gains.json")

@@ -162,7 +162,7 @@ def test_pneuma_tune_run_records_the_fingerprint_and_refuses_a_changed_file(
     name = str(folder / "my-suite.toml")
     out = tmp_path / "run"
     args = ["run", "--suite", name, "--budget", "2", "--batch", "2", "--out", str(out),
-            "--no-progress"]
+            "--no-progress", "--no-figures"]
     assert main(args) == 0
     assert f"suite {name}" in capsys.readouterr().out
     record = json.loads((out / "suite.json").read_text())

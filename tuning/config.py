@@ -40,7 +40,7 @@ OPTIMIZER_DESCRIPTIONS: dict[str, str] = {
 #: field is a *setting*: it changes the objective or the search, so a folder holding
 #: another value is refused unless ``--force``.
 RUN_KEYS: tuple[str, ...] = ("budget", "worker", "workers", "dask_scheduler", "dask_timeout",
-                             "out", "progress")
+                             "out", "progress", "figures")
 
 #: the measured speed-up of ``--fast`` (benchmarks/bench_fast.py; README "Gain search"
 #: holds the figures; tests/test_tune_ux.py checks that both say the same), quoted
@@ -149,6 +149,9 @@ class TuneConfig:
     out: str = _opt("runs/tune", "run folder; one of other settings is refused unless "
                                  "--force")
     progress: bool = _opt(True, "show a progress bar")
+    figures: bool = _opt(True, "draw the run's figures (convergence, best rollout, tuned "
+                               "vs hand-tuned: a few seconds); --no-figures writes the "
+                               "gains, history and summary only")
 
     def __post_init__(self) -> None:
         if isinstance(self.scenarios, str):

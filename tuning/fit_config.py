@@ -23,7 +23,7 @@ FIT_OPTIMIZERS = ("cmaes", "de", "nelder-mead")
 #: holding a fit of other settings is refused (unless --force), one that differs only in
 #: these is resumed.
 RUN_KEYS = ("budget", "workers", "dask_scheduler", "dask_timeout", "storage", "out",
-            "force", "progress", "validate", "polish")
+            "force", "progress", "validate", "polish", "figures")
 
 
 @dataclass
@@ -83,6 +83,9 @@ class FitConfig:
     force: bool = _opt(False, "start over in an --out that holds a fit of other settings "
                               "(its files are moved into <out>/previous-<n>/)")
     progress: bool = _opt(True, "show a progress bar")
+    figures: bool = _opt(True, "draw figures/ (convergence, correlation, each log's "
+                               "replay); --no-figures writes the plant, summary and "
+                               "report only")
 
     def __post_init__(self) -> None:
         for name in ("log", "validate", "params", "bounds", "channels"):

@@ -178,38 +178,45 @@ def report(res: FitResult, command: str = "") -> str:
                   "| log | channel | start plant | fitted plant | fitted / noise |",
                   "|---|---|---:|---:|---:|"]
         lines += _rms_rows(res.validations, sigma_um)
-    lines += ["", "## Figures", "",
-              "![convergence](figures/convergence.png)", "",
-              "![correlation](figures/correlation.png)", ""]
-    lines += [f"![{f.name}](figures/log_{f.name}.png)" for f in res.fits]
-    lines += [f"![{f.name}](figures/validate_{f.name}.png)" for f in res.validations]
+    if res.config.figures:
+        lines += ["", "## Figures", "",
+                  "![convergence](figures/convergence.png)", "",
+                  "![correlation](figures/correlation.png)", ""]
+        lines += [f"![{f.name}](figures/log_{f.name}.png)" for f in res.fits]
+        lines += [f"![{f.name}](figures/validate_{f.name}.png)" for f in res.validations]
     lines += ["", "The fitted plant: `fitted_plant.toml` (usable as `--plant`, "
               "`gym.make(..., plant=...)` and `simulate(plant=...)`).", ""]
     return "\n".join(lines)
+
+
+def _draw_figures(res: FitResult, fig_dir: Path, sigma_um: float) -> list[Path]:
+    """The figures of a fit (convergence, correlation, each log's replay); their paths."""
+    costs = np.array([r.cost for r in sorted(res.history, key=lambda r: r.number)])
+    paths = [figures.convergence_figure(fig_dir / "convergence.png", costs, res.start_cost,
+                                        res.cost),
+             figures.correlation_figure(fig_dir / "correlation.png", res.confidence.names,
+                                        res.confidence.correlation, CORRELATION_LIMIT)]
+    for kind, group in (("log", res.fits), ("validate", res.validations)):
+        for f in group:
+            title = f"{'fitted on' if kind == 'log' else 'validated on'} {f.name}"
+            paths.append(figures.trace_figure(fig_dir / f"{kind}_{f.name}.png", f.t, f.x,
+                                              f.fitted, f.start, title, sigma_um))
+    return paths
 
 
 def write_outputs(res: FitResult, command: str = "") -> list[Path]:
     """Write a fit's outputs into ``res.run_dir``; returns their paths."""
     run_dir = Path(res.run_dir or res.config.out)
     fig_dir = run_dir / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
     plant_path = run_dir / "fitted_plant.toml"
     save(res.plant, plant_path)
     summary = run_dir / "fit_summary.json"
     summary.write_text(json.dumps(res.summary(), indent=2) + "\n")
     sigma_um = res.position_sigma * 1e6
     paths = [plant_path, summary]
-    costs = np.array([r.cost for r in sorted(res.history, key=lambda r: r.number)])
-    paths.append(figures.convergence_figure(fig_dir / "convergence.png", costs,
-                                            res.start_cost, res.cost))
-    paths.append(figures.correlation_figure(fig_dir / "correlation.png",
-                                            res.confidence.names,
-                                            res.confidence.correlation, CORRELATION_LIMIT))
-    for kind, group in (("log", res.fits), ("validate", res.validations)):
-        for f in group:
-            title = f"{'fitted on' if kind == 'log' else 'validated on'} {f.name}"
-            paths.append(figures.trace_figure(fig_dir / f"{kind}_{f.name}.png", f.t, f.x,
-                                              f.fitted, f.start, title, sigma_um))
+    if res.config.figures:
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        paths += _draw_figures(res, fig_dir, sigma_um)
     md = run_dir / "fit_report.md"
     md.write_text(report(res, command))
     paths.append(md)

@@ -316,10 +316,11 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
     cfg : TuneConfig
         The resolved run configuration.
     figures : bool
-        Write ``convergence.png``, ``best_rollout/``, ``tuned_vs_hand_tuned.png`` (and the
-        Pareto files of nsga2) and simulate the best and hand-tuned gains on the reference
-        case; False writes only ``config.toml``, ``run_status.json``, ``best_gains.json``
-        and ``history.csv`` (the benchmark's many runs).
+        Simulate the best and hand-tuned gains on the reference case and, unless
+        ``cfg.figures`` is False (``--no-figures``), write ``convergence.png``,
+        ``best_rollout/``, ``tuned_vs_hand_tuned.png`` (and the Pareto files of nsga2);
+        False writes only ``config.toml``, ``run_status.json``, ``best_gains.json`` and
+        ``history.csv`` (the benchmark's many runs).
     progress : callable, optional
         Called after every evaluated batch with (evaluations in it, best J so far).
     force : bool
@@ -440,13 +441,17 @@ def tune(cfg: TuneConfig, *, figures: bool = True,
                         compile_s=compile_s)
         if figures:
             try:
-                res = write_figures(res, objective)
+                res = reference_rollouts(res, objective)
+                if cfg.figures:
+                    write_figures(res, objective)
             except KeyboardInterrupt:  # while drawing: the results are written already
                 interrupted = True
             else:
-                written += ["convergence.png", "tuned_vs_hand_tuned.png", "best_rollout/"]
-                if cfg.optimizer == "nsga2":
-                    written += ["pareto.csv", "pareto.png"]
+                if cfg.figures:
+                    written += ["convergence.png", "tuned_vs_hand_tuned.png",
+                                "best_rollout/"]
+                    if cfg.optimizer == "nsga2":
+                        written += ["pareto.csv", "pareto.png"]
     except KeyboardInterrupt as exc:
         if isinstance(exc, RunInterrupted):
             raise
@@ -512,13 +517,14 @@ def done_before(study: optuna.Study, cfg: TuneConfig) -> int:
                    GainStudySpace(layout_for(cfg.controller, cfg.layout))))
 
 
-def write_figures(res: RunResult, objective: Objective) -> RunResult:
-    """The figures of a run (see :mod:`tuning.figures`) and its reference rollouts.
+def reference_rollouts(res: RunResult, objective: Objective) -> RunResult:
+    """The best and the hand-tuned gains on the reference case, and the hand-tuned gains'
+    J on the objective: what the printed summary and the figures show.
 
     Parameters
     ----------
     res : RunResult
-        The run, without figures yet.
+        The run, without its reference rollouts yet.
     objective : Objective
         Its objective (layout and solver); the hand-tuned gains' J on it is evaluated
         here, locally (:func:`hand_tuned_cost`).
@@ -526,23 +532,35 @@ def write_figures(res: RunResult, objective: Objective) -> RunResult:
     Returns
     -------
     RunResult
-        ``res`` with the best and hand-tuned rollouts of the reference case and the
-        hand-tuned gains' J on the objective.
+        ``res`` with ``best_rollout``, ``hand_tuned_rollout`` and ``hand_tuned_cost``.
     """
-    cfg, run_dir = res.config, res.run_dir
+    cfg = res.config
     hand = hand_tuned(cfg.controller).with_layout(cfg.layout)
-    hand_cost = hand_tuned_cost(cfg)
-    plot_convergence(run_dir / "convergence.png", res.history, cfg, hand_cost)
-    if cfg.optimizer == "nsga2":
-        write_pareto(run_dir, res.history, objective.gain_layout)
     scenario, plant, seed = reference_case(cfg)
     best_ro, hand_ro = (simulate(gains, scenario=scenario, plant=plant, seed=seed,
                                  solver=objective.solver) for gains in (res.best, hand))
-    best_ro.plot(run_dir / "best_rollout")
-    plot_tuned_vs_hand_tuned(run_dir / "tuned_vs_hand_tuned.png", best_ro, hand_ro,
-                             reference_label(cfg))
     return dataclasses.replace(res, best_rollout=best_ro, hand_tuned_rollout=hand_ro,
-                               hand_tuned_cost=hand_cost)
+                               hand_tuned_cost=hand_tuned_cost(cfg))
+
+
+def write_figures(res: RunResult, objective: Objective) -> None:
+    """Draw the figures of a run (see :mod:`tuning.figures`) into its folder.
+
+    Parameters
+    ----------
+    res : RunResult
+        The run with its reference rollouts (:func:`reference_rollouts`).
+    objective : Objective
+        Its objective (the gain layout of the Pareto files).
+    """
+    cfg, run_dir = res.config, res.run_dir
+    assert res.best_rollout is not None and res.hand_tuned_rollout is not None
+    plot_convergence(run_dir / "convergence.png", res.history, cfg, res.hand_tuned_cost)
+    if cfg.optimizer == "nsga2":
+        write_pareto(run_dir, res.history, objective.gain_layout)
+    res.best_rollout.plot(run_dir / "best_rollout")
+    plot_tuned_vs_hand_tuned(run_dir / "tuned_vs_hand_tuned.png", res.best_rollout,
+                             res.hand_tuned_rollout, reference_label(cfg))
 
 
 def write_results(cfg: TuneConfig, study: optuna.Study,
