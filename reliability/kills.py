@@ -330,20 +330,22 @@ def _latest_run_folder(folder: Path) -> Path | None:
 
 
 def make_target(name: str, variant: str, work: Path, k: int, budget: int,
-                rig_log: Path) -> Target:
-    """The command ``name`` (``variant``: its optimiser for run) in a new folder."""
+                rig_log: Path, figures: bool = True) -> Target:
+    """The command ``name`` (``variant``: its optimiser for run) in a new folder; run and
+    fit with ``--no-figures`` unless ``figures``."""
     folder = work / f"{name}-{variant}-{k}"
+    drawn = [] if figures else ["--no-figures"]
     if name == "run":
         argv = ["run", "--optimizer", variant, "--budget", str(budget), "--batch", "4",
                 "--fast", "--no-progress", "--workers", "1", "--scenarios",
-                str(work / "short.toml"), "--out", str(folder)]
+                str(work / "short.toml"), "--out", str(folder), *drawn]
         return Target(name, variant, argv, folder, lambda: folder)
     if name == "bench":
         argv = ["bench", "--suite", "quick", "--no-progress", "--out", str(folder)]
         return Target(name, variant, argv, folder, lambda: _latest_run_folder(folder))
     argv = ["fit", "--log", str(rig_log), "--out", str(folder), "--budget", str(budget),
             "--batch", "12", "--params", "branches[*].null_offset", "--no-progress",
-            "--no-polish"]
+            "--no-polish", *drawn]
     return Target(name, variant, argv, folder, lambda: None)
 
 
@@ -438,17 +440,18 @@ def kill_one(target: Target, p: subprocess.Popen, sig: int, point: str,
 
 def run_command(name: str, variants: list[str], n: int, work: Path, budget: int,
                 rig_log: Path, max_delay: float, limit: float,
-                say: Callable[[str], None], points: tuple[str, ...] = POINTS
-                ) -> tuple[list[Kill], list[Target]]:
+                say: Callable[[str], None], points: tuple[str, ...] = POINTS,
+                figures: bool = True) -> tuple[list[Kill], list[Target]]:
     """``n`` kills of command ``name``, cycling through ``variants``; SIGKILL and SIGTERM
-    alternately, each kind of point in ``points`` for two kills in turn."""
+    alternately, each kind of point in ``points`` for two kills in turn; ``figures``
+    False runs run and fit with ``--no-figures`` (no kill lands while they draw)."""
     kills: list[Kill] = []
     targets: dict[str, Target] = {}
     procs: dict[str, subprocess.Popen] = {}
     snaps: dict[str, Snapshot] = {}
     try:
         _kill_loop(name, variants, n, work, budget, rig_log, max_delay, limit, say, points,
-                   kills, targets, procs, snaps)
+                   kills, targets, procs, snaps, figures)
     finally:
         for p in procs.values():  # what is left running: stopped as Ctrl-C would
             p.send_signal(signal.SIGTERM)
@@ -459,7 +462,8 @@ def run_command(name: str, variants: list[str], n: int, work: Path, budget: int,
 def _kill_loop(name: str, variants: list[str], n: int, work: Path, budget: int,
                rig_log: Path, max_delay: float, limit: float, say: Callable[[str], None],
                points: tuple[str, ...], kills: list[Kill], targets: dict[str, Target],
-               procs: dict[str, subprocess.Popen], snaps: dict[str, Snapshot]) -> None:
+               procs: dict[str, subprocess.Popen], snaps: dict[str, Snapshot],
+               figures: bool = True) -> None:
     """The loop of :func:`run_command` (its lists and dicts filled in place)."""
     folders = 0
     i = 0
@@ -467,7 +471,8 @@ def _kill_loop(name: str, variants: list[str], n: int, work: Path, budget: int,
         variant = variants[i % len(variants)]
         i += 1
         if variant not in targets:
-            targets[variant] = make_target(name, variant, work, folders, budget, rig_log)
+            targets[variant] = make_target(name, variant, work, folders, budget, rig_log,
+                                           figures)
             folders += 1
             snaps[variant] = {}
         target = targets[variant]

@@ -283,14 +283,15 @@ def test_killed_commands_block_nothing_and_lose_nothing(
         max_delay: float, warm: None) -> None:
     """SIGKILL and SIGTERM (for run also inside a journal write), then show, export, the
     journals and the resume; the run folder resumed to its budget holds the trials of an
-    undisturbed run (CMA-ES replays its generations). The limit is a guard against a hang
-    (the measured times, over every optimiser, are in docs/reliability.md)."""
+    undisturbed run (CMA-ES replays its generations). run and fit draw no figures here (the
+    script's own runs do, and are killed while drawing too). The limit is a guard against
+    a hang (the measured times, over every optimiser, are in docs/reliability.md)."""
     rig_log = kills.prepare_inputs(tmp_path)
     lines: list[str] = []
     points = ("in-write", "random") if command == "run" else ("random",)
     done, left = kills.run_command(command, variants, n, tmp_path, budget, rig_log,
                                    max_delay=max_delay, limit=HUNG_S / 4, say=lines.append,
-                                   points=points)
+                                   points=points, figures=False)
     assert len(done) == n
     assert {k.signal for k in done} == {"SIGKILL", "SIGTERM"}
     if command == "run":

@@ -47,6 +47,7 @@ NON_DEFAULT: dict[str, Any] = {
     "dask_timeout": 60.0,
     "out": "runs/elsewhere",
     "progress": False,
+    "figures": False,
 }
 #: ``suite`` replaces scenarios, plant and n_plants, so it has its own whole-config sample
 SUITE_NON_DEFAULT: dict[str, Any] = {
