@@ -127,8 +127,9 @@ def test_an_injected_leak_fails_the_judge(monkeypatch: pytest.MonkeyPatch) -> No
         return step(self, actions)
 
     monkeypatch.setattr(NativeVectorEnv, "step", leaky_step)
-    res = _reduced(0)
-    assert len(kept) == 640
+    # half the reduced soak: 320 steps leak 160 MiB, ten times the RSS limit
+    res = soak.run_soak(ENV_STEPS // 2, 64, seed=0, limits=soak.Limits(warmup_fraction=WARMUP))
+    assert len(kept) == 320
     text = " | ".join(res.failures)
     assert len(res.failures) == 3, text
     for name in ("RSS grew", "Python blocks grew", "tracemalloc"):
