@@ -101,7 +101,9 @@ def test_closed_loop_fit_recovers_what_a_slow_log_can_tell(tmp_path: Path) -> No
 @pytest.fixture(scope="module")
 def rig_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("rig")
-    ro = pneuma_gym.simulate("cooperative", scenario="paper-heave", plant=MYSTERY, seed=1)
+    # one period of the heave square wave (10 s): both steps, up and down
+    ro = pneuma_gym.simulate("cooperative", scenario=get_scenario("paper-heave", duration_s=10.0),
+                             plant=MYSTERY, seed=1)
     ro.save_csv(folder / "rig.csv", measured=True)
     return folder / "rig.csv"
 
