@@ -95,10 +95,11 @@ def test_quick_benchmark_tables_have_their_structure(quick: tuple) -> None:
     # the CSV holds the numbers the tables are made of
     scores = res.tests[("cooperative", "shared")]
     row = next(r for r in rows if r["controller"] == "cooperative" and r["method"] == "de"
-               and r["budget"] == str(plan.max_budget) and r["seed"] == str(plan.seeds[2])
+               and r["budget"] == str(plan.max_budget) and r["seed"] == str(plan.seeds[-1])
                and r["case"] == scores.case_ids[1])
-    assert float(row["test_j"]) == pytest.approx(scores.tuned[("de", plan.max_budget)][2, 1],
-                                                 rel=1e-5)
+    last = len(plan.seeds) - 1
+    assert float(row["test_j"]) == pytest.approx(
+        scores.tuned[("de", plan.max_budget)][last, 1], rel=1e-5)
     assert {p.level for p in res.sweep} == set(plan.scatter_levels)
     groups = {f.group for f in res.families}
     assert groups and groups <= {"heave", "single-cylinder", "differential"}

@@ -84,11 +84,12 @@ PLANS: dict[str, BenchPlan] = {
     "full": BenchPlan(name="full", train="train-v0", test="test-v0"),
     "quick": BenchPlan(
         name="quick", train="train-v0-quick", test="test-v0-quick", budgets=(8, 24),
-        batch=8, scatter_levels=(0.0, 1.0, 4.0), scatter_duration_s=4.0,
+        seeds=(0, 1), batch=8, scatter_levels=(0.0, 1.0, 4.0), scatter_duration_s=4.0,
         scatter_budget=16, scatter_seeds=(0,), scatter_eval_seeds=(25000, 25001)),
 }
 """The registered plans. ``full`` is the committed benchmark (``results/benchmark.md``);
-``quick`` runs in the test suite (2 budgets, tiny, same code paths)."""
+``quick`` runs in the test suite (2 budgets, 2 seeds, tiny: the same code paths, no
+statistics to quote)."""
 
 
 def get_plan(name: str) -> BenchPlan:
