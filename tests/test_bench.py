@@ -187,3 +187,50 @@ def test_report_names_studies_that_stopped_early(quick: tuple, tmp_path: Path) -
     assert early_stops(short, "cooperative").startswith("Every study used")
     path = write_report(short, tmp_path, "pneuma-tune bench --suite quick")
     assert "stopped by themselves" in path.read_text()
+
+
+@pytest.mark.slow  # two controllers, two tuners, two seeds, 8 evaluations of two 1 s cases
+def test_bench_on_a_suite_file_tunes_and_reports_on_its_cases_in_sample(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture) -> None:
+    """``--suite my-suite.toml``: the plan of a suite file, tuned and reported on its own
+    trajectories (the report says the J are in-sample), no sweep, and a suite file that
+    cannot be read is one line, status 2, nothing written."""
+    import tuning.bench_plan
+    from tuning.bench_plan import USER_PLAN
+    from tuning.cli import main
+
+    (tmp_path / "legs.csv").write_text("t,x1,x2,x3\n0,0,0,0\n0.5,0.012,0.005,0\n1.0,0,0,0\n")
+    (tmp_path / "step.toml").write_text('type = "named"\nscenario = "paper-heave"\n'
+                                        "duration_s = 1.0\n")
+    suite = tmp_path / "my-suite.toml"
+    assert main(["suite", "new", "--scenarios", str(tmp_path / "legs.csv"),
+                 str(tmp_path / "step.toml"), "--plant", "paper-rig", "--out",
+                 str(suite)]) == 0
+    plan = tuning.bench_plan.get_plan(str(suite))
+    assert (plan.name, plan.train, plan.test) == ("my-suite", str(suite), str(suite))
+    assert plan.scatter_levels == () and len(plan.seeds) == 5
+    monkeypatch.setattr(tuning.bench_plan, "USER_PLAN", dataclasses.replace(
+        USER_PLAN, optimizers=("cmaes", "tpe"), per_loop=(), budgets=(4, 8), seeds=(0, 1)))
+    out = tmp_path / "bench"
+    assert main(["bench", "--suite", str(suite), "--out", str(out), "--no-progress"]) == 0
+    assert "benchmark my-suite: 8 studies" in capsys.readouterr().out
+    text = (out / "benchmark.md").read_text()
+    assert f"Tuned and reported on the 2 cases of `{suite}`: the same cases" in text
+    assert "lowest J on the suite's cases" in text
+    assert "## 3. Heterogeneity sweep" in text and "Not run for this plan" in text
+    assert "## 4. Generalisation" in text and "Not measured" in text
+    assert not (out / "benchmark" / "heterogeneity.png").exists()
+    with (out / "benchmark.csv").open() as f:
+        cases = {r["case"] for r in csv.DictReader(f)}
+    assert cases == {"legs", "step"}
+    family = text.split("## 2. Controllers by scenario family")[1].split("## 3.")[0]
+    assert "| user | cooperative | cmaes |" in family  # the file's trajectories' family
+    # a suite file that is not one: one line naming it, status 2, nothing written
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[case]]\nid = 'x'\n")
+    assert main(["bench", "--suite", str(bad), "--out", str(tmp_path / "b2"),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"pneuma-tune: error: --suite {bad}:") and len(err.splitlines()) == 1
+    assert not (tmp_path / "b2").exists()

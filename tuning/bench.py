@@ -292,8 +292,13 @@ def family_rows(plan: BenchPlan, runs: dict[RunKey, TunedRun]) -> list[FamilyRow
 
     test = get_suite(plan.test)
     cases = test.realize_all()
-    groups = sorted({FAMILY_GROUPS[c.family] for c in test.cases},
-                    key=["heave", "single-cylinder", "differential"].index)
+    order = ["heave", "single-cylinder", "differential"]
+
+    def group_of(family: str) -> str:  # a suite file's own trajectories: their family
+        return FAMILY_GROUPS.get(family, family)
+
+    groups = sorted({group_of(c.family) for c in test.cases},
+                    key=lambda g: (order.index(g) if g in order else len(order), g))
     rows = []
     for controller in plan.controllers:
         gl = layout_for(controller, "shared")
@@ -307,7 +312,7 @@ def family_rows(plan: BenchPlan, runs: dict[RunKey, TunedRun]) -> list[FamilyRow
                 rollouts = [simulate(gs, scenario=rc.scenario, plant=rc.plant,
                                      seed=rc.sensor_seed)
                             for gs in sets for case, rc in zip(test.cases, cases, strict=True)
-                            if FAMILY_GROUPS[case.family] == group]
+                            if group_of(case.family) == group]
                 rows.append(_family_row(controller, label, group, rollouts))
     return rows
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 from pneuma_gym.errors import unknown_choice
 from pneuma_gym.params import PlantParams
@@ -29,7 +30,7 @@ class BenchPlan:
     Attributes
     ----------
     name : str
-        ``quick`` or ``full``.
+        ``quick`` or ``full``, or a suite file's stem.
     train, test : str
         Suites the tuners tune on and are reported on.
     controllers : tuple of str
@@ -92,16 +93,54 @@ PLANS: dict[str, BenchPlan] = {
 statistics to quote)."""
 
 
-def get_plan(name: str) -> BenchPlan:
-    """The plan called ``name`` (``quick`` or ``full``).
+#: the plan of a suite file (``--suite my-suite.toml``): every tuner, both controllers, 5
+#: seeds, budgets 100 and 300, tuned and reported on the file's cases. No heterogeneity
+#: sweep: it scatters paper-rig's branches, not the plant the suite names.
+USER_PLAN = BenchPlan(name="user", train="", test="", budgets=(100, 300), scatter_levels=())
+
+
+def user_plan(path: str) -> BenchPlan:
+    """The plan of the suite file ``path``: :data:`USER_PLAN` tuned and reported on its
+    cases (the same cases: an in-sample comparison of the tuners with the hand-tuned gains
+    on the user's own trajectories and plant, as the report says).
 
     Raises
     ------
     ConfigError
-        Unknown name, with the valid ones.
+        The file cannot be read as a suite (one line naming the file, the case and the
+        field).
     """
+    from pneuma_gym.errors import ParameterError
+    from pneuma_gym.protocol import get_suite
+
+    try:
+        get_suite(path)
+    except ParameterError as exc:
+        raise ConfigError(f"--suite {path}: {exc}") from None
+    return dataclasses.replace(USER_PLAN, name=Path(path).stem, train=path, test=path)
+
+
+def in_sample(plan: BenchPlan) -> bool:
+    """Whether the plan reports on the cases it tunes on (a suite file's plan)."""
+    return plan.train == plan.test
+
+
+def get_plan(name: str) -> BenchPlan:
+    """The plan called ``name`` (``quick`` or ``full``), or that of a suite file
+    (:func:`user_plan`).
+
+    Raises
+    ------
+    ConfigError
+        Unknown name, with the valid ones; a suite file that cannot be read.
+    """
+    from pneuma_gym.protocol import is_suite_file
+
+    if is_suite_file(name):
+        return user_plan(name)
     if name not in PLANS:
-        raise ConfigError(unknown_choice("--suite", name, tuple(PLANS)))
+        raise ConfigError(unknown_choice("--suite", name, tuple(PLANS)) +
+                          "; or a suite file (.toml: docs/benchmark-protocol.md)")
     return PLANS[name]
 
 

@@ -30,6 +30,7 @@ from pneuma_gym.stats import (
     probability_of_improvement,
 )
 from tuning.bench import BenchResult, RunKey, SweepPoint, TestScores
+from tuning.bench_plan import in_sample
 
 #: J within this factor of the best found by any method counts as "reached"
 WITHIN = 1.05
@@ -102,8 +103,9 @@ def early_stops(res: BenchResult, controller: str) -> str:
 
 def tuner_table(res: BenchResult, controller: str) -> str:
     """Markdown table 1 for one controller."""
+    j = "J" if in_sample(res.plan) else "test J"  # in-sample: J on the cases tuned on
     lines = [
-        "| layout | method | budget | test J, IQM [95 % CI] | test J / hand-tuned, IQM "
+        f"| layout | method | budget | {j}, IQM [95 % CI] | {j} / hand-tuned, IQM "
         "[95 % CI] | P(better than hand-tuned) | evaluations to within 5 % of best "
         "(median, runs reaching) | wall s (median) |",
         "|---|---|---|---|---|---|---|---|"]
@@ -324,7 +326,8 @@ def _headline(res: BenchResult) -> list[str]:
                           if (opt, b) in scores.tuned}
             if normalised:
                 parts.append(f"{b} evaluations: {headline_ranking(normalised)}")
-        lines.append(f"- **{controller}**: lowest test J (IQM, normalised) at " +
+        where = "J on the suite's cases" if in_sample(res.plan) else "test J"
+        lines.append(f"- **{controller}**: lowest {where} (IQM, normalised) at " +
                      "; ".join(parts) + ".")
     return lines
 
@@ -391,16 +394,23 @@ def write_report(res: BenchResult, results: Path, command: str) -> Path:
     write_csv(res, results / "benchmark.csv")
     plot_profiles(res, figs / "profiles.png")
     plot_convergence(res, figs / "convergence.png")
-    plot_sweep(res, figs / "heterogeneity.png")
+    if res.sweep:
+        plot_sweep(res, figs / "heterogeneity.png")
     n_cases = len(next(iter(res.tests.values())).case_ids)
+    where = (f"Tuned and reported on the {n_cases} cases of `{plan.train}`: the same cases, "
+             "so the tuned J are in-sample (what the tuners reach on these trajectories and "
+             "this plant, not how they generalise to others)" if in_sample(plan) else
+             f"Tuned on `{plan.train}`, reported on `{plan.test}` ({n_cases} cases; "
+             "docs/benchmark-protocol.md)")
     lines = [
-        f"# Benchmark: tuners and controllers on the frozen protocol ({plan.name})",
+        (f"# Benchmark: tuners and controllers on the suite file {plan.name}"
+         if in_sample(plan) else
+         f"# Benchmark: tuners and controllers on the frozen protocol ({plan.name})"),
         "",
         f"Made by `{command}` in {res.wall_s / 60:.1f} min (this run; finished studies "
         "reused from an earlier run take no time).",
         "",
-        f"Tuned on `{plan.train}`, reported on `{plan.test}` ({n_cases} cases; "
-        "docs/benchmark-protocol.md). Budgets "
+        f"{where}. Budgets "
         f"{', '.join(map(str, plan.budgets))} evaluations; seeds "
         f"{', '.join(map(str, plan.seeds))}. Each study ran once at {plan.max_budget} "
         "evaluations and the smaller budgets are read off its history (exact for these "
@@ -423,28 +433,49 @@ def write_report(res: BenchResult, results: Path, command: str) -> Path:
                   "controller and layout; wall s is the study's time at that budget.", ""]
     lines += ["![performance profiles](benchmark/profiles.png)",
               "![convergence](benchmark/convergence.png)", "",
-              "## 2. Controllers by scenario family (test suite)", "", family_table(res), "",
+              "## 2. Controllers by scenario family ("
+              + ("the suite's cases" if in_sample(plan) else "test suite") + ")", "",
+              family_table(res), "",
               "Hand-tuned gains and the CMA-ES gains of every seed at the largest budget, "
               "from full rollouts of each test case; means over cases and gain sets. "
               "Settling times are over the legs' step demands ('—': no steps in the "
               "family).", "",
-              "## 3. Heterogeneity sweep: when does the cooperative controller pay?", "",
-              f"Branch scatter (friction, viscous, null offset, dead volume, valve flow "
-              f"area) at multiples of paper-rig's; each controller tuned by CMA-ES "
-              f"({plan.scatter_budget} evaluations, seeds "
-              f"{', '.join(map(str, plan.scatter_seeds))}) on `{plan.scatter_scenario}`"
-              + (f" ({plan.scatter_duration_s:g} s)" if plan.scatter_duration_s else "")
-              + " on the scattered plant, then run with sensor seeds "
-              f"{', '.join(map(str, plan.scatter_eval_seeds))}; max async = largest "
-              "pairwise difference error (mean ± std over tuning seeds and sensor seeds).",
-              "", sweep_table(res), "", sweep_text(res.sweep), "",
-              "![heterogeneity](benchmark/heterogeneity.png)", "",
-              "## 4. Generalisation: train J beside test J", "", generalisation_table(res),
-              "", "The train and test suites hold different scenarios, plants and seeds, "
-              "and the test cases are longer and harder (the paper's 20 s tests), so J "
-              "itself is higher on test even for the hand-tuned gains. The last two "
-              "columns compare like with like: the improvement over the hand-tuned gains "
-              "on train, and what is left of it on test.", ""]
+              *_sweep_section(res), *_generalisation_section(res)]
     path = results / "benchmark.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _sweep_section(res: BenchResult) -> list[str]:
+    """Section 3 of the report (a plan without a sweep says so)."""
+    plan = res.plan
+    head = ["## 3. Heterogeneity sweep: when does the cooperative controller pay?", ""]
+    if not res.sweep:
+        return [*head, "Not run for this plan: the sweep scatters paper-rig's branches, "
+                "not the plant of these cases.", ""]
+    return [*head,
+            f"Branch scatter (friction, viscous, null offset, dead volume, valve flow "
+            f"area) at multiples of paper-rig's; each controller tuned by CMA-ES "
+            f"({plan.scatter_budget} evaluations, seeds "
+            f"{', '.join(map(str, plan.scatter_seeds))}) on `{plan.scatter_scenario}`"
+            + (f" ({plan.scatter_duration_s:g} s)" if plan.scatter_duration_s else "")
+            + " on the scattered plant, then run with sensor seeds "
+            f"{', '.join(map(str, plan.scatter_eval_seeds))}; max async = largest "
+            "pairwise difference error (mean ± std over tuning seeds and sensor seeds).",
+            "", sweep_table(res), "", sweep_text(res.sweep), "",
+            "![heterogeneity](benchmark/heterogeneity.png)", ""]
+
+
+def _generalisation_section(res: BenchResult) -> list[str]:
+    """Section 4 of the report (an in-sample plan says there is nothing to compare)."""
+    head = ["## 4. Generalisation: train J beside test J", ""]
+    if in_sample(res.plan):
+        return [*head, "Not measured: the plan tunes and reports on the same cases. Keep "
+                "some of your trajectories out of the suite you tune on and bench them as "
+                "a second suite file to see what carries over.", ""]
+    return [*head, generalisation_table(res),
+            "", "The train and test suites hold different scenarios, plants and seeds, "
+            "and the test cases are longer and harder (the paper's 20 s tests), so J "
+            "itself is higher on test even for the hand-tuned gains. The last two "
+            "columns compare like with like: the improvement over the hand-tuned gains "
+            "on train, and what is left of it on test.", ""]

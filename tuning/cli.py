@@ -189,10 +189,12 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
                                                 "<out>/cooperative holds"))
     p_bench = sub.add_parser("bench", help="every tuner and both controllers on the frozen "
                                            "benchmark protocol (tables and figures)")
-    p_bench.add_argument("--suite", default="quick", metavar="{quick,full}",
-                         help="benchmark plan: quick (~2 min, run by the tests) or full "
-                              "(results/benchmark.md, about an hour on 2 cores) "
-                              "(default: quick)")
+    p_bench.add_argument("--suite", default="quick", metavar="{quick,full,FILE.toml}",
+                         help="benchmark plan: quick (~20 s, run by the tests), full "
+                              "(results/benchmark.md, about an hour on 2 cores), or a suite "
+                              "file of your own trajectories and plant (pneuma-tune suite "
+                              "new): every tuner against the hand-tuned gains on its cases, "
+                              "5 seeds, budgets 100 and 300 (default: quick)")
     p_bench.add_argument("--out", type=Path, default=Path("runs/bench"),
                          help="folder of the studies; a killed benchmark resumes from it "
                               "(default: runs/bench)")
