@@ -216,7 +216,11 @@ def test_bench_on_a_suite_file_tunes_and_reports_on_its_cases_in_sample(
     assert main(["bench", "--suite", str(suite), "--out", str(out), "--no-progress"]) == 0
     assert "benchmark my-suite: 8 studies" in capsys.readouterr().out
     text = (out / "benchmark.md").read_text()
-    assert f"Tuned and reported on the 2 cases of `{suite}`: the same cases" in text
+    from pneuma_gym.protocol.fingerprints import fingerprint
+
+    assert (f"Tuned and reported on the 2 cases of `{suite}` (fingerprint "
+            f"`{fingerprint(str(suite))}`, over the file and every file it names): the same "
+            "cases") in text
     assert "lowest J on the suite's cases" in text
     assert "## 3. Heterogeneity sweep" in text and "Not run for this plan" in text
     assert "## 4. Generalisation" in text and "Not measured" in text

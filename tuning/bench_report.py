@@ -397,9 +397,11 @@ def write_report(res: BenchResult, results: Path, command: str) -> Path:
     if res.sweep:
         plot_sweep(res, figs / "heterogeneity.png")
     n_cases = len(next(iter(res.tests.values())).case_ids)
-    where = (f"Tuned and reported on the {n_cases} cases of `{plan.train}`: the same cases, "
-             "so the tuned J are in-sample (what the tuners reach on these trajectories and "
-             "this plant, not how they generalise to others)" if in_sample(plan) else
+    where = (f"Tuned and reported on the {n_cases} cases of `{plan.train}` (fingerprint "
+             f"`{_fingerprint(plan.train)}`, over the file and every file it names): the "
+             "same cases, so the tuned J are in-sample (what the tuners reach on these "
+             "trajectories and this plant, not how they generalise to others)"
+             if in_sample(plan) else
              f"Tuned on `{plan.train}`, reported on `{plan.test}` ({n_cases} cases; "
              "docs/benchmark-protocol.md)")
     lines = [
@@ -444,6 +446,13 @@ def write_report(res: BenchResult, results: Path, command: str) -> Path:
     path = results / "benchmark.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _fingerprint(suite: str) -> str:
+    """The fingerprint of a suite (a suite file's covers the bytes of every file it names)."""
+    from pneuma_gym.protocol.fingerprints import fingerprint
+
+    return fingerprint(suite)
 
 
 def _sweep_section(res: BenchResult) -> list[str]:
