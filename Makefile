@@ -28,10 +28,11 @@ $(FULL): pyproject.toml | $(VENV)/bin/python
 demo: $(CORE)
 	$(PY) -m tuning.cli compare --budget 300 --eval-plants 5 --out runs/demo
 
-# the suite on one worker per core (pytest-xdist), each test file on one worker
+# the suite on one worker per core (pytest-xdist), each test file on one worker, the
+# longest files first (conftest.py: HEAVY_FIRST)
 test: $(FULL)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q -n auto --dist loadfile
+	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 bench: $(FULL)
 	$(PY) benchmarks/bench_plant.py

@@ -55,6 +55,29 @@ def pytest_configure(config: pytest.Config) -> None:
     kernel_cache.invalidate_stale_caches()
 
 
+#: the test files that take longest (their sum over tests on 2 workers, measured), heaviest
+#: first: a run starts them first (``make test`` passes ``--no-loadscope-reorder``, which
+#: keeps this order instead of xdist's order by test count), so that no long file is
+#: left alone at the end while the other worker waits
+HEAVY_FIRST = ("test_fit.py", "test_bench.py", "test_kills.py", "test_soak.py",
+               "test_agents_distributed.py", "test_rig_workflow.py", "test_dask_faults.py",
+               "test_tune_ux.py", "test_tuning_search.py", "test_agents.py",
+               "test_tutorial.py", "test_agents_benchmark.py", "test_readme.py")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Put the tests of :data:`HEAVY_FIRST` first, in its order (a stable sort: the order
+    within a file, and of every other file, is kept).
+
+    Parameters
+    ----------
+    items : list of pytest.Item
+        The collected tests, reordered in place.
+    """
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 def _share_the_cores() -> None:
     """One numba thread for this worker's tests, and OpenMP threads that sleep while they
     wait: parallel workers share the cores instead of spinning against each other."""

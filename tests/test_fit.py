@@ -83,7 +83,7 @@ def test_closed_loop_fit_recovers_what_a_slow_log_can_tell(tmp_path: Path) -> No
     gains = tmp_path / "gains.json"
     hand_tuned("cooperative").save(gains)
     res = fit([slow], "valve.effective_area", validate=[unseen], mode="closed-loop",
-              gains=str(gains), scenario=str(scenario), budget=96, batch=12, seed=0)
+              gains=str(gains), scenario=str(scenario), budget=48, batch=12, seed=0)
     _check_recovery(res, hidden, least=1)
     # the unseen log replayed on the hidden plant itself: the loop's own floor
     settings = ReplaySettings(mode="closed-loop", gains=hand_tuned("cooperative"),

@@ -92,3 +92,23 @@ def test_the_kernel_module_detector_sees_both_spellings() -> None:
     assert _imports_kernel_cache_at_top(ast.parse("from pneuma_gym import cost, kernel_cache\n"))
     assert not _imports_kernel_cache_at_top(
         ast.parse("def f():\n    from pneuma_gym import kernel_cache\n"))
+
+
+def test_the_heavy_files_run_first_and_exist() -> None:
+    """conftest.HEAVY_FIRST names test files that exist (a renamed one would silently drop
+    back into the order by name), and a collection is reordered to start with them."""
+    import conftest
+
+    tests = Path(__file__).resolve().parent
+    for name in conftest.HEAVY_FIRST:
+        assert (tests / name).is_file(), name
+
+    class Item:
+        def __init__(self, name: str) -> None:
+            self.path = tests / name
+
+    items = [Item(n) for n in ("test_a.py", "test_bench.py", "test_b.py", "test_fit.py",
+                               "test_bench.py")]
+    conftest.pytest_collection_modifyitems(items)
+    assert [i.path.name for i in items] == ["test_fit.py", "test_bench.py", "test_bench.py",
+                                            "test_a.py", "test_b.py"]
