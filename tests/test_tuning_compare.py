@@ -22,6 +22,7 @@ def test_compare_writes_the_tables(tmp_path: Path, capsys: pytest.CaptureFixture
     assert (f"wrote {tmp_path / 'res' / 'compare.md'} and {tmp_path / 'res' / 'compare.csv'}"
             in out)
     assert str(tmp_path / "cmp" / "pid") in out
+    assert "the two studies (config, best gains, history, figures) are in" in out
     head = next(line for line in md.splitlines() if line.startswith("| quantity"))
     # the paper's values (for its hand-adjusted controllers) stand beside the hand-tuned
     assert [c.strip() for c in head.strip("|").split("|")] == [

@@ -423,8 +423,9 @@ def _command(args: argparse.Namespace, shown: list[str]) -> int:
                              command="pneuma-tune " + " ".join(shown), force=args.force,
                              notify=_notify)
             print(report)
+            kept = "config, best gains, history" + (", figures" if cfg.figures else "")
             print(f"\nwrote {results / 'compare.md'} and {results / 'compare.csv'}; the two "
-                  f"studies (config, best gains, history, figures) are in "
+                  f"studies ({kept}) are in "
                   f"{Path(cfg.out) / 'pid'} and {Path(cfg.out) / 'cooperative'}")
     except (ConfigError, ParameterError, ScenarioError, LogError, FileNotFoundError) as exc:
         print(f"pneuma-tune: error: {exc}", file=sys.stderr)
