@@ -5,7 +5,6 @@ reduced ``reliability/kills.py`` (SIGKILL and SIGTERM of run, bench and fit)."""
 from __future__ import annotations
 
 import fcntl
-import importlib.util
 import json
 import os
 import signal
@@ -14,11 +13,11 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import optuna
 import pytest
+from script_modules import load_script
 
 import tuning.objective
 from tuning.cli import main
@@ -28,20 +27,7 @@ from tuning.run_folder import process_started, read_status, write_status
 from tuning.search import open_study
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "reliability" / "kills.py"
-
-
-def _load_script() -> ModuleType:
-    """reliability/kills.py as a module (the scripts are not a package)."""
-    spec = importlib.util.spec_from_file_location("reliability_kills", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-kills = _load_script()
+kills = load_script("reliability/kills.py", "reliability_kills")
 #: how long a child may take before the test calls it hung (a guard, not a measurement)
 HUNG_S = 300
 

@@ -9,12 +9,11 @@ from __future__ import annotations
 import agents  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads, see agents)
 
 # isort: split
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from script_modules import load_script
 
 from agents import export
 from agents.deploy import load_policy
@@ -32,15 +31,7 @@ VC = "PneumaGym/ValveControl-v0"
 SUITE, CASE = "val-v0-quick", 0
 
 
-def _example():
-    spec = importlib.util.spec_from_file_location("rig_loop", ROOT / "examples" / "rig_loop.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["rig_loop"] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-rig_loop = _example()
+rig_loop = load_script("examples/rig_loop.py", "rig_loop")
 
 
 @pytest.fixture(scope="module")

@@ -8,13 +8,12 @@ from __future__ import annotations
 import agents  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads, see agents)
 
 # isort: split
-import importlib.util
 import json
 import math
-import sys
 from pathlib import Path
 
 import pytest
+from script_modules import load_script
 
 from pneuma_gym.controllers.gains import GainSet
 from pneuma_gym.params import load
@@ -22,16 +21,7 @@ from pneuma_gym.params import load
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _example():
-    spec = importlib.util.spec_from_file_location("rig_workflow",
-                                                  ROOT / "examples" / "rig_workflow.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["rig_workflow"] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-workflow = _example()
+workflow = load_script("examples/rig_workflow.py", "rig_workflow")
 
 
 @pytest.mark.slow  # the seven steps at small budgets, a 512-step agent: about 30 s

@@ -9,17 +9,16 @@ vector env must make the same judge fail.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pytest
+from script_modules import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "reliability" / "soak.py"
@@ -29,16 +28,7 @@ ENV_STEPS = 640 * 64
 WARMUP = 0.3
 
 
-def _load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("reliability_soak", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-soak = _load_script()
+soak = load_script("reliability/soak.py", "reliability_soak")
 
 
 def _reduced(seed: int = 0, **kw: Any) -> Any:
