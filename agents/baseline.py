@@ -25,12 +25,17 @@ SUITE_REPLACES = ("scenario", "plant", "randomization", "suite")
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
+#: env arguments that only shape training (dropped from the evaluation env's arguments,
+#: so that an evaluation's return is -reward_scale * J)
+TRAINING_ONLY = ("action_rate_penalty", "reward")
+
+
 def eval_env_kwargs(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """The training env's arguments without those a suite replaces and without the
-    action-rate penalty: evaluations score J itself, the figure the tuners report (the
-    penalty only shapes training)."""
+    """The training env's arguments without those a suite replaces and without those that
+    only shape training (the action-rate penalty, GainTuning-v0's ``reward="log-cost"``):
+    evaluations score J itself, the figure the tuners report."""
     return {k: v for k, v in env_kwargs.items()
-            if k not in SUITE_REPLACES and k != "action_rate_penalty"}
+            if k not in SUITE_REPLACES and k not in TRAINING_ONLY}
 
 
 def play_suite(env_id: str, env_kwargs: Mapping[str, Any], suite: str,

@@ -192,3 +192,37 @@ def test_the_per_episode_tuner_refuses_base_gains_it_would_ignore(tmp_path) -> N
     _, infos = _episode(env, np.zeros(4, np.float32))
     assert list(infos[-1]["gains"].values()) == pytest.approx(
         list(layout.from_normalized(np.zeros(4))))
+
+
+@pytest.mark.parametrize("mode", ["sync", "vector_entry_point"])
+def test_the_log_cost_reward_is_minus_the_log_of_j_and_j_stays_in_the_info(mode) -> None:
+    kw = {"scenario": SHORT, "action_mode": "scale", "reward_scale": 2.0}
+    plain = gym.make_vec("PneumaGym/GainTuning-v0", num_envs=2, vectorization_mode=mode, **kw)
+    logged = gym.make_vec("PneumaGym/GainTuning-v0", num_envs=2, vectorization_mode=mode,
+                          reward="log-cost", **kw)
+    action = np.array([[0.0, 0.0, 0.0, 0.0], [0.5, -0.5, 0.2, 0.1]], dtype=np.float32)
+    plain.reset(seed=3)
+    logged.reset(seed=3)
+    _, r_plain, *_, i_plain = plain.step(action)
+    _, r_log, *_, i_log = logged.step(action)
+    np.testing.assert_array_equal(i_log["cost"], i_plain["cost"])
+    np.testing.assert_allclose(r_plain, -2.0 * i_plain["cost"], rtol=1e-12)
+    np.testing.assert_allclose(r_log, -2.0 * np.log(i_log["cost"]), rtol=1e-12)
+    plain.close()
+    logged.close()
+    with pytest.raises(ParameterError, match=r"reward = 'log' must be one of cost, log-cost"):
+        gym.make("PneumaGym/GainTuning-v0", reward="log")
+
+
+def test_evaluations_score_j_whatever_reward_the_training_used() -> None:
+    from agents.baseline import eval_env_kwargs, play_suite
+
+    kw = {"action_mode": "scale", "reward": "log-cost", "suite": "train-proc-v0"}
+    assert "reward" not in eval_env_kwargs(kw) and "suite" not in eval_env_kwargs(kw)
+    j = play_suite("PneumaGym/GainTuning-v0", kw, "val-v0-quick",
+                   lambda obs: np.zeros((len(obs), 4), dtype=np.float32))
+    from pneuma_gym.protocol import evaluate_suite
+
+    want = evaluate_suite("cooperative", np.array(hand_tuned("cooperative").values),
+                          "val-v0-quick").per_case[0]
+    np.testing.assert_allclose(j, want, rtol=1e-9)

@@ -39,7 +39,11 @@ Without randomisation the plant part is zero.
 ## Rewards
 ``-reward_scale * J`` of the rollout (:mod:`pneuma_gym.cost`; ``reward_scale`` default 1):
 mean absolute tracking and pairwise synchronisation error in mm plus chatter and end-stop
-terms; a diverged rollout has ``J = failure_penalty * (2 - fraction completed)``.
+terms; a diverged rollout has ``J = failure_penalty * (2 - fraction completed)``. With
+``reward="log-cost"`` the reward is ``-reward_scale * ln J`` instead: a contextual tuner
+trained over cases whose J differ tenfold then weighs a relative improvement alike on
+every case (with ``-J`` the cases of largest J drive the gradient, and those are often
+the ones with the least room). ``info["cost"]`` is J either way.
 
 ## Starting State
 Each reset draws the plant (nominal, or randomised with ``randomization`` from
@@ -106,7 +110,12 @@ from pneuma_gym.errors import ParameterError
 _COST_INFO = (("cost", "total"), ("tracking_mm", "tracking_mm"), ("sync_mm", "sync_mm"),
               ("effort", "effort"), ("chatter", "chatter"),
               ("end_stop_fraction", "end_stop_fraction"), ("failed", "failed"))
-_OWN_ARGS = ("controller", "gain_layout", "action_mode", "base_gains", "max_scale")
+_OWN_ARGS = ("controller", "gain_layout", "action_mode", "base_gains", "max_scale",
+             "reward")
+#: the rewards of GainTuning-v0: minus J, or minus its natural log
+REWARDS = ("cost", "log-cost")
+#: J below which ``"log-cost"`` takes the log of this floor (J > 0 for any real rollout)
+LOG_COST_FLOOR = 1e-9
 
 
 def _shown(value: object, limit: int = 60) -> str:
@@ -156,8 +165,11 @@ class GainTuning(Task):
     title = "GainTuning-v0"
     observation_names = PLANT_FEATURE_NAMES + SCENARIO_FEATURE_NAMES
 
-    def __init__(self, config: EnvConfig, actions: GainActions) -> None:
+    def __init__(self, config: EnvConfig, actions: GainActions, reward: str = "cost") -> None:
         super().__init__(config, config.options)
+        if reward not in REWARDS:
+            raise ParameterError(f"reward = {reward!r} must be one of {', '.join(REWARDS)}")
+        self.reward = reward
         self.actions = actions
         self.layout = gain_layout = actions.layout
         self.action_space = spaces.Box(-1.0, 1.0, (gain_layout.size,), dtype=np.float32)
@@ -205,7 +217,9 @@ class GainTuning(Task):
         for key, field in _COST_INFO:
             info[key] = np.array([getattr(c, field) for c in costs])
         info["scenario"] = rows.scenario_names(sel)
-        return StepBatch(rows.obs[sel], -self.config.reward_scale * info["cost"],
+        j = info["cost"]
+        score = np.log(np.maximum(j, LOG_COST_FLOOR)) if self.reward == "log-cost" else j
+        return StepBatch(rows.obs[sel], -self.config.reward_scale * score,
                          np.ones(m, dtype=bool),
                          np.zeros(m, dtype=bool), info)
 
@@ -265,6 +279,8 @@ class GainTuningEnv(PneumaEnv):
         (it would have no effect).
     max_scale : float
         > 1, scale mode.
+    reward : {"cost", "log-cost"}
+        The reward: ``-J`` (default) or ``-ln J`` (see Rewards above).
     **shared
         The shared arguments of :class:`~pneuma_gym.envs.config.EnvConfig` (all but
         the interval envs' ``decision_interval_s``, ``preview_intervals`` and
@@ -281,7 +297,8 @@ class GainTuningEnv(PneumaEnv):
 
     def __init__(self, controller: str = "cooperative", gain_layout: str = "shared",
                  action_mode: str = "absolute", base_gains: GainsLike | None = None,
-                 max_scale: float = 4.0, **shared: Unpack[SharedArgs]) -> None:
+                 max_scale: float = 4.0, reward: str = "cost",
+                 **shared: Unpack[SharedArgs]) -> None:
         config = EnvConfig.from_kwargs(type(self).__name__, dict(shared), _OWN_ARGS)
         layout = layout_for(controller, gain_layout)
         actions = GainActions(layout, action_mode, resolve_base_gains(base_gains, layout),
@@ -293,7 +310,7 @@ class GainTuningEnv(PneumaEnv):
                 "gain vector, action 0 the centre of the layout's bounds); base_gains "
                 "belongs to action_mode='scale' (action 0 plays them): pass "
                 "action_mode='scale' or drop base_gains")
-        super().__init__(GainTuning(config, actions))
+        super().__init__(GainTuning(config, actions, reward))
 
     @property
     def layout(self) -> GainLayout:
