@@ -168,6 +168,54 @@ def stratified_bootstrap_ci(scores: np.ndarray, statistic: Statistic = iqm, *,
     return float(lo), float(hi)
 
 
+def case_bootstrap_ci(scores: np.ndarray, statistic: Statistic = iqm, *, reps: int = 2000,
+                      confidence: float = 0.95, seed: int = 0) -> tuple[float, float]:
+    """Percentile confidence interval of ``statistic`` by resampling the *tasks*.
+
+    Each replicate draws as many tasks (columns) as there are, with replacement, keeping
+    every run of a drawn task. Where :func:`stratified_bootstrap_ci` asks how much the
+    figure depends on the seeds (and is a single point for a deterministic method, one run
+    per task), this asks how much it depends on which cases were drawn: the interval of a
+    figure meant to hold for new cases of the same distribution.
+
+    Parameters
+    ----------
+    scores
+        (runs, tasks) scores, at least 2 tasks.
+    statistic, reps, confidence, seed
+        As :func:`stratified_bootstrap_ci`.
+
+    Returns
+    -------
+    tuple of float
+        (lower, upper) bounds.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> lo, hi = case_bootstrap_ci(np.array([[1.0, 2.0, 3.0, 4.0]]), np.mean)
+    >>> 1.0 <= lo < 2.5 < hi <= 4.0
+    True
+    """
+    a = _matrix(scores)
+    cols = _task_draws(a.shape[1], reps, confidence, seed)
+    values = _replicates(np.moveaxis(a[:, cols], 1, 0), statistic)
+    tail = 100.0 * (1.0 - confidence) / 2.0
+    lo, hi = np.percentile(values, [tail, 100.0 - tail])
+    return float(lo), float(hi)
+
+
+def _task_draws(tasks: int, reps: int, confidence: float, seed: int) -> np.ndarray:
+    """(reps, tasks) task indices drawn with replacement, after checking the arguments."""
+    if tasks < 2:
+        raise ValueError(f"a bootstrap over tasks needs at least 2 tasks, got {tasks}")
+    if not isinstance(reps, int) or reps < 100:
+        raise ValueError(f"reps = {reps!r} must be a whole number >= 100")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence = {confidence} must be in (0, 1)")
+    return np.random.default_rng(seed).integers(0, tasks, size=(reps, tasks))
+
+
 def iqm_ci(scores: np.ndarray, *, reps: int = 2000, confidence: float = 0.95,
            seed: int = 0) -> tuple[float, float, float]:
     """The IQM of a (runs, tasks) score matrix with its stratified-bootstrap interval.
@@ -335,5 +383,46 @@ def difference_ci(x: np.ndarray, y: np.ndarray, statistic: Statistic = iqm, *,
                       confidence)
 
 
-__all__ = ["Difference", "Profile", "difference_ci", "iqm", "performance_profile",
-           "probability_of_improvement", "stratified_bootstrap_ci"]
+def case_difference_ci(x: np.ndarray, y: np.ndarray, statistic: Statistic = iqm, *,
+                       reps: int = 2000, confidence: float = 0.95, seed: int = 0
+                       ) -> Difference:
+    """``statistic(x) - statistic(y)`` with a percentile interval by resampling the tasks,
+    paired: each replicate draws one set of tasks for both methods (every run of a drawn
+    task kept). The interval of a difference meant to hold for new tasks; unlike
+    :func:`difference_ci` it is not a single point when both methods are deterministic.
+
+    Parameters
+    ----------
+    x, y
+        (runs_x, tasks) and (runs_y, tasks) scores of the same tasks, at least 2.
+    statistic, reps, confidence, seed
+        As :func:`stratified_bootstrap_ci`.
+
+    Returns
+    -------
+    Difference
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = case_difference_ci(np.array([[1.0, 2.0, 3.0]]), np.array([[1.5, 2.5, 3.5]]),
+    ...                        np.mean)
+    >>> round(d.value, 3), round(d.lower, 3), round(d.upper, 3), d.clear
+    (-0.5, -0.5, -0.5, True)
+    """
+    a, b = _matrix(x, "x"), _matrix(y, "y")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"x and y must cover the same tasks: x has {a.shape[1]}, "
+                         f"y has {b.shape[1]}")
+    cols = _task_draws(a.shape[1], reps, confidence, seed)
+    values = (_replicates(np.moveaxis(a[:, cols], 1, 0), statistic)
+              - _replicates(np.moveaxis(b[:, cols], 1, 0), statistic))
+    tail = 100.0 * (1.0 - confidence) / 2.0
+    lo, hi = np.percentile(values, [tail, 100.0 - tail])
+    return Difference(float(statistic(a)) - float(statistic(b)), float(lo), float(hi),
+                      confidence)
+
+
+__all__ = ["Difference", "Profile", "case_bootstrap_ci", "case_difference_ci",
+           "difference_ci", "iqm", "performance_profile", "probability_of_improvement",
+           "stratified_bootstrap_ci"]

@@ -128,3 +128,31 @@ def test_batched_statistics_give_the_values_of_one_call_per_replicate() -> None:
         band = stratified_bootstrap_ci(a, lambda m, t=t: float((m <= t).mean()), reps=200,
                                        seed=1)
         assert (prof.lower[i], prof.upper[i]) == pytest.approx(band, abs=1e-12)
+
+
+def test_the_case_bootstrap_gives_a_deterministic_method_an_interval() -> None:
+    from pneuma_gym.stats import case_bootstrap_ci
+
+    one = np.array([[0.8, 0.9, 1.0, 1.1, 0.95, 0.85, 1.05, 0.9]])
+    assert stratified_bootstrap_ci(one, iqm, reps=500)[0] == pytest.approx(iqm(one))
+    lo, hi = case_bootstrap_ci(one, iqm, reps=500, seed=1)
+    assert lo < iqm(one) < hi and hi - lo > 0.02
+    assert (lo, hi) == case_bootstrap_ci(one, iqm, reps=500, seed=1)
+    assert case_bootstrap_ci(one, np.mean, reps=500) == pytest.approx(
+        case_bootstrap_ci(one, lambda m: float(np.mean(m)), reps=500))  # rowwise == loop
+    with pytest.raises(ValueError, match="at least 2 tasks"):
+        case_bootstrap_ci(one[:, :1])
+
+
+def test_the_paired_case_difference_sees_a_constant_shift_exactly() -> None:
+    from pneuma_gym.stats import case_difference_ci
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0.5, 1.5, (1, 12))
+    d = case_difference_ci(x, x + 0.1, np.mean, reps=500)
+    assert d.clear and d.value == pytest.approx(-0.1)
+    assert d.lower == pytest.approx(-0.1) and d.upper == pytest.approx(-0.1)
+    noisy = case_difference_ci(x, x + rng.normal(0, 0.3, (1, 12)), iqm, reps=500)
+    assert noisy.lower < noisy.value < noisy.upper
+    with pytest.raises(ValueError, match="same tasks"):
+        case_difference_ci(x, x[:, :5])
