@@ -65,27 +65,34 @@ class StaleRunError(ValueError):
 
 def _fixed_paths(plan: AgentPlan, out: Path, fixed_from: Path | None,
                  progress: bool, dask_scheduler: str = "",
-                 dask_timeout: float = DASK_TIMEOUT_S) -> list[Path]:
-    """``best_gains.json`` of every fixed-gain seed: reused, or tuned now (resumable;
-    the studies' batches on ``dask_scheduler`` if given)."""
-    if fixed_from is not None:
-        paths = [fixed_from / f"cmaes-s{s}" / "best_gains.json" for s in plan.fixed.seeds]
-        missing = [str(p) for p in paths if not p.is_file()]
-        if missing:
-            raise FileNotFoundError(f"--fixed-from {fixed_from}: no {missing[0]} "
-                                    "(expected cmaes-s<seed>/best_gains.json per seed)")
-        return paths
+                 dask_timeout: float = DASK_TIMEOUT_S, tune_missing: bool = True
+                 ) -> list[Path]:
+    """``best_gains.json`` of every fixed-gain study of the plan, in the order of
+    :meth:`~agents.benchmark_plan.FixedPlan.studies`: reused (``fixed_from`` holds the
+    studies on the training suite, ``cmaes-s<seed>``), or tuned now under ``out/fixed``
+    (resumable; the studies' batches on ``dask_scheduler`` if given). With
+    ``tune_missing`` False nothing is tuned: the paths of ``fixed_from`` are checked and
+    the others returned as they will be."""
     from tuning.config import TuneConfig
     from tuning.run import tune
 
+    studies = plan.fixed.studies(plan.train_suite)
+    own = {f"cmaes-s{s}" for s in plan.fixed.seeds}
     paths = []
-    for s in plan.fixed.seeds:
-        run_dir = out / "fixed" / f"cmaes-s{s}"
+    for study in studies:
+        if fixed_from is not None and study.folder in own:
+            path = fixed_from / study.folder / "best_gains.json"
+            if not path.is_file():
+                raise FileNotFoundError(f"--fixed-from {fixed_from}: no {path} (expected "
+                                        "cmaes-s<seed>/best_gains.json per seed)")
+            paths.append(path)
+            continue
+        run_dir = out / "fixed" / study.folder
         path = run_dir / "best_gains.json"
-        if not path.is_file() or not (run_dir / "done").is_file():
+        if tune_missing and (not path.is_file() or not (run_dir / "done").is_file()):
             cfg = TuneConfig(controller=FIXED_CONTROLLER, layout=FIXED_LAYOUT,
-                             suite=plan.train_suite, optimizer="cmaes",
-                             budget=plan.fixed.budget, seed=s, out=str(run_dir),
+                             suite=study.suite, optimizer="cmaes",
+                             budget=study.budget, seed=study.seed, out=str(run_dir),
                              progress=progress, dask_scheduler=dask_scheduler,
                              dask_timeout=dask_timeout)
             tune(cfg, figures=False)
@@ -129,7 +136,8 @@ def fixed_baseline(plan: AgentPlan, out: Path, fixed_from: Path | None = None,
                                                               .values)[None],
                                    plan.test_suite).per_case[0]
     selected = int(np.argmin(val.mean(axis=1)))
-    return FixedBaseline(gains, val, test, selected, paths[selected], hand)
+    labels = tuple(study.label for study in plan.fixed.studies(plan.train_suite))
+    return FixedBaseline(gains, val, test, selected, paths[selected], hand, labels)
 
 
 def _run_dir(out: Path, task: str, algo: str, seed: int) -> Path:
@@ -192,7 +200,8 @@ def make_job(plan: AgentPlan, task: str, algo: str, seed: int, out: Path, base_g
     t = TASKS[task]
     budget = plan.timesteps[(task, algo)]
     spec = TrainSpec(env_id=t.env_id, algo=algo, seed=seed, timesteps=budget,
-                     env_kwargs={**t.env_kwargs, "suite": plan.train_suite,
+                     env_kwargs={**t.env_kwargs, **plan.env_kwargs.get(task, {}),
+                                 "suite": plan.train_suite,
                                  "base_gains": str(base_gains)},
                      hyperparams=plan.overrides(task, algo),
                      eval_suite=plan.val_suite, eval_freq=plan.eval_freq(task, algo),
@@ -310,27 +319,29 @@ def train_and_score(plan: AgentPlan, task: str, algo: str, seed: int, out: Path,
     return finished_run(job) or _agent_run(job, run_job(job))
 
 
-def run_benchmark(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | None = None,
-                  progress: bool = True, command: str = "",
-                  tuner_csv: Path | None = None, dask_scheduler: str = "",
-                  dask_timeout: float = DASK_TIMEOUT_S) -> Path:
-    """Run the whole plan and write the report; return the path of ``agents.md``.
+def run_trainings(plan: AgentPlan, out: Path, fixed_from: Path | None = None,
+                  progress: bool = True, dask_scheduler: str = "",
+                  dask_timeout: float = DASK_TIMEOUT_S
+                  ) -> tuple[FixedBaseline, list[AgentRun]]:
+    """Tune (or read back) the fixed gains and train and score every (task, algo, seed)
+    of the plan (each finished one read back, each interrupted one resumed).
 
-    ``tuner_csv``: the tuner benchmark's CSV, whose cooperative rows join the combined
-    table (skipped when absent). ``dask_scheduler``: train every unfinished (task, algo,
-    seed) as a task on this Dask scheduler (:mod:`agents.benchmark_dask`; the run
-    folders must be on a file system the workers share), and spread the batches of the
-    fixed gains' CMA-ES studies over it as ``pneuma-tune bench`` does; the cluster may be
-    away for ``dask_timeout`` s in total before :class:`~tuning.config.ClusterError`.
-    Run folders record absolute paths (``out`` and the fixed gains' file), so a run
-    resumes alike locally and on a cluster.
+    ``dask_scheduler``: train every unfinished (task, algo, seed) as a task on this Dask
+    scheduler (:mod:`agents.benchmark_dask`; the run folders must be on a file system the
+    workers share), and spread the batches of the fixed gains' CMA-ES studies over it as
+    ``pneuma-tune bench`` does; the cluster may be away for ``dask_timeout`` s in total
+    before :class:`~tuning.config.ClusterError`. Run folders record absolute paths (``out``
+    and the fixed gains' file), so a run resumes alike locally and on a cluster.
+
+    Returns
+    -------
+    fixed : FixedBaseline
+    runs : list of AgentRun
+        In the order of :meth:`~agents.benchmark_plan.AgentPlan.runs`.
     """
-    from agents.benchmark_report import write_report
-
-    t0 = time.perf_counter()
     out = out.absolute()
     fixed = fixed_baseline(plan, out, fixed_from, progress, dask_scheduler, dask_timeout)
-    print(f"fixed gains: CMA-ES seed {plan.fixed.seeds[fixed.selected]} selected on "
+    print(f"fixed gains: CMA-ES {fixed.selected_label} selected on "
           f"{plan.val_suite} (val J {fixed.val_j.mean(axis=1)[fixed.selected]:.4f})",
           flush=True)
     jobs = [make_job(plan, task, algo, seed, out, fixed.path.absolute(),
@@ -366,9 +377,26 @@ def run_benchmark(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | 
     else:
         for job in todo:
             trained(job, run_job(job))
-    return write_report(plan, fixed, [runs[job.name] for job in jobs], results,
-                        command=command, wall_s=time.perf_counter() - t0,
-                        tuner_csv=tuner_csv)
+    return fixed, [runs[job.name] for job in jobs]
+
+
+def run_benchmark(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | None = None,
+                  progress: bool = True, command: str = "",
+                  tuner_csv: Path | None = None, dask_scheduler: str = "",
+                  dask_timeout: float = DASK_TIMEOUT_S) -> Path:
+    """Run the whole plan (:func:`run_trainings`) and write the report; return the path
+    of ``agents.md``.
+
+    ``tuner_csv``: the tuner benchmark's CSV, whose cooperative rows join the combined
+    table (skipped when absent).
+    """
+    from agents.benchmark_report import write_report
+
+    t0 = time.perf_counter()
+    fixed, runs = run_trainings(plan, out, fixed_from, progress, dask_scheduler,
+                                dask_timeout)
+    return write_report(plan, fixed, runs, results, command=command,
+                        wall_s=time.perf_counter() - t0, tuner_csv=tuner_csv)
 
 
 def check_inputs(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | None,
@@ -400,7 +428,9 @@ def check_inputs(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | N
     check_output_dir(results, "--results", ValueError)
     if fixed_from is not None:
         try:
-            for path in _fixed_paths(plan, out, fixed_from, progress=False):
+            own = len(plan.fixed.seeds)
+            for path in _fixed_paths(plan, out, fixed_from, progress=False,
+                                     tune_missing=False)[:own]:
                 g = GainSet.load(path)
                 if (g.controller, g.layout) != (FIXED_CONTROLLER, FIXED_LAYOUT):
                     raise ValueError(f"{path} holds {g.controller}/{g.layout} gains; the "
@@ -415,7 +445,9 @@ def main(argv: list[str] | None = None) -> int:
     """The command line of ``python -m agents.benchmark``; returns the exit status."""
     p = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--suite", default="quick", help="plan: quick | full (default quick)")
+    p.add_argument("--suite", default="quick",
+                   help="plan: quick | full | proc | proc-quick (default quick; proc: "
+                        "trained on the procedural train-proc-v0)")
     p.add_argument("--out", type=Path, default=None,
                    help="benchmark folder (default runs/agents-bench-<suite>)")
     p.add_argument("--results", type=Path, default=None,

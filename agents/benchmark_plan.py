@@ -61,11 +61,47 @@ ALGOS = ("ppo", "sac", "td3")
 
 
 @dataclass(frozen=True)
+class FixedStudy:
+    """One CMA-ES study of the fixed-gain baseline.
+
+    Attributes
+    ----------
+    suite : str
+        The suite it tunes on (a frozen suite, or a sample ``"train-proc-v0@N"``).
+    budget, seed : int
+    folder : str
+        Its run folder under ``<benchmark folder>/fixed``.
+    """
+
+    suite: str
+    budget: int
+    seed: int
+    folder: str
+
+    @property
+    def label(self) -> str:
+        """``"cmaes-s<seed> on <suite>"``, how reports name it."""
+        return f"cmaes-s{self.seed} on {self.suite}"
+
+
+@dataclass(frozen=True)
 class FixedPlan:
-    """The CMA-ES studies of the fixed-gain baseline (as the tuner benchmark runs them)."""
+    """The CMA-ES studies of the fixed-gain baseline (as the tuner benchmark runs them):
+    ``seeds`` on the plan's training suite with ``budget`` evaluations each, and, for a
+    training suite CMA-ES cannot average over (a procedural one: no ``seeds``), ``extra``
+    studies of (suite, budget, seeds) on fixed suites. The one with the lowest validation
+    J is the baseline."""
 
     budget: int
     seeds: tuple[int, ...]
+    extra: tuple[tuple[str, int, tuple[int, ...]], ...] = ()
+
+    def studies(self, train_suite: str) -> list[FixedStudy]:
+        """Every study, the training suite's first (in ``cmaes-s<seed>``), then the
+        extra ones (in ``<suite>/cmaes-s<seed>``)."""
+        own = [FixedStudy(train_suite, self.budget, s, f"cmaes-s{s}") for s in self.seeds]
+        return own + [FixedStudy(suite, budget, s, f"{suite}/cmaes-s{s}")
+                      for suite, budget, seeds in self.extra for s in seeds]
 
 
 @dataclass(frozen=True)
@@ -87,6 +123,12 @@ class AgentPlan:
     evaluations : int
         Validation evaluations per training (evenly spaced), the learning curve's points.
     fixed : FixedPlan
+    hyperparams : Mapping[(task, algo), dict]
+        Hyperparameter overrides on top of the YAML files.
+    env_kwargs : Mapping[task, dict]
+        Env arguments of a task beyond :data:`TASKS`' (e.g. the reward of the tuner).
+    skip : frozenset of (task, algo)
+        Pairs of the product ``tasks x algos`` the plan does not train.
     """
 
     name: str
@@ -100,10 +142,13 @@ class AgentPlan:
     evaluations: int
     fixed: FixedPlan
     hyperparams: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    env_kwargs: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    skip: frozenset = frozenset()
 
     def runs(self) -> list[tuple[str, str, int]]:
         """(task, algo, seed) of every training, in the order they run."""
-        return [(t, a, s) for t in self.tasks for a in self.algos for s in self.seeds]
+        return [(t, a, s) for t in self.tasks for a in self.algos for s in self.seeds
+                if (t, a) not in self.skip]
 
     def eval_freq(self, task: str, algo: str) -> int:
         """Environment steps between two validation evaluations."""
@@ -121,6 +166,13 @@ _FULL_STEPS = {
     ("residual", "ppo"): 1_000_000, ("residual", "sac"): 30_000,
     ("residual", "td3"): 30_000,
 }
+_PROC_STEPS = {("tuning", "ppo"): 49_152, ("tuning", "sac"): 16_384,
+               ("residual", "ppo"): 1_000_000}
+_PROC_QUICK_STEPS = {("tuning", "ppo"): 64, ("tuning", "sac"): 64, ("residual", "ppo"): 2_048}
+#: the contextual tuner of the procedural plans is rewarded by -log J: a relative
+#: improvement counts alike on every case (with -J the cases of largest J, whose room is
+#: smallest, would drive the gradient)
+_LOG_REWARD = MappingProxyType({"tuning": {"reward": "log-cost"}})
 _QUICK_STEPS = {(t, a): (64 if t == "tuning" else 2_048) for t in TASKS for a in ALGOS}
 
 PLANS: dict[str, AgentPlan] = {
@@ -133,11 +185,25 @@ PLANS: dict[str, AgentPlan] = {
         MappingProxyType({(t, "ppo"): {"n_steps": 64 if t != "tuning" else 4,
                                        "batch_size": 64 if t != "tuning" else 16}
                           for t in TASKS})),
+    "proc": AgentPlan(
+        "proc", "train-proc-v0", "val-v0", "test-v0", ("tuning", "residual"),
+        ("ppo", "sac"), (0, 1, 2, 3, 4), MappingProxyType(_PROC_STEPS), 10,
+        FixedPlan(1000, (), (("train-v0", 1000, (0, 1, 2, 3, 4)),
+                             ("train-proc-v0@64", 300, (0, 1, 2)))),
+        env_kwargs=_LOG_REWARD, skip=frozenset({("residual", "sac")})),
+    "proc-quick": AgentPlan(
+        "proc-quick", "train-proc-v0", "val-v0-quick", "test-v0-quick",
+        ("tuning", "residual"), ("ppo", "sac"), (0, 1), MappingProxyType(_PROC_QUICK_STEPS),
+        2, FixedPlan(16, (), (("train-v0-quick", 16, (0,)), ("train-proc-v0@4", 16, (0,)))),
+        MappingProxyType({("tuning", "ppo"): {"n_steps": 4, "batch_size": 16},
+                          ("tuning", "sac"): {"learning_starts": 16, "batch_size": 16},
+                          ("residual", "ppo"): {"n_steps": 64, "batch_size": 64}}),
+        env_kwargs=_LOG_REWARD, skip=frozenset({("residual", "sac")})),
 }
 
 
 def get_plan(name: str) -> AgentPlan:
-    """The plan called ``name`` (``quick`` or ``full``).
+    """The plan called ``name`` (``quick``, ``full``, ``proc`` or ``proc-quick``).
 
     Raises
     ------

@@ -28,6 +28,8 @@ class FixedBaseline:
         ``best_gains.json`` of the selected seed.
     hand_test_j : ndarray, shape (test cases,)
         The hand-tuned gains on the test suite.
+    labels : tuple of str
+        One per study, e.g. ``"cmaes-s4 on train-v0"``.
     """
 
     gains: tuple[GainSet, ...]
@@ -36,6 +38,12 @@ class FixedBaseline:
     selected: int
     path: Path
     hand_test_j: np.ndarray
+    labels: tuple[str, ...] = ()
+
+    @property
+    def selected_label(self) -> str:
+        """The label of the selected study."""
+        return self.labels[self.selected] if self.labels else f"study {self.selected}"
 
 
 @dataclass(frozen=True)

@@ -155,10 +155,12 @@ def write_csv(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
         w = csv.writer(f)
         w.writerow(["task", "algo", "seed", "case", "test_j", "test_j_over_fixed",
                     "test_j_over_hand", "timesteps", "wall_s"])
-        for s, js in zip(plan.fixed.seeds, fixed.test_j, strict=True):
+        studies = plan.fixed.studies(plan.train_suite)
+        for study, js in zip(studies, fixed.test_j, strict=True):
+            algo = "cmaes" if study.suite == plan.train_suite else f"cmaes on {study.suite}"
             for c, j, b, h in zip(cases, js, base, fixed.hand_test_j, strict=True):
-                w.writerow(["fixed", "cmaes", s, c, f"{j:.6g}", f"{j / b:.6g}",
-                            f"{j / h:.6g}", plan.fixed.budget, ""])
+                w.writerow(["fixed", algo, study.seed, c, f"{j:.6g}", f"{j / b:.6g}",
+                            f"{j / h:.6g}", study.budget, ""])
         for r in runs:
             for c, j, b, h in zip(cases, r.test_j, base, fixed.hand_test_j, strict=True):
                 w.writerow([r.task, r.algo, r.seed, c, f"{j:.6g}", f"{j / b:.6g}",
@@ -171,11 +173,19 @@ def write_fixed(plan: AgentPlan, fixed: FixedBaseline, path: Path) -> None:
     g = fixed.gains[fixed.selected]
     path.write_text(json.dumps({
         "controller": g.controller, "layout": g.layout, "gains": g.as_dict(),
-        "cmaes_seed": plan.fixed.seeds[fixed.selected], "train_suite": plan.train_suite,
+        "cmaes_seed": plan.fixed.studies(plan.train_suite)[fixed.selected].seed,
+        "tuned_on": plan.fixed.studies(plan.train_suite)[fixed.selected].suite,
+        "train_suite": plan.train_suite,
         "val_suite": plan.val_suite, "val_j": float(fixed.val_j[fixed.selected].mean()),
         "test_suite": plan.test_suite,
         "test_j": float(fixed.test_j[fixed.selected].mean()),
     }, indent=2) + "\n")
+
+
+def _study_groups(plan: AgentPlan) -> list[tuple[str, int, tuple[int, ...]]]:
+    """(suite, budget, seeds) of the plan's fixed-gain studies."""
+    own = [(plan.train_suite, plan.fixed.budget, plan.fixed.seeds)] if plan.fixed.seeds else []
+    return own + list(plan.fixed.extra)
 
 
 def curve_band(runs: list[AgentRun], fixed_val: np.ndarray
@@ -237,7 +247,7 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
     plot_curves(plan, fixed, runs, results / "agents" / "learning_curves.png")
     rows = agent_rows(plan, fixed, runs)
     fixed_row = ci(fixed.test_j[fixed.selected][None])
-    sel_seed = plan.fixed.seeds[fixed.selected]
+    sel = fixed.selected_label
     lines = [
         f"# Agents on the benchmark protocol ({plan.name})", "",
         f"Made by `{command}` in {wall_s / 60:.1f} min (this run; finished trainings "
@@ -249,10 +259,11 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
         f"`{plan.val_suite}` (best validation J of {plan.evaluations} evaluations), "
         f"reported on `{plan.test_suite}` ({fixed.test_j.shape[1]} cases), seeds "
         f"{', '.join(map(str, plan.seeds))}. Every agent works on the cooperative "
-        "controller around the same fixed gains: CMA-ES tuned on "
-        f"`{plan.train_suite}` ({plan.fixed.budget} evaluations, seeds "
-        f"{', '.join(map(str, plan.fixed.seeds))}), seed {sel_seed} selected on "
-        f"`{plan.val_suite}`. Statistics: IQM over (seed, test case) with 95 % "
+        "controller around the same fixed gains: the best on "
+        f"`{plan.val_suite}` of the CMA-ES studies "
+        + "; ".join(f"on `{suite}` ({budget} evaluations, seeds {', '.join(map(str, seeds))})"
+                    for suite, budget, seeds in _study_groups(plan))
+        + f", here {sel}. Statistics: IQM over (seed, test case) with 95 % "
         "stratified-bootstrap intervals; P(better) is the probability that an agent's "
         "run scores a lower J than the fixed gains on the same case (docs/agents.md).", "",
         "## Headline", "",
@@ -266,7 +277,7 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
               "| task | algorithm | seeds | env steps | wall s (median) | test J, IQM [95 % CI] "
               "| J / fixed gains | improvement | P(better than fixed) |",
               "|---|---|---|---|---|---|---|---|---|",
-              f"| fixed gains | cmaes (seed {sel_seed}) | 1 | — | — | {fmt(fixed_row)} | "
+              f"| fixed gains | {sel} | 1 | — | — | {fmt(fixed_row)} | "
               "1.000 | — | 0.50 |"]
     for r in rows:
         imp = r["improvement"]
@@ -287,7 +298,7 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
         lines.append(f"| tuner: {t['method']}{budget} | {fmt(t['over_hand'])} |")
     lines.append("| CMA-ES gains of the agents' studies (all seeds) | "
                  f"{fmt(ci(fixed.test_j / fixed.hand_test_j))} |")
-    lines.append(f"| fixed gains the agents work around (seed {sel_seed}) | "
+    lines.append(f"| fixed gains the agents work around ({sel}) | "
                  f"{fmt(ci(fixed.test_j[fixed.selected][None] / fixed.hand_test_j))} |")
     for r in rows:
         lines.append(f"| agent: {r['task']}/{r['algo']} | {fmt(r['over_hand'])} |")
