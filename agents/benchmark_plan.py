@@ -14,7 +14,7 @@ agents' checkpoints are selected on ``val-v0``. The three agent tasks are
   10 ms on top of the controller with the fixed gains.
 
 The training budgets of the full plan are the environment steps after which the learning
-curves of ``docs/agents.md`` have flattened, within the issue's 2 h for the whole run on
+curves of ``docs/agents.md`` have flattened, within 2 h for the whole run on
 2 cores (``budget_s`` estimates each training's wall time).
 """
 

@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from agents.benchmark_records import AgentRun, FixedBaseline
 
 REPS = 2000
-TARGET = 0.10  # the issue's target: 10 % lower J than the fixed gains
+TARGET = 0.10  # the agents' target: 10 % lower J than the fixed gains
 
 
 def ci(scores: np.ndarray) -> tuple[float, float, float]:
@@ -68,7 +68,7 @@ def agent_rows(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun]
 
 
 def target_verdict(row: dict[str, object]) -> str:
-    """Whether a row meets the issue's target (>= 10 % lower IQM J than the fixed gains,
+    """Whether a row meets the agents' target (>= 10 % lower IQM J than the fixed gains,
     95 % interval of the improvement excluding zero)."""
     imp = row["improvement"]
     met = imp[0] >= TARGET and imp[1] > 0.0

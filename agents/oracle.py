@@ -1,6 +1,6 @@
 """Hindsight oracles: how much J can any gain scheduler win over the best fixed gains?
 
-Issue 12 asks an RL gain scheduler (``PneumaGym/GainScheduling-v0``, cooperative
+The agents' target asks an RL gain scheduler (``PneumaGym/GainScheduling-v0``, cooperative
 controller, shared layout, gains ``base * max_scale ** action`` every 50 ms) to beat the
 CMA-ES-tuned fixed gains on ``test-v0`` by at least 10 % in J. Before training agents, this
 module measures how much there is to win at all, with *hindsight*: every oracle below
