@@ -62,7 +62,8 @@ def pytest_configure(config: pytest.Config) -> None:
 HEAVY_FIRST = ("test_fit.py", "test_bench.py", "test_kills.py", "test_soak.py",
                "test_agents_distributed.py", "test_rig_workflow.py", "test_dask_faults.py",
                "test_tune_ux.py", "test_tuning_search.py", "test_agents.py",
-               "test_tutorial.py", "test_agents_benchmark.py", "test_readme.py")
+               "test_tutorial.py", "test_agents_benchmark.py", "test_amortized.py",
+               "test_readme.py")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
