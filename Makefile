@@ -43,6 +43,7 @@ bench: $(FULL)
 	$(PY) benchmarks/bench_protocol.py
 	$(PY) benchmarks/bench_quick.py
 	$(PY) benchmarks/bench_fit.py
+	$(PY) benchmarks/bench_suggest.py
 	$(PY) benchmarks/bench_agents.py
 	$(PY) benchmarks/bench_policy.py
 
