@@ -27,14 +27,24 @@ plan's report to ``--results``/``agents-<plan>``, and with ``--ship`` the superv
 as the default model of ``python -m agents.suggest``. Every search and training is cached
 in ``--out``: a killed run resumes where it stopped. User errors exit with status 2 and a
 one-line message.
+
+    python -m agents.amortized --suite full ... --dask-scheduler 127.0.0.1:8786
+
+evaluates the fixed gains' CMA-ES batches on a Dask cluster and trains every RL run there
+as one task (as ``python -m agents.benchmark --dask-scheduler``, with the results of a
+local run), while this process runs the label searches beside them. On 2 cores, a
+2-worker ``LocalCluster`` and this process are the fastest way through the full plan.
+A cluster away for ``--dask-timeout`` s stops the run with status 1, resumably.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +64,7 @@ from agents.benchmark_records import AgentRun, FixedBaseline
 from agents.gain_tuner import fit
 from pneuma_gym.protocol import get_suite
 from pneuma_gym.protocol.tables import FAMILIES
+from tuning.objective import DASK_TIMEOUT_S
 
 PROG = "python -m agents.amortized"
 
@@ -136,38 +147,19 @@ def _forward_us(fn: Callable[[np.ndarray], Any], obs: np.ndarray, n: int = 200) 
     return 1e6 * float(np.median(times))
 
 
-def run_amortized(plan: AmortizedPlan, out: Path, results: Path, progress: bool = True,
-                  command: str = "", oracle_csv: Path | None = None,
-                  ship: Path | None = None, agents_csv: Path | None = None) -> Path:
-    """Run the plan (resumably) and write the report; return the path of
-    ``amortized.md``.
-
-    ``oracle_csv``: ``results/oracle.csv`` (its row is left out when absent or of other
-    cases); ``ship``: where to write the supervised tuner too; ``agents_csv``: the
-    ``train-v0`` agent benchmark's CSV, whose residual PPO the report quotes."""
-    from agents.amortized_report import write_report
-    from agents.benchmark import run_trainings
-    from agents.benchmark_plan import get_plan as get_agent_plan
-    from agents.benchmark_report import write_report as write_agents_report
-
-    t0 = time.perf_counter()
-    out = out.absolute()
-    aplan = get_agent_plan(plan.agents)
-    fixed, runs = run_trainings(aplan, out, progress=progress)
-    agents_report = write_agents_report(aplan, fixed, runs, results / f"agents-{aplan.name}",
-                                        command=command, wall_s=time.perf_counter() - t0)
+def searches(plan: AmortizedPlan, fixed: FixedBaseline, test_suite: str, out: Path,
+             progress: bool) -> tuple[Labels, Labels, dict[str, list[float]]]:
+    """The plan's CMA-ES searches around the selected fixed gains (cached under ``out``):
+    the labels of ``plan.label_suite``, the per-case searches of ``test_suite``, and the
+    best action of each family over its first contexts of the labels."""
     f_gains = tuple(float(v) for v in fixed.gains[fixed.selected].values)
     label_settings = SearchSettings(f_gains, plan.label_budget, plan.label_popsize)
     print(f"labels: one CMA-ES search ({plan.label_budget} rollouts) per context of "
           f"{plan.label_suite}", flush=True)
     labels = label_suite(plan.label_suite, label_settings, out / "labels" / plan.label_suite,
                          progress, "labelled contexts")
-    test_suite, val_suite = aplan.test_suite, aplan.val_suite
     test_search = label_suite(test_suite, label_settings, out / "labels" / test_suite,
                               progress, f"per-case searches on {test_suite}")
-    val_obs, test_obs = observations(val_suite), test_search.obs
-
-    # per-family gains: one search per family over its first contexts of the sample
     family_settings = SearchSettings(f_gains, plan.family_budget, plan.family_popsize)
     family_actions: dict[str, list[float]] = {}
     print(f"per-family gains: one CMA-ES search ({plan.family_budget} points) per family "
@@ -179,6 +171,55 @@ def run_amortized(plan: AmortizedPlan, out: Path, results: Path, progress: bool 
         rec = family_search(plan.label_suite, family, idx, family_settings,
                             out / "families" / plan.label_suite)
         family_actions[family] = rec["action"]
+    return labels, test_search, family_actions
+
+
+def run_amortized(plan: AmortizedPlan, out: Path, results: Path, progress: bool = True,
+                  command: str = "", oracle_csv: Path | None = None,
+                  ship: Path | None = None, agents_csv: Path | None = None,
+                  dask_scheduler: str = "", dask_timeout: float = DASK_TIMEOUT_S) -> Path:
+    """Run the plan (resumably) and write the report; return the path of
+    ``amortized.md``.
+
+    ``oracle_csv``: ``results/oracle.csv`` (its row is left out when absent or of other
+    cases); ``ship``: where to write the supervised tuner too; ``agents_csv``: the
+    ``train-v0`` agent benchmark's CSV, whose residual PPO the report quotes.
+    ``dask_scheduler``: the fixed gains' studies and the trainings on this Dask
+    scheduler, the searches in this process meanwhile (empty: everything here, one
+    after the other).
+
+    Raises
+    ------
+    tuning.config.ClusterError
+        The cluster stayed away ``dask_timeout`` s (what finished is kept).
+    """
+    from agents.amortized_report import write_report
+    from agents.benchmark import fixed_baseline, run_trainings
+    from agents.benchmark_plan import get_plan as get_agent_plan
+    from agents.benchmark_report import write_report as write_agents_report
+
+    t0 = time.perf_counter()
+    out = out.absolute()
+    aplan = get_agent_plan(plan.agents)
+    test_suite, val_suite = aplan.test_suite, aplan.val_suite
+    if dask_scheduler:
+        # the searches need only the fixed gains: they run here while the cluster trains
+        first = fixed_baseline(aplan, out, progress=progress, dask_scheduler=dask_scheduler,
+                               dask_timeout=dask_timeout)
+        with ThreadPoolExecutor(1) as pool:
+            trainings = pool.submit(run_trainings, aplan, out, progress=progress,
+                                    dask_scheduler=dask_scheduler, dask_timeout=dask_timeout)
+            labels, test_search, family_actions = searches(plan, first, test_suite, out,
+                                                           progress)
+            fixed, runs = trainings.result()
+    else:
+        fixed, runs = run_trainings(aplan, out, progress=progress)
+        labels, test_search, family_actions = searches(plan, fixed, test_suite, out,
+                                                       progress)
+    agents_report = write_agents_report(aplan, fixed, runs, results / f"agents-{aplan.name}",
+                                        command=command, wall_s=time.perf_counter() - t0)
+    f_gains = tuple(float(v) for v in fixed.gains[fixed.selected].values)
+    val_obs, test_obs = observations(val_suite), test_search.obs
     test_families = [c.family for c in get_suite(test_suite).cases]
     family_gains = np.array([gains_of(np.array(f_gains), family_actions.get(f, [0.0] * 4))
                              for f in test_families])
@@ -262,15 +303,25 @@ def oracle_j(path: Path, test_suite: str) -> np.ndarray | None:
     return np.array([rows[c] for c in ids])
 
 
-def check_inputs(out: Path, results: Path, ship: Path | None) -> None:
-    """The folders and files the run writes, checked before anything runs.
+def check_inputs(out: Path, results: Path, ship: Path | None, dask_scheduler: str = "",
+                 dask_timeout: float = DASK_TIMEOUT_S) -> None:
+    """The folders and files the run writes, and the cluster's address, checked before
+    anything runs.
 
     Raises
     ------
     ValueError
-        An ``out`` or ``results`` that cannot be a folder, a ``ship`` that is a folder.
+        An ``out`` or ``results`` that cannot be a folder, a ``ship`` that is a folder, a
+        ``dask_scheduler`` that is not ``[scheme://]host:port``, a ``dask_timeout`` < 1 s.
     """
     from pneuma_gym.toml_files import check_output_dir
+    from tuning.config import check_dask_address
+
+    if dask_scheduler:
+        check_dask_address(dask_scheduler)
+    if not math.isfinite(dask_timeout) or dask_timeout < 1:
+        raise ValueError(f"--dask-timeout must be a number of seconds >= 1, got "
+                         f"{dask_timeout:g}")
 
     check_output_dir(out, "--out", ValueError)
     check_output_dir(results, "--results", ValueError)
@@ -297,26 +348,41 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ship", type=Path, default=None,
                    help="also write the supervised tuner there (the default model of "
                         "python -m agents.suggest is agents/models/gain_tuner.json)")
+    p.add_argument("--dask-scheduler", default="",
+                   help="tune the fixed gains' batches and train every RL run on this Dask "
+                        "scheduler ([tcp://]host:port; the run folders on a file system "
+                        "every worker mounts at the same path), the searches here "
+                        "meanwhile (default: none, all here)")
+    p.add_argument("--dask-timeout", type=float, default=DASK_TIMEOUT_S,
+                   help="s the run waits in total for the scheduler and a worker to "
+                        f"(re)appear before it stops (resumable) (default {DASK_TIMEOUT_S:g})")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
     args = p.parse_args(argv)
     from agents.benchmark import StaleRunError
     from agents.train import TrainError
+    from tuning.config import ClusterError
 
     try:
         plan = get_plan(args.suite)
         out = args.out or Path(f"runs/amortized-{plan.name}")
         results = args.results or out
-        check_inputs(out, results, args.ship)
+        check_inputs(out, results, args.ship, args.dask_scheduler, args.dask_timeout)
     except ValueError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     command = f"{PROG} " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         path = run_amortized(plan, out, results, not args.no_progress, command,
-                             args.oracle_csv, args.ship, args.agents_csv)
+                             args.oracle_csv, args.ship, args.agents_csv,
+                             args.dask_scheduler, args.dask_timeout)
     except (FileNotFoundError, StaleRunError, TrainError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    except ClusterError as exc:
+        print(f"{PROG}: error: {exc}; every finished search and training is kept in "
+              f"{out}: run the same command again (with or without --dask-scheduler) to "
+              "resume", file=sys.stderr)
+        return 1
     print(f"wrote {path}")
     return 0
 

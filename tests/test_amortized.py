@@ -8,6 +8,7 @@ import agents  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads)
 # isort: split
 import csv
 import json
+import shutil
 import time
 from pathlib import Path
 
@@ -204,12 +205,37 @@ def test_quick_run_fits_the_budget_and_reads_everything_back(quick_run) -> None:
     assert (results / "amortized.csv").read_text() == before
 
 
+@pytest.mark.slow
+def test_a_run_on_a_dask_cluster_gives_the_local_results(quick_run, tmp_path) -> None:
+    """Trainings on a loopback LocalCluster and the searches here meanwhile: a training
+    and a label removed from a copy of the local run are made again, to the same CSV."""
+    from distributed import LocalCluster
+
+    out, results, _ = quick_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("results"))
+    shutil.rmtree(copy / "agents" / "tuning-ppo-s1")
+    (copy / "labels" / PLANS["quick"].label_suite / "proc-0005.json").unlink()
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        assert amortized.main(["--suite", "quick", "--out", str(copy), "--results",
+                               str(tmp_path / "results"), "--no-progress",
+                               "--dask-scheduler", cluster.scheduler_address]) == 0
+    assert (copy / "agents" / "tuning-ppo-s1" / "test_scores.json").is_file()
+    assert ((tmp_path / "results" / "amortized.csv").read_text()
+            == (results / "amortized.csv").read_text())
+
+
 def test_user_errors_exit_2_with_one_line(tmp_path, capsys) -> None:
     assert amortized.main(["--suite", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("python -m agents.amortized: error:") and "quick" in err
     assert amortized.main(["--out", str(tmp_path), "--ship", str(tmp_path)]) == 2
     assert "--ship" in capsys.readouterr().err
+    assert amortized.main(["--out", str(tmp_path), "--dask-scheduler", "no port"]) == 2
+    assert "no port" in capsys.readouterr().err
+    assert amortized.main(["--out", str(tmp_path), "--dask-timeout", "0"]) == 2
+    assert "--dask-timeout" in capsys.readouterr().err
     with pytest.raises(ValueError, match="amortised benchmark suite"):
         get_plan("nope")
 
