@@ -166,7 +166,10 @@ _FULL_STEPS = {
     ("residual", "ppo"): 1_000_000, ("residual", "sac"): 30_000,
     ("residual", "td3"): 30_000,
 }
-_PROC_STEPS = {("tuning", "ppo"): 49_152, ("tuning", "sac"): 16_384,
+#: a GainTuning-v0 step on train-proc-v0 is one whole episode of a fresh context (its
+#: draw, about 20 ms, and its rollout, about 45 ms on one core): 16 384 PPO steps of
+#: 5 seeds are an hour of one core, which is what the plan's 2-hour budget leaves them
+_PROC_STEPS = {("tuning", "ppo"): 16_384, ("tuning", "sac"): 4_096,
                ("residual", "ppo"): 1_000_000}
 _PROC_QUICK_STEPS = {("tuning", "ppo"): 64, ("tuning", "sac"): 64, ("residual", "ppo"): 2_048}
 #: the contextual tuner of the procedural plans is rewarded by -log J: a relative
