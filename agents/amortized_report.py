@@ -66,14 +66,23 @@ def _lower_or_higher(improvement: float) -> str:
             else f"{-100 * improvement:.1f} % higher")
 
 
+def change_from_fixed(mid: float, intervals: list[tuple[float, float]]) -> str:
+    """A J / fixed ratio as a sentence: ``"2.7 % lower J than the fixed gains"`` (or
+    higher) only where every 95 % interval of the ratio excludes 1, else ``"no clear
+    difference from the fixed gains (IQM 0.998 of their J)"``."""
+    if all(hi < 1.0 for _, hi in intervals) or all(lo > 1.0 for lo, _ in intervals):
+        return f"{_lower_or_higher(1 - mid)} J than the fixed gains"
+    return f"no clear difference from the fixed gains (IQM {mid:.3f} of their J)"
+
+
 def target_line(row: dict[str, object]) -> str:
     """Whether an RL row meets the target (>= 8 %, both intervals above 0)."""
     mid, lo, hi = row["ratio"]
     clo, chi = row["case_ci"]
     met = 1 - mid >= TARGET and hi < 1.0 and chi < 1.0
-    return (f"{row['method']}: {_lower_or_higher(1 - mid)} J than the fixed gains "
-            f"(seeds: [{_pct(1 - hi)}, {_pct(1 - lo)}], cases: [{_pct(1 - chi)}, "
-            f"{_pct(1 - clo)}]); the {100 * TARGET:.0f} % target "
+    return (f"{row['method']}: {change_from_fixed(mid, [(lo, hi), (clo, chi)])} "
+            f"(improvement, seeds: [{_pct(1 - hi)}, {_pct(1 - lo)}], cases: "
+            f"[{_pct(1 - chi)}, {_pct(1 - clo)}]); the {100 * TARGET:.0f} % target "
             f"{'is met' if met else 'is not met'}")
 
 
@@ -86,7 +95,7 @@ def comparison(a: dict[str, object], b: dict[str, object]) -> str:
         return (f"no clear difference between the {a['method']} and the {b['method']} "
                 f"({d.interval(3)} in J / fixed, over cases)")
     better, worse = (a, b) if d.value < 0 else (b, a)
-    return (f"the {better['method']} scores lower J than the {worse['method']} "
+    return (f"lower J for the {better['method']} than for the {worse['method']} "
             f"({a['method']} minus {b['method']}: {d.interval(3)} in J / fixed, over "
             "cases)")
 
@@ -197,8 +206,8 @@ def _residual_lines(res: AmortizedResults) -> list[str]:
     lines = ["## The residual agent on the procedural distribution", "",
              f"`ValveControl-v0` residual PPO trained on `train-proc-v0` ({j.shape[0]} "
              f"seeds), around the same fixed gains: test J / fixed gains "
-             f"{mid:.3f} [{lo:.3f}, {hi:.3f}] (cases: [{clo:.3f}, {chi:.3f}]), an "
-             f"improvement of {_pct(1 - mid)}; the target of 10 % "
+             f"{mid:.3f} [{lo:.3f}, {hi:.3f}] (cases: [{clo:.3f}, {chi:.3f}]): "
+             f"{change_from_fixed(mid, [(lo, hi), (clo, chi)])}; the target of 10 % "
              f"{'is met' if 1 - mid >= 0.10 and hi < 1 else 'is not met'}."]
     old = res.extra.get("residual_train_v0")
     if old is not None:
@@ -272,7 +281,11 @@ def write_report(res: AmortizedResults, results: Path) -> Path:
                  f"{comparison(sup, by['per-family gains'])}.")
     lines.append(f"- The supervised tuner captures {_pct(sup['captured'])} of the hindsight "
                  f"oracle's improvement ({_pct(sup['improvement'])} of "
-                 f"{_pct(by.get(ORACLE, by[SEARCH])['improvement'])}), in one forward pass.")
+                 f"{_pct(by.get(ORACLE, by[SEARCH])['improvement'])}), in one forward pass"
+                 + ("" if sup["case_ci"][1] < 1.0 else
+                    f"; its interval over cases, [{sup['case_ci'][0]:.3f}, "
+                    f"{sup['case_ci'][1]:.3f}] of the fixed gains' J, includes no change")
+                 + ".")
     lines += ["", "## Methods on the test suite", "",
               f"`{test_suite}`, {res.test_j['fixed gains'].shape[1]} cases.", "",
               "| method | runs | J / fixed, IQM [95 % CI over seeds] | 95 % CI over cases "

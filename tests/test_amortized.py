@@ -308,3 +308,13 @@ def test_the_shipped_tuner_is_small_and_answers_for_a_test_case() -> None:
     g = tuner.gains(obs)
     assert g.shape == (len(obs), 4) and np.all(g >= LAYOUT.lower) and np.all(g <= LAYOUT.upper)
     assert tuner.meta["label_suite"].startswith("train-proc-v0@")
+
+
+def test_a_change_from_the_fixed_gains_is_stated_only_where_every_interval_excludes_it() -> None:
+    from agents.amortized_report import change_from_fixed
+
+    assert change_from_fixed(0.97, [(0.96, 0.98), (0.94, 0.99)]) == \
+        "3.0 % lower J than the fixed gains"
+    assert change_from_fixed(1.05, [(1.01, 1.09)]) == "5.0 % higher J than the fixed gains"
+    assert change_from_fixed(0.97, [(0.96, 0.98), (0.94, 1.01)]).startswith(
+        "no clear difference")
