@@ -40,7 +40,6 @@ A cluster away for ``--dask-timeout`` s stops the run with status 1, resumably.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from collections.abc import Callable
@@ -314,14 +313,10 @@ def check_inputs(out: Path, results: Path, ship: Path | None, dask_scheduler: st
         An ``out`` or ``results`` that cannot be a folder, a ``ship`` that is a folder, a
         ``dask_scheduler`` that is not ``[scheme://]host:port``, a ``dask_timeout`` < 1 s.
     """
+    from agents.benchmark import check_dask_options
     from pneuma_gym.toml_files import check_output_dir
-    from tuning.config import check_dask_address
 
-    if dask_scheduler:
-        check_dask_address(dask_scheduler)
-    if not math.isfinite(dask_timeout) or dask_timeout < 1:
-        raise ValueError(f"--dask-timeout must be a number of seconds >= 1, got "
-                         f"{dask_timeout:g}")
+    check_dask_options(dask_scheduler, dask_timeout)
 
     check_output_dir(out, "--out", ValueError)
     check_output_dir(results, "--results", ValueError)

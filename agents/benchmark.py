@@ -399,6 +399,23 @@ def run_benchmark(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | 
                         wall_s=time.perf_counter() - t0, tuner_csv=tuner_csv)
 
 
+def check_dask_options(dask_scheduler: str, dask_timeout: float) -> None:
+    """``--dask-scheduler`` (empty: none) and ``--dask-timeout`` of a command line.
+
+    Raises
+    ------
+    ValueError
+        An address that is not ``[scheme://]host:port``, a timeout below 1 s or not finite.
+    """
+    from tuning.config import check_dask_address
+
+    if dask_scheduler:
+        check_dask_address(dask_scheduler)
+    if not math.isfinite(dask_timeout) or dask_timeout < 1:
+        raise ValueError(f"--dask-timeout must be a number of seconds >= 1, got "
+                         f"{dask_timeout:g}")
+
+
 def check_inputs(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | None,
                  tuner_csv: Path | None, dask_scheduler: str = "",
                  dask_timeout: float = DASK_TIMEOUT_S) -> None:
@@ -416,14 +433,8 @@ def check_inputs(plan: AgentPlan, out: Path, results: Path, fixed_from: Path | N
     from agents.benchmark_report import tuner_rows
     from pneuma_gym.errors import ParameterError
     from pneuma_gym.toml_files import check_output_dir
-    from tuning.config import check_dask_address
 
-    if dask_scheduler:
-        check_dask_address(dask_scheduler)
-    if not math.isfinite(dask_timeout) or dask_timeout < 1:
-        raise ValueError(f"--dask-timeout must be a number of seconds >= 1, got "
-                         f"{dask_timeout:g}")
-
+    check_dask_options(dask_scheduler, dask_timeout)
     check_output_dir(out, "--out", ValueError)
     check_output_dir(results, "--results", ValueError)
     if fixed_from is not None:
