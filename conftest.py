@@ -11,7 +11,8 @@ loadfile``: each test file on one worker, so a module-scoped fixture is built on
 workers share numba's on-disk caches in the package's ``__pycache__``: a kernel one worker
 compiled loads from disk in the other. The controller process checks those caches against
 the kernel sources once, before any worker starts (:func:`pytest_configure`), so no worker
-deletes the files another has just written.
+deletes the files another has just written, and then compiles them, once, in two processes
+(:mod:`pneuma_gym.precompile`), so that no two workers compile the same kernel at once.
 
 Each worker of a parallel run computes on one thread (``numba.set_num_threads(1)``), and
 OpenMP threads sleep instead of spinning while they wait (``OMP_WAIT_POLICY=PASSIVE``, read
@@ -53,6 +54,31 @@ def pytest_configure(config: pytest.Config) -> None:
     from pneuma_gym import kernel_cache  # checks on import (invalidate_stale_caches)
 
     kernel_cache.invalidate_stale_caches()
+    if getattr(config.option, "numprocesses", None):
+        _compile_before_the_workers(config)
+
+
+def _compile_before_the_workers(config: pytest.Config) -> None:
+    """Compile the kernels once, in two processes, before the workers start.
+
+    From a clean checkout every worker (and every command a test starts before the
+    caches are written) would compile the same kernels side by side: the closed-loop
+    kernel alone takes about a minute of one core. Where the caches are current this only
+    loads them (a few seconds)."""
+    from pneuma_gym.precompile import precompile
+
+    config.stash[_PRECOMPILE_S] = precompile(jobs=2)
+
+
+_PRECOMPILE_S = pytest.StashKey[float]()
+
+
+def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> None:
+    """Say how long the kernels took to compile (or load) before the workers started."""
+    seconds = config.stash.get(_PRECOMPILE_S, None)
+    if seconds is not None:
+        terminalreporter.write_line(f"numba kernels compiled or loaded in {seconds:.1f} s "
+                                    "before the workers started (pneuma_gym.precompile)")
 
 
 #: the test files that take longest (their sum over tests on 2 workers, measured), heaviest

@@ -19,6 +19,7 @@ from pneuma_gym.controllers.config import Options, pack_controllers
 from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.cost import CostWeights, cost_from_sums
 from pneuma_gym.errors import ParameterError
+from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant import layout as plant_layout
@@ -109,7 +110,7 @@ def evaluate(
     with numba_threads(threads):
         for sc in scenario_list:
             demand = sample_demand(scenarios.resolve(sc), base, solver, options)
-            legs = demand.legs
+            legs = kernel_array(demand.legs)  # one compiled signature for every caller
             y = np.empty((m * k, plant_layout.N_STATE))
             mode = np.empty((m * k, 3), dtype=np.int64)
             for j in range(m * k):

@@ -26,6 +26,8 @@ import contextlib
 import hashlib
 from pathlib import Path
 
+import numpy as np
+
 PACKAGE_DIR = Path(__file__).resolve().parent
 STAMP_NAME = "kernel-sources.sha256"
 
@@ -89,6 +91,28 @@ def invalidate_stale_caches(package: Path = PACKAGE_DIR) -> bool:
         stamp.parent.mkdir(exist_ok=True)
         stamp.write_text(digest)
     return True
+
+
+def kernel_array(a: np.ndarray) -> np.ndarray:
+    """``a`` as the kernels take their input arrays: float64, C-contiguous and writable.
+
+    numba compiles (and caches) a kernel once per argument type, and a read-only array is
+    another type than a writable one: the scenarios' demand tables are read-only, the
+    environments' buffers writable, so without this the largest kernel (the closed loop,
+    about a minute to compile) was compiled twice. The kernels never write their inputs;
+    a read-only or non-contiguous ``a`` is copied (an (N, 3) table: microseconds).
+
+    Parameters
+    ----------
+    a : numpy.ndarray
+        Any shape.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``a`` itself where it already qualifies, else a copy.
+    """
+    return np.require(a, dtype=np.float64, requirements=("C", "W"))
 
 
 invalidate_stale_caches()  # on import, before any kernel is called (so loaded from cache)

@@ -28,6 +28,7 @@ from pneuma_gym.controllers.gains import GainSet, layout_for
 from pneuma_gym.controllers.protocol import Controller
 from pneuma_gym.cost import CostBreakdown, CostWeights, accumulate, cost_from_sums
 from pneuma_gym.errors import ParameterError
+from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.params import PlantParams, plant_label
 from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace
@@ -299,6 +300,7 @@ def simulate(
             name, gains, layout)
         config = pack_controller(gain_set, options, solver.control_period)
         records = np.zeros(((n + record_every - 1) // record_every, N_REC_CL))
+        demand = kernel_array(demand)  # one compiled signature for every caller
         fail_code = closed_loop(demand, np.zeros_like(demand), config, run.packed,
                                 solver.stepping, state, noise_seed, record_every, records)
         impact = state.impact

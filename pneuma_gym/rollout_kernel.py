@@ -127,9 +127,10 @@ def closed_loop(demand, feedforward, config, plant, stepping, state, seed, recor
     """
     workspace = make_workspace()
     loop_vectors = np.zeros((4, 3))
+    # np.int64: a literal 0 from the batch kernels would compile the tick loop again
     return _closed_loop_ticks(demand, feedforward, config, PackedPlant(*plant),
-                              Stepping(*stepping), LoopState(*state), seed, record_every,
-                              records, workspace, loop_vectors)
+                              Stepping(*stepping), LoopState(*state), seed,
+                              np.int64(record_every), records, workspace, loop_vectors)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)

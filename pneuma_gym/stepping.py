@@ -37,6 +37,7 @@ import numpy as np
 from numba import njit
 
 from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
+from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.controllers import kernel as controller_kernel
 from pneuma_gym.controllers.config import Options, pack_controllers
 from pneuma_gym.controllers.defaults import hand_tuned
@@ -195,7 +196,7 @@ class PlantStepper:
         if self.failed:
             raise RuntimeError("the platform has failed; make a new PlantStepper")
         self._u[:] = u
-        r = np.ascontiguousarray(demand, dtype=float)
+        r = kernel_array(demand)  # a read-only demand row would compile _tick again
         cyl, glob, mass, coupled = self.packed
         stages, small, work, spool_cache = self._workspace
         physics_dt, substeps, method, max_rate_dt = self._stepping

@@ -48,6 +48,7 @@ from pneuma_gym.errors import ParameterError, StepRefinedWarning, did_you_mean
 from pneuma_gym.fitting.kernels import closed_loop_batch_recorded
 from pneuma_gym.fitting.logs import RigLog
 from pneuma_gym.fitting.parameters import ParameterSpace
+from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.params import PlantParams
 from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import (
@@ -507,8 +508,7 @@ class FitProblem:
                 if j > 0:
                     _restart(y, mode, log.anchor_x[j],
                              None if log.anchor_p is None else log.anchor_p[j], half)
-                u = np.ascontiguousarray(np.broadcast_to(log.inputs[s0:s1],
-                                                         (b_n, s1 - s0, 3)))
+                u = kernel_array(np.broadcast_to(log.inputs[s0:s1], (b_n, s1 - s0, 3)))
                 records = np.zeros((b_n, s1 - s0, plant_layout.N_REC))
                 _run_batch(u, batch, stepping, seeds, y, mode, impact, 1, records,
                            fail_codes)
@@ -530,9 +530,9 @@ class FitProblem:
             fail_codes = np.full(b_n * k, -1, dtype=np.int64)
             every = log.record_every
             records = np.zeros((b_n * k, (log.n_ticks + every - 1) // every, N_REC_CL))
-            closed_loop_batch_recorded(log.inputs, configs, batch_k, stepping, states,
-                                       np.tile(platform_seeds(0, k), b_n), every, records,
-                                       fail_codes)
+            closed_loop_batch_recorded(kernel_array(log.inputs), configs, batch_k, stepping,
+                                       states, np.tile(platform_seeds(0, k), b_n), every,
+                                       records, fail_codes)
             failed |= (fail_codes >= 0).reshape(b_n, k).any(axis=1)
             picked = records[:, log.sample_ticks // every, :9].reshape(b_n, k, n, 9)
             out[:] = picked.mean(axis=1)

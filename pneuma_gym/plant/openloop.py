@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit, prange
 
 from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
+from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.errors import CommandError, ParameterError
 from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
@@ -176,7 +177,7 @@ def validate_commands(commands: np.ndarray) -> np.ndarray:
             f"command of cylinder {c + 1} at tick {k} (platform {b}) is {u[b, k, c]}; "
             "commands must be finite (values outside [-1, 1] saturate)"
         )
-    return np.ascontiguousarray(u)
+    return kernel_array(u)  # one compiled signature for every caller
 
 
 def pack_batch(plant: str | PlantParams | Sequence[str | PlantParams], n: int,
