@@ -104,6 +104,11 @@ class FixedPlan:
                       for suite, budget, seeds in self.extra for s in seeds]
 
 
+#: the agents' target: 10 % lower test J than the fixed gains (the residual and scheduling
+#: agents; the amortised gain tuner of the procedural plans is judged against 8 %)
+DEFAULT_TARGET = 0.10
+
+
 @dataclass(frozen=True)
 class AgentPlan:
     """One benchmark plan.
@@ -129,6 +134,9 @@ class AgentPlan:
         Env arguments of a task beyond :data:`TASKS`' (e.g. the reward of the tuner).
     skip : frozenset of (task, algo)
         Pairs of the product ``tasks x algos`` the plan does not train.
+    targets : Mapping[task, float]
+        The improvement over the fixed gains an agent of the task is judged against, as a
+        fraction of J (0.10: 10 % lower J); tasks not named: :data:`DEFAULT_TARGET`.
     """
 
     name: str
@@ -144,6 +152,11 @@ class AgentPlan:
     hyperparams: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
     env_kwargs: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
     skip: frozenset = frozenset()
+    targets: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+
+    def target(self, task: str) -> float:
+        """The improvement over the fixed gains the agents of ``task`` are judged against."""
+        return self.targets.get(task, DEFAULT_TARGET)
 
     def runs(self) -> list[tuple[str, str, int]]:
         """(task, algo, seed) of every training, in the order they run."""
@@ -176,6 +189,9 @@ _PROC_QUICK_STEPS = {("tuning", "ppo"): 64, ("tuning", "sac"): 64, ("residual", 
 #: improvement counts alike on every case (with -J the cases of largest J, whose room is
 #: smallest, would drive the gradient)
 _LOG_REWARD = MappingProxyType({"tuning": {"reward": "log-cost"}})
+#: the amortised gain tuner's target on the procedural contexts: 8 % lower test J than the
+#: fixed gains (about 60 % of what per-case gains chosen with hindsight win)
+_TUNER_TARGET = MappingProxyType({"tuning": 0.08})
 _QUICK_STEPS = {(t, a): (64 if t == "tuning" else 2_048) for t in TASKS for a in ALGOS}
 
 PLANS: dict[str, AgentPlan] = {
@@ -193,7 +209,8 @@ PLANS: dict[str, AgentPlan] = {
         ("ppo", "sac"), (0, 1, 2, 3, 4), MappingProxyType(_PROC_STEPS), 10,
         FixedPlan(1000, (), (("train-v0", 1000, (0, 1, 2, 3, 4)),
                              ("train-proc-v0@64", 300, (0, 1, 2)))),
-        env_kwargs=_LOG_REWARD, skip=frozenset({("residual", "sac")})),
+        env_kwargs=_LOG_REWARD, skip=frozenset({("residual", "sac")}),
+        targets=_TUNER_TARGET),
     "proc-quick": AgentPlan(
         "proc-quick", "train-proc-v0", "val-v0-quick", "test-v0-quick",
         ("tuning", "residual"), ("ppo", "sac"), (0, 1), MappingProxyType(_PROC_QUICK_STEPS),
@@ -201,7 +218,8 @@ PLANS: dict[str, AgentPlan] = {
         MappingProxyType({("tuning", "ppo"): {"n_steps": 4, "batch_size": 16},
                           ("tuning", "sac"): {"learning_starts": 16, "batch_size": 16},
                           ("residual", "ppo"): {"n_steps": 64, "batch_size": 64}}),
-        env_kwargs=_LOG_REWARD, skip=frozenset({("residual", "sac")})),
+        env_kwargs=_LOG_REWARD, skip=frozenset({("residual", "sac")}),
+        targets=_TUNER_TARGET),
 }
 
 

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from agents.benchmark_plan import TASKS, AgentPlan
+from agents.benchmark_plan import DEFAULT_TARGET, TASKS, AgentPlan
 from pneuma_gym import protocol
 from pneuma_gym.stats import difference_ci, iqm, iqm_ci, probability_of_improvement
 
@@ -24,7 +24,6 @@ if TYPE_CHECKING:
     from agents.benchmark_records import AgentRun, FixedBaseline
 
 REPS = 2000
-TARGET = 0.10  # the agents' target: 10 % lower J than the fixed gains
 
 
 def ci(scores: np.ndarray) -> tuple[float, float, float]:
@@ -67,14 +66,14 @@ def agent_rows(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun]
     return rows
 
 
-def target_verdict(row: dict[str, object]) -> str:
-    """Whether a row meets the agents' target (>= 10 % lower IQM J than the fixed gains,
-    95 % interval of the improvement excluding zero)."""
+def target_verdict(row: dict[str, object], target: float = DEFAULT_TARGET) -> str:
+    """Whether a row meets its target: an IQM J at least ``target`` (a fraction: 0.10 is
+    10 %) lower than the fixed gains', the 95 % interval of the improvement above zero."""
     imp = row["improvement"]
-    met = imp[0] >= TARGET and imp[1] > 0.0
-    return (f"{'met' if met else 'not met'}: improvement {100 * imp[0]:.1f} % "
-            f"[{100 * imp[1]:.1f}, {100 * imp[2]:.1f}] (target >= {100 * TARGET:.0f} %, "
-            "interval above 0)")
+    met = imp[0] >= target and imp[1] > 0.0
+    return (f"{100 * target:.0f} % target {'met' if met else 'not met'}: improvement "
+            f"{100 * imp[0]:.1f} % [{100 * imp[1]:.1f}, {100 * imp[2]:.1f}] (target >= "
+            f"{100 * target:.0f} %, interval above 0)")
 
 
 def lowest_agent(rows: list[dict[str, object]]) -> str:
@@ -205,7 +204,7 @@ def curve_band(runs: list[AgentRun], fixed_val: np.ndarray
 def plot_curves(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
                 path: Path) -> None:
     """One panel per task: validation J / fixed gains against environment steps, one
-    line per algorithm with its 95 % band; the fixed gains at 1, the target at 0.9."""
+    line per algorithm with its 95 % band; the fixed gains at 1, the task's target below."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -223,7 +222,7 @@ def plot_curves(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
             (line,) = ax.plot(steps, mid, marker="o", ms=3, label=algo)
             ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
         ax.axhline(1.0, color="k", lw=1, label="fixed gains (CMA-ES)")
-        ax.axhline(1.0 - TARGET, color="k", lw=1, ls="--", label="target")
+        ax.axhline(1.0 - plan.target(task), color="k", lw=1, ls="--", label="target")
         ax.set_title(f"{task}: {TASKS[task].env_id.split('/')[-1]}", fontsize=10)
         ax.set_xscale("log")
         ax.set_xlabel("environment steps (log scale)")
@@ -261,16 +260,17 @@ def write_report(plan: AgentPlan, fixed: FixedBaseline, runs: list[AgentRun],
         f"{', '.join(map(str, plan.seeds))}. Every agent works on the cooperative "
         "controller around the same fixed gains: the best on "
         f"`{plan.val_suite}` of the CMA-ES studies "
-        + "; ".join(f"on `{suite}` ({budget} evaluations, seeds {', '.join(map(str, seeds))})"
-                    for suite, budget, seeds in _study_groups(plan))
-        + f", here {sel}. Statistics: IQM over (seed, test case) with 95 % "
+        + " and ".join(f"on `{suite}` ({budget} evaluations, seeds "
+                       f"{', '.join(map(str, seeds))})"
+                       for suite, budget, seeds in _study_groups(plan))
+        + f": here {sel}. Statistics: IQM over (seed, test case) with 95 % "
         "stratified-bootstrap intervals; P(better) is the probability that an agent's "
         "run scores a lower J than the fixed gains on the same case (docs/agents.md).", "",
         "## Headline", "",
     ]
     for r in rows:
         lines.append(f"- {r['task']}/{r['algo']}: test J / fixed gains "
-                     f"{fmt(r['over_fixed'])}; 10 % target {target_verdict(r)}.")
+                     f"{fmt(r['over_fixed'])}; {target_verdict(r, plan.target(r['task']))}.")
     if rows:
         lines.append(f"- lowest test J of all agents: {lowest_agent(rows)}.")
     lines += ["", "## Agents against the fixed gains", "",

@@ -104,9 +104,14 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again(tmp_path) -> None
 def test_report_statistics_and_target_verdict() -> None:
     j = np.array([[0.8, 0.9, 1.0], [0.85, 0.88, 0.95]])
     row = {"improvement": (0.12, 0.05, 0.2)}
-    assert benchmark_report.target_verdict(row).startswith("met: improvement 12.0 %")
+    assert benchmark_report.target_verdict(row).startswith("10 % target met: improvement 12.0 %")
     row = {"improvement": (0.12, -0.01, 0.2)}
-    assert benchmark_report.target_verdict(row).startswith("not met")
+    assert benchmark_report.target_verdict(row).startswith("10 % target not met")
+    row = {"improvement": (0.09, 0.05, 0.12)}  # the tuner's 8 %, not the agents' 10 %
+    assert benchmark_report.target_verdict(row, PLANS["proc"].target("tuning")).startswith(
+        "8 % target met")
+    assert benchmark_report.target_verdict(row, PLANS["proc"].target("residual")).startswith(
+        "10 % target not met")
     mid, lo, hi = benchmark_report.ci(j)
     assert lo <= mid <= hi
 

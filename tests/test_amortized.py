@@ -180,7 +180,11 @@ def test_quick_run_reports_every_method_on_the_test_suite(quick_run) -> None:
     assert "target is not met" in text or "target is met" in text
     for fig in ("per_case.png", "contexts.png"):
         assert (results / "amortized" / fig).stat().st_size > 5000
-    assert (results / "agents-proc-quick" / "agents.md").is_file()
+    agents_text = (results / "agents-proc-quick" / "agents.md").read_text()
+    # the tuner is judged against its own 8 %, the residual agent against the agents' 10 %
+    assert "- tuning/ppo: test J / fixed gains" in agents_text
+    assert agents_text.count("; 8 % target ") == 2 and agents_text.count("; 10 % target ") == 1
+    assert "seeds 0) and on `train-proc-v0@4` (16 evaluations, seeds 0): here " in agents_text
 
 
 @pytest.mark.slow
