@@ -40,6 +40,7 @@ bench: $(FULL)
 	$(PY) benchmarks/bench_fast.py
 	$(PY) benchmarks/bench_envs.py
 	$(PY) benchmarks/bench_tune.py
+	$(PY) benchmarks/bench_journal.py
 	$(PY) benchmarks/bench_protocol.py
 	$(PY) benchmarks/bench_quick.py
 	$(PY) benchmarks/bench_fit.py

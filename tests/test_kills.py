@@ -22,7 +22,7 @@ from script_modules import load_script
 import tuning.objective
 from tuning.cli import main
 from tuning.config import TuneConfig
-from tuning.journal import JournalFlock, clear_stale_lock
+from tuning.journal import SYNC_INTERVAL_S, JournalFile, JournalFlock, clear_stale_lock
 from tuning.run_folder import process_started, read_status, write_status
 from tuning.search import open_study
 
@@ -80,6 +80,35 @@ def test_the_journal_lock_is_exclusive_and_dies_with_its_holder(tmp_path: Path) 
     lock.release()
     assert _can_lock(journal)
     assert not list(tmp_path.glob("study.journal.*"))  # no lock file, ever
+
+
+def test_journal_appends_are_read_at_once_and_synced_at_most_once_a_second(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every append reaches the file before append_logs returns (another backend reads it:
+    a killed process loses nothing), while fsync, which only guards against a power cut,
+    runs once per SYNC_INTERVAL_S instead of after every append."""
+    from optuna.storages.journal import JournalFileBackend
+
+    synced: list[int] = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))
+    journal = tmp_path / "study.journal"
+    backend = JournalFile(journal)
+    logs = [{"op_code": 0, "worker_id": "w", "study_name": f"s{i}"} for i in range(50)]
+    start = time.monotonic()
+    for i, log in enumerate(logs):
+        backend.append_logs([log])
+        assert list(JournalFileBackend(str(journal)).read_logs(0)) == logs[:i + 1]
+    elapsed = time.monotonic() - start
+    assert 1 <= len(synced) <= 1 + elapsed / SYNC_INTERVAL_S
+    assert list(backend.read_logs(48)) == logs[48:]
+    eager = JournalFile(tmp_path / "eager.journal", sync_interval_s=0.0)
+    synced.clear()
+    eager.append_logs(logs[:2])
+    eager.append_logs(logs[2:3])
+    assert len(synced) == 2
+    assert _can_lock(journal)  # no lock is held between appends
+    assert not list(tmp_path.glob("*.lock"))
 
 
 def _study_folder(tmp_path: Path) -> Path:

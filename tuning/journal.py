@@ -19,15 +19,26 @@ by :func:`clear_stale_lock` with one line on stderr once it has not changed for
 Nothing of pneuma-tune waits for that file any more either way. flock works on local file
 systems and on NFS v3 and later through the lock manager (Linux emulates flock with
 ``fcntl`` locks there); a journal on a file system without locks needs ``--storage``.
+
+:class:`JournalFile` is optuna's backend with one change: optuna forces every append to
+the disk (``fsync``), four to six per trial, which took a tenth of a short study's time.
+A killed process loses nothing without it (what ``write`` handed to the kernel outlives
+the process), other processes on the machine read the append at once, and on NFS the
+``close`` after each append sends it to the server. The fsync guards against a power cut
+or a crash of the operating system only; :class:`JournalFile` syncs at most once every
+:data:`SYNC_INTERVAL_S` s, so such a crash can cost the last second of trials, which
+the resumed study runs again (a torn last line is skipped by optuna's reader).
 """
 
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from optuna.storages import JournalStorage
 from optuna.storages.journal import JournalFileBackend
@@ -37,6 +48,8 @@ from optuna.storages.journal._file import BaseJournalFileLock  # not re-exported
 LEGACY_LOCK_SUFFIX = ".lock"
 #: s without change after which a legacy lock file counts as left by a dead process
 STALE_LOCK_S = 10.0
+#: s between two fsyncs of a journal by one process (the appends between are written at once)
+SYNC_INTERVAL_S = 1.0
 
 
 class JournalFlock(BaseJournalFileLock):
@@ -122,11 +135,47 @@ def clear_stale_lock(journal: str | Path, stale_after_s: float = STALE_LOCK_S) -
     return True
 
 
-def journal_backend(journal: str | Path) -> JournalFileBackend:
-    """The journal file backend of ``journal`` with :class:`JournalFlock` (after
+class JournalFile(JournalFileBackend):
+    """optuna's journal file backend, locked by :class:`JournalFlock`, whose appends are
+    written at once and synced to the disk at most every ``sync_interval_s`` s.
+
+    Parameters
+    ----------
+    journal : str or pathlib.Path
+        The journal file (created if missing).
+    sync_interval_s : float
+        Least time between two fsyncs of this backend, s (0: after every append, as
+        optuna's own backend).
+    """
+
+    def __init__(self, journal: str | Path, sync_interval_s: float = SYNC_INTERVAL_S) -> None:
+        self._flock = JournalFlock(journal)
+        super().__init__(str(journal), lock_obj=self._flock)
+        self.path = str(journal)
+        self.sync_interval_s = sync_interval_s
+        self._last_sync = -float("inf")
+
+    def append_logs(self, logs: list[dict[str, Any]]) -> None:
+        """Append ``logs`` (one JSON line each, as optuna writes them) under the lock."""
+        text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"
+        self._flock.acquire()
+        try:
+            with open(self.path, "ab") as f:
+                f.write(text.encode("utf-8"))
+                f.flush()
+                now = time.monotonic()
+                if now - self._last_sync >= self.sync_interval_s:
+                    os.fsync(f.fileno())
+                    self._last_sync = now
+        finally:
+            self._flock.release()
+
+
+def journal_backend(journal: str | Path) -> JournalFile:
+    """The journal file backend of ``journal``: a :class:`JournalFile` (after
     :func:`clear_stale_lock`); the file is created if missing."""
     clear_stale_lock(journal)
-    return JournalFileBackend(str(journal), lock_obj=JournalFlock(journal))
+    return JournalFile(journal)
 
 
 def journal_storage(journal: str | Path) -> JournalStorage:
@@ -147,6 +196,8 @@ def journal_storage(journal: str | Path) -> JournalStorage:
 
 __all__ = [
     "STALE_LOCK_S",
+    "SYNC_INTERVAL_S",
+    "JournalFile",
     "JournalFlock",
     "clear_stale_lock",
     "journal_backend",
