@@ -22,7 +22,6 @@ from pneuma_gym.errors import ParameterError
 from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
-from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import Solver, pack_for, solver_for
 from pneuma_gym.plant.pack import PlantBatch, stack_packed
 from pneuma_gym.plant.sensors import platform_seeds
@@ -107,15 +106,16 @@ def evaluate(
     total = np.zeros((m, k))
     parts = {p: np.zeros((m, k)) for p in PARTS}
     failed = np.zeros((m, k), dtype=bool)
+    # the start state of each plant (a root search per cylinder), the same for every gain
+    # vector and scenario: computed once, copied into each job's row
+    starts = [initial_state(p, initial) for p in packed]
+    y0 = np.tile(np.stack([y for y, _ in starts]), (m, 1))
+    mode0 = np.tile(np.stack([mode for _, mode in starts]), (m, 1))
     with numba_threads(threads):
         for sc in scenario_list:
             demand = sample_demand(scenarios.resolve(sc), base, solver, options)
             legs = kernel_array(demand.legs)  # one compiled signature for every caller
-            y = np.empty((m * k, plant_layout.N_STATE))
-            mode = np.empty((m * k, 3), dtype=np.int64)
-            for j in range(m * k):
-                y[j], mode[j] = initial_state(packed[j % k], initial)
-            states = new_loop_state(y, mode)
+            states = new_loop_state(y0.copy(), mode0.copy())
             fail_codes = np.full(m * k, -1, dtype=np.int64)
             closed_loop_batch(legs, np.zeros_like(legs), configs, plant_batch,
                               solver.stepping, states, seeds, fail_codes)
