@@ -67,18 +67,24 @@ def _compile_before_the_workers(config: pytest.Config) -> None:
     loads them (a few seconds)."""
     from pneuma_gym.precompile import precompile
 
-    config.stash[_PRECOMPILE_S] = precompile(jobs=2)
+    try:
+        seconds = precompile(jobs=2)
+    except Exception as exc:  # the tests that reach the broken kernel say why
+        config.stash[_PRECOMPILE] = (f"pneuma_gym.precompile failed ({type(exc).__name__}: "
+                                     f"{exc}); the workers compiled the kernels themselves")
+    else:
+        config.stash[_PRECOMPILE] = (f"numba kernels compiled or loaded in {seconds:.1f} s "
+                                     "before the workers started (pneuma_gym.precompile)")
 
 
-_PRECOMPILE_S = pytest.StashKey[float]()
+_PRECOMPILE = pytest.StashKey[str]()
 
 
 def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> None:
     """Say how long the kernels took to compile (or load) before the workers started."""
-    seconds = config.stash.get(_PRECOMPILE_S, None)
-    if seconds is not None:
-        terminalreporter.write_line(f"numba kernels compiled or loaded in {seconds:.1f} s "
-                                    "before the workers started (pneuma_gym.precompile)")
+    line = config.stash.get(_PRECOMPILE, None)
+    if line is not None:
+        terminalreporter.write_line(line)
 
 
 #: the test files that take longest (their sum over tests on 2 workers, measured), heaviest
