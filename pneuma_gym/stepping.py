@@ -37,12 +37,12 @@ import numpy as np
 from numba import njit
 
 from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
-from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.controllers import kernel as controller_kernel
 from pneuma_gym.controllers.config import Options, pack_controllers
 from pneuma_gym.controllers.defaults import hand_tuned
 from pneuma_gym.controllers.gains import layout_for
 from pneuma_gym.cost import N_ACC, CostBreakdown, CostWeights, accumulate, cost_from_sums
+from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.plant import layout as plant_layout
 from pneuma_gym.plant.integrator import Solver, advance_tick, make_workspace, solver_for
 from pneuma_gym.plant.pack import PackedPlant

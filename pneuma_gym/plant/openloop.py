@@ -20,8 +20,8 @@ import numpy as np
 from numba import njit, prange
 
 from pneuma_gym import kernel_cache  # noqa: F401  (drops stale numba caches first)
-from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.errors import CommandError, ParameterError
+from pneuma_gym.kernel_cache import kernel_array
 from pneuma_gym.parallel import numba_threads
 from pneuma_gym.params import PlantParams, resolve
 from pneuma_gym.plant import layout as plant_layout
