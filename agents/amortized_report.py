@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agents.benchmark_plan import DEFAULT_TARGET, TUNER_TARGET
 from pneuma_gym.protocol import get_suite
 from pneuma_gym.stats import (
     case_bootstrap_ci,
@@ -30,8 +31,10 @@ if TYPE_CHECKING:
     from agents.amortized_records import AmortizedResults
 
 REPS = 2000
-#: the contextual RL tuner's target: >= 8 % lower IQM J than the fixed gains, interval > 0
-TARGET = 0.08
+#: the contextual RL tuner's target (>= 8 % lower IQM J than the fixed gains, interval > 0)
+#: and the residual agent's (10 %): the agent benchmark's plans judge them alike
+TARGET = TUNER_TARGET
+RESIDUAL_TARGET = DEFAULT_TARGET
 ORACLE = "hindsight oracle (results/oracle.csv)"
 SEARCH = "per-case search (hindsight)"
 
@@ -207,8 +210,9 @@ def _residual_lines(res: AmortizedResults) -> list[str]:
              f"`ValveControl-v0` residual PPO trained on `train-proc-v0` ({j.shape[0]} "
              f"seeds), around the same fixed gains: test J / fixed gains "
              f"{mid:.3f} [{lo:.3f}, {hi:.3f}] (cases: [{clo:.3f}, {chi:.3f}]): "
-             f"{change_from_fixed(mid, [(lo, hi), (clo, chi)])}; the target of 10 % "
-             f"{'is met' if 1 - mid >= 0.10 and hi < 1 else 'is not met'}."]
+             f"{change_from_fixed(mid, [(lo, hi), (clo, chi)])}; the target of "
+             f"{100 * RESIDUAL_TARGET:.0f} % "
+             f"{'is met' if 1 - mid >= RESIDUAL_TARGET and hi < 1 else 'is not met'}."]
     old = res.extra.get("residual_train_v0")
     if old is not None:
         lines.append(f"Trained on `train-v0` (8 contexts; `results/agents.md`, around "

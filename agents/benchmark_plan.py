@@ -105,8 +105,12 @@ class FixedPlan:
 
 
 #: the agents' target: 10 % lower test J than the fixed gains (the residual and scheduling
-#: agents; the amortised gain tuner of the procedural plans is judged against 8 %)
+#: agents; the amortised gain tuner of the procedural plans is judged against
+#: :data:`TUNER_TARGET`)
 DEFAULT_TARGET = 0.10
+#: the amortised gain tuner's target on the procedural contexts: 8 % lower test J than the
+#: fixed gains (about 60 % of what per-case gains chosen with hindsight win)
+TUNER_TARGET = 0.08
 
 
 @dataclass(frozen=True)
@@ -189,9 +193,7 @@ _PROC_QUICK_STEPS = {("tuning", "ppo"): 64, ("tuning", "sac"): 64, ("residual", 
 #: improvement counts alike on every case (with -J the cases of largest J, whose room is
 #: smallest, would drive the gradient)
 _LOG_REWARD = MappingProxyType({"tuning": {"reward": "log-cost"}})
-#: the amortised gain tuner's target on the procedural contexts: 8 % lower test J than the
-#: fixed gains (about 60 % of what per-case gains chosen with hindsight win)
-_TUNER_TARGET = MappingProxyType({"tuning": 0.08})
+_TUNER_TARGET = MappingProxyType({"tuning": TUNER_TARGET})
 _QUICK_STEPS = {(t, a): (64 if t == "tuning" else 2_048) for t in TASKS for a in ALGOS}
 
 PLANS: dict[str, AgentPlan] = {
